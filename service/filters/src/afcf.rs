@@ -1,0 +1,525 @@
+//! FCF (Wu et al. 2016) and AFCF (Li et al. 2017) as one implementation with switches
+//! (SPEC §4–§7). `Params` → `Coefficients` (derived once) → `State` (`Copy`, resettable).
+
+use crate::flags::Flags;
+use crate::markley::{markley_dynamic_ref, Branch};
+use crate::math;
+use crate::quat::{vec_is_finite, Quat, Vec3};
+use crate::{AttitudeFilter, Estimate, ParamError};
+use serde::{Deserialize, Serialize};
+
+/// Which quaternion the accelerometer projector acts on (SPEC §5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum AccOn {
+    /// The previous estimate `q_{k-1}`, as in the paper and Wu's C++.
+    #[default]
+    Prev,
+    /// The gyro-predicted `q_g` (removes a one-sample lag; not in the paper).
+    Pred,
+}
+
+/// Gyro quaternion propagation (SPEC §4.1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GyroMode {
+    /// `q + (dt/2) Omega(w) q` (the golden vectors use it).
+    #[default]
+    FirstOrder,
+    /// Exact for a constant rate over `dt`.
+    Exact,
+}
+
+/// Adaptive weight shape (SPEC §4.6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Adapt {
+    /// AFCF: `f(e)` ramps the gains from 1 at `e1` to 0 at `e2`.
+    #[default]
+    Ramp,
+    /// FCF: `f(e) = 1`, the norm of the measurement is ignored.
+    None,
+}
+
+/// AFCF/FCF parameters. Gains are per-sample values at `dt_ref_s`; with `scale_with_dt` they are
+/// rescaled to the actual `dt` so the time constant `tau = −dt_ref / ln(1 − mu0)` holds at any
+/// rate (SPEC §7, C16).
+///
+/// `Default` is the profile chosen on real data (BROAD, 285.7 Hz; see README "Accuracy");
+/// [`Params::paper`] is the paper's literal setting and [`Params::spec`] the spec's defaults.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Params {
+    /// Accelerometer gain per sample at `dt_ref_s` (0 < mu ≤ 1).
+    pub mu_a0: f64,
+    /// Magnetometer gain per sample at `dt_ref_s` (0 < mu ≤ 1).
+    pub mu_m0: f64,
+    /// Sample interval at which `mu_a0`/`mu_m0` are given, s.
+    pub dt_ref_s: f64,
+    /// Rescale the gains with `dt` (rate-independent time constants).
+    pub scale_with_dt: bool,
+    /// AFCF switching: trust the first valid sample fully (`mu = 1`), re-arm on `reset()` and
+    /// on gaps longer than `dt_max_s`. `false` is the plain FCF.
+    pub switching: bool,
+    /// Adaptive weights (`Ramp`, AFCF) or none (FCF).
+    pub adapt: Adapt,
+    /// Ramp start: relative norm error below which a measurement has full weight.
+    pub e1: f64,
+    /// Ramp end: relative norm error at and above which a measurement is ignored.
+    pub e2: f64,
+    /// Local gravity in accelerometer units (9.80665 for m/s², 1 for g).
+    pub g_ref: f64,
+    /// Reference field magnitude in magnetometer units (from calibration); `None` takes the
+    /// magnitude of the first magnetometer sample used (the paper's choice).
+    pub m0: Option<f64>,
+    /// Markley weight of the gravity pair (no effect with the dynamic reference).
+    pub w1: f64,
+    /// Markley weight of the magnetic pair.
+    pub w2: f64,
+    /// What the accelerometer projector acts on.
+    pub acc_on: AccOn,
+    /// Gyro propagation.
+    pub gyro_mode: GyroMode,
+    /// Gaps longer than this (s) re-initialise the AFCF as at power-on.
+    pub dt_max_s: f64,
+    /// Zero-norm threshold of the accelerometer, relative to `g_ref`.
+    pub eps_f_rel: f64,
+    /// Zero-norm threshold of the magnetometer, relative to `m0` (absolute 1e-9 before `m0`).
+    pub eps_h_rel: f64,
+    /// `1 − m_D²` below which the field is taken as parallel to gravity.
+    pub eps_par: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        // Chosen on BROAD (see README "Accuracy" and bench/tests/real_data.rs): tilt time
+        // constant 5.0 s, heading 10.0 s, at any rate.
+        Params {
+            mu_a0: 0.002,
+            mu_m0: 0.001,
+            ..Params::spec()
+        }
+    }
+}
+
+impl Params {
+    /// SPEC §7 defaults: `mu_a0 = mu_m0 = 0.01` at 100 Hz (tau ≈ 1 s), scaled with `dt`.
+    pub const fn spec() -> Self {
+        Params {
+            mu_a0: 0.01,
+            mu_m0: 0.01,
+            dt_ref_s: 0.01,
+            scale_with_dt: true,
+            switching: true,
+            adapt: Adapt::Ramp,
+            e1: 0.1,
+            e2: 0.2,
+            g_ref: 9.80665,
+            m0: None,
+            w1: 0.5,
+            w2: 0.5,
+            acc_on: AccOn::Prev,
+            gyro_mode: GyroMode::FirstOrder,
+            dt_max_s: 0.2,
+            eps_f_rel: 1e-6,
+            eps_h_rel: 1e-6,
+            eps_par: 1e-6,
+        }
+    }
+
+    /// The paper, literally: per-sample gains 0.01/0.01 whatever the rate (no dt scaling).
+    pub const fn paper() -> Self {
+        Params {
+            scale_with_dt: false,
+            ..Params::spec()
+        }
+    }
+
+    /// The plain FCF with these gains: no switching, no adaptation.
+    pub const fn fcf(self) -> Self {
+        Params {
+            switching: false,
+            adapt: Adapt::None,
+            ..self
+        }
+    }
+
+    /// Time constant (s) of a per-sample gain `mu0` given at `dt_ref_s`.
+    pub fn time_constant_s(&self, mu0: f64) -> f64 {
+        -self.dt_ref_s / math::ln(1.0 - mu0)
+    }
+
+    /// Check every value; the error names the key and the accepted range.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let unit = |k, v: f64| {
+            if v > 0.0 && v <= 1.0 {
+                Ok(())
+            } else {
+                Err(ParamError::new(k, "must be in (0, 1]"))
+            }
+        };
+        let pos = |k, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(ParamError::new(k, "must be finite and > 0"))
+            }
+        };
+        let nonneg = |k, v: f64| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(ParamError::new(k, "must be finite and >= 0"))
+            }
+        };
+        unit("mu_a0", self.mu_a0)?;
+        unit("mu_m0", self.mu_m0)?;
+        pos("dt_ref_s", self.dt_ref_s)?;
+        nonneg("e1", self.e1)?;
+        if !(self.e2 > self.e1 && self.e2.is_finite()) {
+            return Err(ParamError::new("e2", "must be finite and > e1"));
+        }
+        pos("g_ref", self.g_ref)?;
+        if let Some(m0) = self.m0 {
+            pos("m0", m0)?;
+        }
+        nonneg("w1", self.w1)?;
+        nonneg("w2", self.w2)?;
+        if self.w1 + self.w2 <= 0.0 {
+            return Err(ParamError::new("w2", "w1 + w2 must be > 0"));
+        }
+        pos("dt_max_s", self.dt_max_s)?;
+        nonneg("eps_f_rel", self.eps_f_rel)?;
+        nonneg("eps_h_rel", self.eps_h_rel)?;
+        nonneg("eps_par", self.eps_par)?;
+        Ok(())
+    }
+}
+
+/// Quantities derived once from [`Params`].
+#[derive(Clone, Copy, Debug)]
+struct Coefficients {
+    /// `ln(1 − mu0) / dt_ref` per channel: `gain(dt) = −expm1(dt · k)`.
+    k_a: f64,
+    k_m: f64,
+    inv_ramp_span: f64,
+    eps_f: f64,
+}
+
+impl Coefficients {
+    fn new(p: &Params) -> Self {
+        Coefficients {
+            k_a: math::ln(1.0 - p.mu_a0) / p.dt_ref_s,
+            k_m: math::ln(1.0 - p.mu_m0) / p.dt_ref_s,
+            inv_ramp_span: 1.0 / (p.e2 - p.e1),
+            eps_f: p.eps_f_rel * p.g_ref,
+        }
+    }
+}
+
+/// The filter state: `Copy`, so a caller can snapshot and restore it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    /// Attitude, body (FRD) → nav (NED), unit.
+    pub q: Quat,
+    /// The accelerometer has been used since (re)start: the tilt is valid.
+    pub acc_init: bool,
+    /// The magnetometer stage has run since (re)start: the heading is valid.
+    pub mag_init: bool,
+    /// Reference field magnitude in use (from `Params::m0` or the first sample).
+    pub m0: Option<f64>,
+}
+
+/// AFCF (or FCF, by its params).
+#[derive(Clone, Debug)]
+pub struct Afcf {
+    params: Params,
+    coef: Coefficients,
+    state: State,
+    /// Gains for the last `dt` seen (its bits), so `expm1` runs only when `dt` changes.
+    gain_dt_bits: u64,
+    gain_a: f64,
+    gain_m: f64,
+}
+
+impl Afcf {
+    /// A filter with validated params, at identity, not initialised.
+    pub fn new(params: Params) -> Result<Self, ParamError> {
+        params.validate()?;
+        let mut f = Afcf {
+            params,
+            coef: Coefficients::new(&params),
+            state: State {
+                q: Quat::IDENTITY,
+                acc_init: !params.switching,
+                mag_init: !params.switching,
+                m0: params.m0,
+            },
+            gain_dt_bits: 0,
+            gain_a: 0.0,
+            gain_m: 0.0,
+        };
+        f.set_gains(f64::NAN);
+        Ok(f)
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    pub fn set_state(&mut self, s: State) {
+        self.state = s;
+    }
+
+    /// Restart from `q_init`; the AFCF re-arms its switching (the FCF does not). `m0` is kept.
+    pub fn reset_to(&mut self, q_init: Quat) {
+        self.state.q = q_init;
+        if self.params.switching {
+            self.state.acc_init = false;
+            self.state.mag_init = false;
+        }
+    }
+
+    #[inline(always)]
+    fn set_gains(&mut self, dt: f64) {
+        self.gain_dt_bits = dt.to_bits();
+        if self.params.scale_with_dt {
+            self.gain_a = -math::exp_m1(dt * self.coef.k_a);
+            self.gain_m = -math::exp_m1(dt * self.coef.k_m);
+        } else {
+            self.gain_a = self.params.mu_a0;
+            self.gain_m = self.params.mu_m0;
+        }
+    }
+
+    /// `f(e)` of SPEC §4.6 (1 with `Adapt::None`); 0 for a non-finite `e`.
+    #[inline(always)]
+    fn weight(&self, e: f64) -> f64 {
+        match self.params.adapt {
+            Adapt::None => 1.0,
+            Adapt::Ramp => ramp(e, self.params.e1, self.params.e2, self.coef.inv_ramp_span),
+        }
+    }
+
+    #[inline(always)]
+    fn output(&self, flags: Flags, mu_a: f64, mu_m: f64, e_a: f64, e_m: f64) -> Estimate {
+        let mut flags = flags;
+        flags.set(Flags::ATTITUDE_VALID, self.state.acc_init);
+        flags.set(Flags::HEADING_VALID, self.state.mag_init);
+        Estimate {
+            q: self.state.q,
+            flags,
+            mu_a,
+            mu_m,
+            e_a,
+            e_m,
+        }
+    }
+
+    /// One step of SPEC §6.3: gyro `w` (rad/s), specific force `f`, field `h`, interval `dt` (s).
+    /// Never panics; the returned quaternion is always finite and unit.
+    #[inline]
+    pub fn step(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
+        let mut fl = Flags::EMPTY;
+        let (mut e_a, mut e_m) = (f64::NAN, f64::NAN);
+        // 1. reject dt
+        if !(dt.is_finite() && dt > 0.0) {
+            return self.output(Flags::REJECTED_DT, 0.0, 0.0, e_a, e_m);
+        }
+        if dt.to_bits() != self.gain_dt_bits {
+            self.set_gains(dt);
+        }
+        let p = &self.params;
+        let mut st = self.state;
+        // 2. long gap: power-on semantics
+        if p.switching && dt > p.dt_max_s {
+            st.acc_init = false;
+            st.mag_init = false;
+            fl.insert(Flags::REINIT);
+        }
+        // 3. gyro
+        let w = if vec_is_finite(w) {
+            *w
+        } else {
+            fl.insert(Flags::GYRO_INVALID);
+            Vec3::zeros()
+        };
+        // 4. accelerometer
+        let nf = f.norm();
+        let acc_ok = vec_is_finite(f) && nf.is_finite() && nf > self.coef.eps_f;
+        let a = if acc_ok {
+            e_a = (nf - p.g_ref).abs() / p.g_ref;
+            -f / nf
+        } else {
+            fl.insert(Flags::ACC_INVALID);
+            Vec3::zeros()
+        };
+        // 5. gyro propagation
+        let q_g = propagate(&st.q, &w, dt, p.gyro_mode);
+        // 6. accelerometer gain
+        let mu_a = if !acc_ok {
+            0.0
+        } else if !st.acc_init {
+            fl.insert(Flags::ACC_INIT);
+            1.0
+        } else {
+            let fe = self.weight(e_a);
+            fl.set(Flags::ACC_REJECTED, fe == 0.0);
+            fl.set(Flags::ACC_DOWNWEIGHTED, fe > 0.0 && fe < 1.0);
+            self.gain_a * fe
+        };
+        // 7. accelerometer correction (P-11)
+        let q_awc = if mu_a > 0.0 {
+            let base = match p.acc_on {
+                AccOn::Prev => st.q,
+                AccOn::Pred => q_g,
+            };
+            let mut q_acc = project(&a, &base);
+            if mu_a == 1.0 && q_acc.norm_squared() < 0.01 {
+                q_acc = project(&a, &seed(&a));
+                fl.insert(Flags::SEED_GUARD);
+            }
+            q_g.blend(1.0 - mu_a, &q_acc, mu_a)
+        } else {
+            q_g
+        }
+        .normalize();
+        if acc_ok {
+            st.acc_init = true;
+        }
+        // 8. magnetometer stage (P-12..P-15)
+        let mut q_out = q_awc;
+        let mut mu_m = 0.0;
+        if st.acc_init {
+            let nh = h.norm();
+            let eps_h = match st.m0 {
+                Some(m0) => p.eps_h_rel * m0,
+                None => 1e-9,
+            };
+            if vec_is_finite(h) && nh.is_finite() && nh > eps_h {
+                let m0 = *st.m0.get_or_insert(nh);
+                let m = h / nh;
+                e_m = (nh - m0).abs() / m0;
+                let mu = if !st.mag_init {
+                    fl.insert(Flags::MAG_INIT);
+                    1.0
+                } else {
+                    let fe = self.weight(e_m);
+                    fl.set(Flags::MAG_REJECTED, fe == 0.0);
+                    fl.set(Flags::MAG_DOWNWEIGHTED, fe > 0.0 && fe < 1.0);
+                    self.gain_m * fe
+                };
+                if mu > 0.0 {
+                    let a_hat = q_awc.gravity_body();
+                    let m_d = a_hat.dot(&m);
+                    let s2 = 1.0 - m_d * m_d;
+                    if s2 > p.eps_par {
+                        match markley_dynamic_ref(&a_hat, &m, math::sqrt(s2), m_d, p.w1, p.w2) {
+                            Some(sol) => {
+                                let mut q_am = sol.q;
+                                fl.set(Flags::MARKLEY_ROTATED, sol.rotated);
+                                fl.set(
+                                    Flags::MARKLEY_ALPHA_NEGATIVE,
+                                    sol.branch == Branch::AlphaNegative,
+                                );
+                                if q_am.dot(&q_awc) < 0.0 {
+                                    q_am = q_am.neg();
+                                    fl.insert(Flags::SIGN_FLIPPED);
+                                }
+                                q_out = q_awc.blend(1.0 - mu, &q_am, mu).normalize();
+                                st.mag_init = true;
+                                mu_m = mu;
+                            }
+                            None => fl.insert(Flags::MARKLEY_FAILED),
+                        }
+                    } else {
+                        fl.insert(Flags::MAG_PARALLEL);
+                    }
+                }
+            } else {
+                fl.insert(Flags::MAG_INVALID);
+            }
+        }
+        // 9. commit, unless arithmetic overflowed on absurd inputs
+        if q_out.is_finite() && (q_out.norm_squared() - 1.0).abs() < 1e-9 {
+            st.q = q_out;
+            self.state = st;
+        } else {
+            fl.insert(Flags::NUMERIC_GUARD);
+            return self.output(fl, 0.0, 0.0, e_a, e_m);
+        }
+        self.output(fl, mu_a, mu_m, e_a, e_m)
+    }
+}
+
+impl AttitudeFilter for Afcf {
+    #[inline]
+    fn update(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
+        self.step(w, f, h, dt)
+    }
+
+    fn reset(&mut self) {
+        self.reset_to(Quat::IDENTITY);
+    }
+
+    fn attitude(&self) -> Quat {
+        self.state.q
+    }
+}
+
+/// Gyro propagation of SPEC §4.1.
+#[inline(always)]
+pub fn propagate(q: &Quat, w: &Vec3, dt: f64, mode: GyroMode) -> Quat {
+    let oq = q.omega_mul(w);
+    match mode {
+        GyroMode::FirstOrder => q.add(&oq.scale(0.5 * dt)),
+        GyroMode::Exact => {
+            let n = w.norm();
+            let half = 0.5 * n * dt;
+            if half < 1e-9 {
+                q.add(&oq.scale(0.5 * dt))
+            } else {
+                q.blend(math::cos(half), &oq, math::sin(half) / n)
+            }
+        }
+    }
+}
+
+/// `P(a) q = (W_a(a) + I) q / 2` (SPEC §4.2), not normalised.
+#[inline(always)]
+pub fn project(a: &Vec3, q: &Quat) -> Quat {
+    let (ax, ay, az) = (a.x, a.y, a.z);
+    let (q0, q1, q2, q3) = (q.w, q.x, q.y, q.z);
+    Quat::new(
+        0.5 * (q0 + az * q0 + ay * q1 - ax * q2),
+        0.5 * (q1 + ay * q0 - az * q1 + ax * q3),
+        0.5 * (q2 - ax * q0 - az * q2 + ay * q3),
+        0.5 * (q3 + ax * q1 + ay * q2 + az * q3),
+    )
+}
+
+/// Seed of the SPEC §4.2 guard: `|P(a) seed| ≥ 1/√2` for every unit `a`.
+#[inline(always)]
+pub fn seed(a: &Vec3) -> Quat {
+    if a.z >= 0.0 {
+        Quat::IDENTITY
+    } else {
+        Quat::new(0.0, 1.0, 0.0, 0.0)
+    }
+}
+
+/// The adaptive weight `f(e)` of SPEC §4.6 with thresholds `e1 < e2`.
+#[inline(always)]
+pub fn ramp(e: f64, e1: f64, e2: f64, inv_span: f64) -> f64 {
+    if e <= e1 {
+        1.0
+    } else if e < e2 {
+        (e2 - e) * inv_span
+    } else {
+        0.0
+    }
+}

@@ -1,0 +1,160 @@
+//! Markley's two-vector optimal quaternion (SPEC §4.3, corrections C5, C6, C17).
+//!
+//! Finds `q` with `C_g^b(q) r_i ≈ b_i`, minimising Wahba's loss `Σ s_i |b_i − C r_i|²`.
+
+use crate::math;
+use crate::quat::{Quat, Vec3};
+
+/// Which closed-form branch produced the quaternion (the two give the same rotation, not the
+/// same sign).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Branch {
+    AlphaNonNegative,
+    AlphaNegative,
+}
+
+/// A solution and how it was found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Solution {
+    pub q: Quat,
+    pub branch: Branch,
+    /// The C17 guard rotated the references by 180° about nav z.
+    pub rotated: bool,
+}
+
+/// Markley `eps` for f64: cross-product norms and `gamma` below it fail (SPEC §7).
+pub const MARKLEY_EPS: f64 = 1e-12;
+
+/// Markley's solution with the C17 guard. The guard (`T = diag(-1,-1,1)`) is valid when
+/// `r3 = r1 × r2 / |r1 × r2|` is horizontal (`r3_z = 0`), as it is in every use here
+/// (`r1 = e3`). Returns `None` when a cross product or `gamma` is degenerate.
+pub fn markley(b1: &Vec3, b2: &Vec3, r1: &Vec3, r2: &Vec3, s1: f64, s2: f64) -> Option<Solution> {
+    solve(b1, b2, r1, r2, s1, s2, true)
+}
+
+/// The formula without the guard (test vectors only; singular at `b3 = -r3`).
+pub fn markley_unguarded(
+    b1: &Vec3,
+    b2: &Vec3,
+    r1: &Vec3,
+    r2: &Vec3,
+    s1: f64,
+    s2: f64,
+) -> Option<Solution> {
+    solve(b1, b2, r1, r2, s1, s2, false)
+}
+
+fn solve(
+    b1: &Vec3,
+    b2: &Vec3,
+    r1: &Vec3,
+    r2: &Vec3,
+    s1: f64,
+    s2: f64,
+    guard: bool,
+) -> Option<Solution> {
+    let bx = b1.cross(b2);
+    let rx = r1.cross(r2);
+    let (nb, nr) = (bx.norm(), rx.norm());
+    if !(nb >= MARKLEY_EPS && nr >= MARKLEY_EPS) {
+        return None;
+    }
+    let b3 = bx / nb;
+    let (mut r1, mut r2, mut r3) = (*r1, *r2, rx / nr);
+    let rotated = guard && b3.dot(&r3) < 0.0;
+    if rotated {
+        let t = |v: &Vec3| Vec3::new(-v.x, -v.y, v.z);
+        r1 = t(&r1);
+        r2 = t(&r2);
+        r3 = t(&r3);
+    }
+    let c = b3.dot(&r3);
+    let s = s1 * b1.cross(&r1) + s2 * b2.cross(&r2);
+    let b3xr3 = b3.cross(&r3);
+    let alpha = (1.0 + c) * (s1 * b1.dot(&r1) + s2 * b2.dot(&r2)) + b3xr3.dot(&s);
+    let b3pr3 = b3 + r3;
+    let beta = b3pr3.dot(&s);
+    finish(alpha, beta, c, &b3xr3, &b3pr3, rotated)
+}
+
+/// The closed form from `alpha`, `beta`, `c = b3·r3`, `b3 × r3` and `b3 + r3`.
+#[inline(always)]
+fn finish(
+    alpha: f64,
+    beta: f64,
+    c: f64,
+    b3xr3: &Vec3,
+    b3pr3: &Vec3,
+    rotated: bool,
+) -> Option<Solution> {
+    let gamma = math::sqrt(alpha * alpha + beta * beta);
+    if !(gamma >= MARKLEY_EPS) {
+        return None;
+    }
+    let opc = 1.0 + c;
+    let (q, branch) = if alpha >= 0.0 {
+        let ga = gamma + alpha;
+        let k = 1.0 / (2.0 * math::sqrt(gamma * ga * opc));
+        let v = (ga * b3xr3 + beta * b3pr3) * k;
+        (Quat::new(ga * opc * k, v.x, v.y, v.z), Branch::AlphaNonNegative)
+    } else {
+        let gma = gamma - alpha;
+        let k = 1.0 / (2.0 * math::sqrt(gamma * gma * opc));
+        let v = (beta * b3xr3 + gma * b3pr3) * k;
+        (Quat::new(beta * opc * k, v.x, v.y, v.z), Branch::AlphaNegative)
+    };
+    if !q.is_finite() {
+        return None;
+    }
+    let q = if rotated {
+        Quat::new(-q.z, -q.y, q.x, q.w)
+    } else {
+        q
+    };
+    Some(Solution {
+        q,
+        branch,
+        rotated,
+    })
+}
+
+/// [`markley`] specialised to the FCF geometry of SPEC §4.4: `b1 = a_hat`, `b2 = m`,
+/// `r1 = e3`, `r2 = (m_n, 0, m_d)`, where `m_n = sqrt(1 − m_d²) = |a_hat × m|` (both unit).
+/// Then `r3 = e2`, so every product with a reference vector is a component pick. Same result
+/// as the general form to rounding (tested); about half the arithmetic.
+#[inline(always)]
+pub fn markley_dynamic_ref(
+    a_hat: &Vec3,
+    m: &Vec3,
+    m_n: f64,
+    m_d: f64,
+    s1: f64,
+    s2: f64,
+) -> Option<Solution> {
+    if !(m_n >= MARKLEY_EPS) {
+        return None;
+    }
+    let b3 = a_hat.cross(m) / m_n;
+    // Guard: b3·r3 = b3_y < 0 → use T r2 = (−m_n, 0, m_d), T r3 = −e2.
+    let rotated = b3.y < 0.0;
+    let sg = if rotated { -1.0 } else { 1.0 };
+    let r2x = sg * m_n;
+    let c = sg * b3.y;
+    // s = s1 (b1 × e3) + s2 (b2 × r2)
+    let s = Vec3::new(
+        s1 * a_hat.y + s2 * (m.y * m_d),
+        -s1 * a_hat.x + s2 * (m.z * r2x - m.x * m_d),
+        -s2 * (m.y * r2x),
+    );
+    // b3 × r3 with r3 = (0, sg, 0), and b3 + r3.
+    let b3xr3 = Vec3::new(-sg * b3.z, 0.0, sg * b3.x);
+    let b3pr3 = Vec3::new(b3.x, b3.y + sg, b3.z);
+    let alpha = opc_dot(c, s1 * a_hat.z + s2 * (m.x * r2x + m.z * m_d)) + b3xr3.dot(&s);
+    let beta = b3pr3.dot(&s);
+    finish(alpha, beta, c, &b3xr3, &b3pr3, rotated)
+}
+
+#[inline(always)]
+fn opc_dot(c: f64, d: f64) -> f64 {
+    (1.0 + c) * d
+}
