@@ -1,0 +1,9 @@
+//! margbus-publisher: where MARG samples come from.
+//!
+//! * [`csv`]: recordings in the `../shared/data` layout (replay, offline evaluation).
+//! * [`sim`]: the SPEC §10 simulator, with ground truth.
+
+pub mod csv;
+pub mod sim;
+
+pub use csv::{read_recording, CsvError, Recording, Row};
