@@ -92,11 +92,15 @@ pub struct Params {
 
 impl Default for Params {
     fn default() -> Self {
-        // Chosen on BROAD (see README "Accuracy" and bench/tests/real_data.rs): tilt time
-        // constant 5.0 s, heading 10.0 s, at any rate.
+        // Chosen on the five BROAD trials by `margbus-tune` (README "Accuracy"): the best
+        // mean total RMSE among the sets that keep the adaptive ramp. Time constants: tilt
+        // 2.0 s, heading 10.0 s, at any rate. The narrower ramp (0.05-0.1) rejects
+        // accelerations that the paper's 0.1-0.2 lets through at full weight.
         Params {
-            mu_a0: 0.002,
+            mu_a0: 0.005,
             mu_m0: 0.001,
+            e1: 0.05,
+            e2: 0.1,
             ..Params::spec()
         }
     }
