@@ -18,10 +18,14 @@ pub struct Report {
     pub total_rmse_deg: f64,
     pub heading_rmse_deg: f64,
     pub inclination_rmse_deg: f64,
-    /// Total error at the first sample with ground truth (NaN without ground truth).
+    /// Total error at the first sample with ground truth (NaN without ground truth). It is
+    /// the filter's first-sample error only where the truth starts at row 0 (`first_truth_s`).
     pub first_error_deg: f64,
+    /// Time of the first sample with ground truth, s (NaN without any).
+    pub first_truth_s: f64,
     /// SPEC §10 convergence time (s from the first sample) over the initial segment that
-    /// ends at the first `movement == 1` sample; `None` if not converged or no truth.
+    /// ends at the first `movement == 1` sample; `None` if not converged or no truth. It
+    /// cannot be earlier than `first_truth_s`.
     pub convergence_s: Option<f64>,
     /// Rows processed (one estimate each).
     pub samples: usize,
@@ -47,7 +51,7 @@ pub fn evaluate(filter: &mut dyn AttitudeFilter, rec: &Recording) -> (Report, Ve
         .map(|r| r.t_s)
         .unwrap_or(f64::NAN);
     let (mut tot, mut head, mut incl) = (Rms::default(), Rms::default(), Rms::default());
-    let mut first_error = f64::NAN;
+    let (mut first_error, mut first_truth) = (f64::NAN, f64::NAN);
     let mut bad = 0;
     let mut out: Vec<Quat> = Vec::with_capacity(rows.len());
     let mut errors_until_tq = Vec::new();
@@ -69,6 +73,7 @@ pub fn evaluate(filter: &mut dyn AttitudeFilter, rec: &Recording) -> (Report, Ve
             let (e_tot, e_head, e_incl) = broad_errors(&q, &q_ref);
             if first_error.is_nan() {
                 first_error = e_tot / DEG;
+                first_truth = r.t_s;
             }
             if r.t_s <= t_q {
                 errors_until_tq.push((r.t_s, e_tot / DEG));
@@ -85,6 +90,7 @@ pub fn evaluate(filter: &mut dyn AttitudeFilter, rec: &Recording) -> (Report, Ve
         heading_rmse_deg: head.value(),
         inclination_rmse_deg: incl.value(),
         first_error_deg: first_error,
+        first_truth_s: first_truth,
         convergence_s: convergence_time(errors_until_tq, CONVERGENCE_THRESHOLD_DEG, t_q),
         samples: rows.len(),
         rmse_samples: tot.count(),

@@ -90,7 +90,7 @@ fn main() -> ExitCode {
         println!("total RMSE    {}  (over {} samples with movement = 1)", f(report.total_rmse_deg), report.rmse_samples);
         println!("heading RMSE  {}", f(report.heading_rmse_deg));
         println!("incl. RMSE    {}", f(report.inclination_rmse_deg));
-        println!("first error   {}", f(report.first_error_deg));
+        println!("first error   {}  (first sample with truth, t = {:.3} s)", f(report.first_error_deg), report.first_truth_s);
         match report.convergence_s {
             Some(t) => println!("convergence   {t:.3} s (< 3° until movement starts)"),
             None => println!("convergence   n/c"),

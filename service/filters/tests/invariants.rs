@@ -157,7 +157,10 @@ proptest! {
             let mut without = with_mag.clone();
             let a = with_mag.update(&w, &f, &h, 0.01);
             let b = without.update(&w, &f, &Vec3::zeros(), 0.01); // stage skipped: q = q_awc
-            prop_assert!((a.q.gravity_body() - b.q.gravity_body()).norm() < 1e-12);
+            // Exact in exact arithmetic (the blend stays in P(a_hat)'s subspace). In f64 the
+            // closed form's rounding grows with the rotation angle: measured worst over 2e5
+            // random states 7e-16 near identity, 2.6e-12 beyond 120 deg.
+            prop_assert!((a.q.gravity_body() - b.q.gravity_body()).norm() < 1e-11);
         }
     }
 
