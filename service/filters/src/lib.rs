@@ -12,7 +12,7 @@
 #![forbid(unsafe_code)]
 
 pub mod afcf;
-// pub mod calib;
+pub mod calib;
 pub mod ekf;
 pub mod flags;
 pub mod markley;
