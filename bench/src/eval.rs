@@ -100,11 +100,7 @@ pub fn evaluate(filter: &mut dyn AttitudeFilter, rec: &Recording) -> (Report, Ve
 }
 
 /// `t_s,qw,qx,qy,qz` rows for `--output`.
-pub fn write_estimates(
-    path: &std::path::Path,
-    rec: &Recording,
-    q: &[Quat],
-) -> std::io::Result<()> {
+pub fn write_estimates(path: &std::path::Path, rec: &Recording, q: &[Quat]) -> std::io::Result<()> {
     use std::io::Write;
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(w, "t_s,qw,qx,qy,qz")?;

@@ -71,7 +71,9 @@ impl Run {
     pub fn episode_error_deg(&self, ep: &Episode) -> (f64, f64) {
         let mut rms = Rms::default();
         let mut max: f64 = 0.0;
-        for k in (0..self.t.len()).filter(|&k| self.t[k] >= ep.start_s && self.t[k] <= ep.end_s + 1.0) {
+        for k in
+            (0..self.t.len()).filter(|&k| self.t[k] >= ep.start_s && self.t[k] <= ep.end_s + 1.0)
+        {
             let e = self.total_error_deg(k);
             rms.push(e);
             max = max.max(e);

@@ -28,7 +28,17 @@ struct Sensor {
 impl Sensor {
     fn new(noise: bool) -> Self {
         let cross = 1.0 * DEG;
-        let s = Matrix3::new(1.02, cross, -0.5 * cross, 0.3 * cross, 0.985, cross, -cross, 0.6 * cross, 1.03);
+        let s = Matrix3::new(
+            1.02,
+            cross,
+            -0.5 * cross,
+            0.3 * cross,
+            0.985,
+            cross,
+            -cross,
+            0.6 * cross,
+            1.03,
+        );
         let rot = Quat::from_axis_angle(&Vec3::new(0.3, -0.5, 0.8).normalize(), 2.0 * DEG).c_gb();
         Sensor {
             s,
@@ -51,11 +61,19 @@ impl Sensor {
         let m = q.rotate_inv(&Self::field_ned());
         let w = q.rotate_inv(&Vec3::new(0.0, 0.0, yaw_rate));
         let (na, ng, nm) = if self.noise {
-            (self.rng.normal3(0.04), self.rng.normal3(0.1 * DEG), self.rng.normal3(0.2))
+            (
+                self.rng.normal3(0.04),
+                self.rng.normal3(0.1 * DEG),
+                self.rng.normal3(0.2),
+            )
         } else {
             (Vec3::zeros(), Vec3::zeros(), Vec3::zeros())
         };
-        (w + self.gyro_bias + ng, self.s * f + self.b + na, self.a_soft * m + self.c_hard + nm)
+        (
+            w + self.gyro_bias + ng,
+            self.s * f + self.b + na,
+            self.a_soft * m + self.c_hard + nm,
+        )
     }
 }
 
@@ -76,7 +94,12 @@ fn face_attitude(face: Face) -> Quat {
 /// Plays `faces` as an operator would: hold the face still until the session accepts it
 /// (or says it has it already; at most 10 s), then turn about the vertical at 90 deg/s
 /// through `turn_deg` or until the session reports the turn complete.
-fn play(session: &mut Session<4096>, sensor: &mut Sensor, faces: &[Face], turn_deg: f64) -> Vec<Event> {
+fn play(
+    session: &mut Session<4096>,
+    sensor: &mut Sensor,
+    faces: &[Face],
+    turn_deg: f64,
+) -> Vec<Event> {
     let dt = 1.0 / RATE;
     let mut events = Vec::new();
     let mut push = |q: &Quat, rate: f64, s: &mut Session<4096>, sensor: &mut Sensor| {
@@ -106,7 +129,10 @@ fn play(session: &mut Session<4096>, sensor: &mut Sensor, faces: &[Face], turn_d
         let rate = 90.0 * DEG;
         for k in 0..(turn_deg / 90.0 * RATE) as usize {
             let q = Quat::from_axis_angle(&Vec3::z(), rate * (k as f64 + 0.5) * dt).mul(&q0);
-            if matches!(push(&q, rate, session, sensor), Event::TurnComplete { .. } | Event::Complete(_)) {
+            if matches!(
+                push(&q, rate, session, sensor),
+                Event::TurnComplete { .. } | Event::Complete(_)
+            ) {
                 break;
             }
         }
@@ -134,9 +160,15 @@ fn six_face_session_recovers_the_injected_errors() {
     let mut s = Session::<4096>::new(config());
     let events = play(&mut s, &mut sensor, &Face::ALL, 370.0);
     for f in Face::ALL {
-        assert!(events.contains(&Event::FaceAccepted(f)), "{} accepted", f.name());
+        assert!(
+            events.contains(&Event::FaceAccepted(f)),
+            "{} accepted",
+            f.name()
+        );
     }
-    let cal = complete(&events).expect("session completes").expect("calibration accepted");
+    let cal = complete(&events)
+        .expect("session completes")
+        .expect("calibration accepted");
 
     // accelerometer: residual over static attitudes well beyond the six faces
     let mut clean = Sensor::new(false);
@@ -148,7 +180,10 @@ fn six_face_session_recovers_the_injected_errors() {
         let truth = q.rotate_inv(&Vec3::new(0.0, 0.0, -G));
         worst_mg = worst_mg.max((cal.accel.apply(&raw) - truth).norm() / G * 1000.0);
     }
-    eprintln!("accel residual {worst_mg:.3} mg, face residual {:.3} mg", cal.accel_residual / G * 1000.0);
+    eprintln!(
+        "accel residual {worst_mg:.3} mg, face residual {:.3} mg",
+        cal.accel_residual / G * 1000.0
+    );
     assert!(worst_mg <= 2.0, "accelerometer residual {worst_mg} mg");
 
     let gyro_err = (cal.gyro_bias - sensor.gyro_bias).amax() / DEG;
@@ -161,7 +196,11 @@ fn six_face_session_recovers_the_injected_errors() {
         let (_, _, raw) = clean.read(&q, 0.0);
         worst_rel = worst_rel.max((cal.mag.apply(&raw).norm() / B0 - 1.0).abs());
     }
-    eprintln!("mag norm residual {:.3} % (fit {:.3} %)", worst_rel * 100.0, cal.mag.quality.residual * 100.0);
+    eprintln!(
+        "mag norm residual {:.3} % (fit {:.3} %)",
+        worst_rel * 100.0,
+        cal.mag.quality.residual * 100.0
+    );
     assert!(worst_rel <= 0.01 && cal.mag.quality.residual <= 0.01);
     assert_eq!(cal.mag.m0, B0);
 }
@@ -173,7 +212,10 @@ fn an_accepted_face_is_reported_when_shown_again() {
     let plus_z = Face { axis: 2, up: true };
     let events = play(&mut s, &mut sensor, &[plus_z, plus_z], 370.0);
     assert!(events.contains(&Event::FaceAccepted(plus_z)));
-    assert!(events.contains(&Event::FaceAlreadySeen(plus_z)), "{events:?}");
+    assert!(
+        events.contains(&Event::FaceAlreadySeen(plus_z)),
+        "{events:?}"
+    );
     assert_eq!(s.faces_mask().count_ones(), 1);
 }
 
@@ -187,7 +229,10 @@ fn a_missing_face_is_refused_and_named() {
     let err = s.solve().unwrap_err();
     assert!(matches!(err, CalibError::MissingFaces { .. }));
     assert_eq!(err.to_string(), "faces missing: -Y");
-    assert_eq!(s.missing_faces().collect::<Vec<_>>(), vec![Face { axis: 1, up: false }]);
+    assert_eq!(
+        s.missing_faces().collect::<Vec<_>>(),
+        vec![Face { axis: 1, up: false }]
+    );
 }
 
 #[test]
@@ -201,7 +246,11 @@ fn a_moving_static_face_is_not_accepted() {
         let roll = 5.0 * DEG * (std::f64::consts::TAU * k as f64 / RATE).sin();
         let q = q0.mul(&Quat::from_axis_angle(&Vec3::x(), roll));
         let (w, a, m) = sensor.read(&q, 0.0);
-        let w = w + Vec3::x() * 5.0 * DEG * std::f64::consts::TAU * (std::f64::consts::TAU * k as f64 / RATE).cos();
+        let w = w + Vec3::x()
+            * 5.0
+            * DEG
+            * std::f64::consts::TAU
+            * (std::f64::consts::TAU * k as f64 / RATE).cos();
         events.push(s.push(&w, &a, &m, 1.0 / RATE));
     }
     assert!(events.contains(&Event::NotStill));
@@ -213,8 +262,14 @@ fn a_tilted_still_window_is_not_a_face() {
     let th = Thresholds::default();
     let tilted = Quat::from_axis_angle(&Vec3::x(), 30.0 * DEG).rotate_inv(&Vec3::new(0.0, 0.0, -G));
     assert_eq!(classify_face(&tilted, &th), None);
-    assert_eq!(classify_face(&Vec3::new(0.0, 0.0, G), &th), Some(Face { axis: 2, up: true }));
-    assert_eq!(classify_face(&Vec3::new(-G, 0.0, 0.0), &th), Some(Face { axis: 0, up: false }));
+    assert_eq!(
+        classify_face(&Vec3::new(0.0, 0.0, G), &th),
+        Some(Face { axis: 2, up: true })
+    );
+    assert_eq!(
+        classify_face(&Vec3::new(-G, 0.0, 0.0), &th),
+        Some(Face { axis: 0, up: false })
+    );
 }
 
 #[test]
@@ -223,16 +278,24 @@ fn a_partial_turn_never_completes_and_its_data_does_not_fit() {
     let mut sensor = Sensor::new(true);
     let mut s = Session::<4096>::new(config());
     let events = play(&mut s, &mut sensor, &[Face { axis: 2, up: false }], 90.0);
-    assert!(!events.iter().any(|e| matches!(e, Event::TurnComplete { .. })), "{events:?}");
+    assert!(
+        !events
+            .iter()
+            .any(|e| matches!(e, Event::TurnComplete { .. })),
+        "{events:?}"
+    );
     let err = fit_ellipsoid(s.mag_samples(), B0, &EllipsoidLimits::default()).unwrap_err();
     eprintln!("90 deg arc: {err}");
-    assert!(matches!(
-        err,
-        CalibError::MagDegenerate
-            | CalibError::NotAnEllipsoid { .. }
-            | CalibError::IllConditioned { .. }
-            | CalibError::RadiiRatioTooHigh { .. }
-    ), "{err:?}");
+    assert!(
+        matches!(
+            err,
+            CalibError::MagDegenerate
+                | CalibError::NotAnEllipsoid { .. }
+                | CalibError::IllConditioned { .. }
+                | CalibError::RadiiRatioTooHigh { .. }
+        ),
+        "{err:?}"
+    );
 }
 
 #[test]

@@ -85,7 +85,10 @@ fn afcf_converges_fast_and_stays_accurate_while_swinging() {
         for seed in SEEDS {
             let clean = sim(&mut afcf(), no_lever(cfg(rate, seed)));
             let tc = clean.convergence_s(8.0).expect("converges");
-            assert!(tc < 0.5, "{rate} Hz seed {seed}: t_c {tc} s without lever arm");
+            assert!(
+                tc < 0.5,
+                "{rate} Hz seed {seed}: t_c {tc} s without lever arm"
+            );
             let swing = sim(&mut afcf(), cfg(rate, seed));
             let tc = swing.convergence_s(8.0).expect("converges");
             assert!(tc < 2.5, "{rate} Hz seed {seed}: t_c {tc} s with lever arm");
@@ -107,7 +110,10 @@ fn fcf_from_identity_converges_in_3_to_6_seconds() {
             let r = sim(&mut f, cfg(rate, seed));
             assert!(r.total_error_deg(0) > 20.0, "FCF starts far off");
             let tc = r.convergence_s(8.0).expect("converges");
-            assert!((3.0..6.0).contains(&tc), "{rate} Hz seed {seed}: t_c {tc} s");
+            assert!(
+                (3.0..6.0).contains(&tc),
+                "{rate} Hz seed {seed}: t_c {tc} s"
+            );
         }
     }
 }
@@ -165,7 +171,9 @@ fn restart_in_flight_is_valid_at_its_first_sample() {
         let c = cfg(rate, 7);
         let dt = 1.0 / rate;
         let per_reset = (4.0 * rate) as usize;
-        let samples: Vec<_> = margbus_publisher::sim::Simulator::new(c).take(per_reset * 8).collect();
+        let samples: Vec<_> = margbus_publisher::sim::Simulator::new(c)
+            .take(per_reset * 8)
+            .collect();
         for (k, s) in samples.iter().enumerate() {
             if k > 0 && k % per_reset == 0 {
                 f.reset();
@@ -173,10 +181,16 @@ fn restart_in_flight_is_valid_at_its_first_sample() {
             let e = f.update(&s.gyro_rad_s, &s.accel_m_s2, &s.mag_ut, dt);
             let err = e.q.angle_to(&s.q_true) / DEG;
             if k > 0 && k % per_reset == 0 {
-                assert!(err < 6.0, "{rate} Hz: {err} deg right after the reset at k = {k}");
+                assert!(
+                    err < 6.0,
+                    "{rate} Hz: {err} deg right after the reset at k = {k}"
+                );
             }
             if k % per_reset >= (2.5 * rate) as usize {
-                assert!(err < 3.0, "{rate} Hz: {err} deg 2.5 s after a reset (k = {k})");
+                assert!(
+                    err < 3.0,
+                    "{rate} Hz: {err} deg 2.5 s after a reset (k = {k})"
+                );
             }
         }
     }
@@ -191,6 +205,9 @@ fn ekf_tracks_the_swing_below_one_degree() {
         })
         .unwrap();
         let rmse = sim(&mut f, cfg(rate, 1)).rmse_rpy_deg(4.0);
-        assert!(rmse.iter().all(|&e| e < 1.0), "{rate} Hz: EKF RMSE {rmse:?}");
+        assert!(
+            rmse.iter().all(|&e| e < 1.0),
+            "{rate} Hz: EKF RMSE {rmse:?}"
+        );
     }
 }

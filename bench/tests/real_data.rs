@@ -31,7 +31,10 @@ fn every_filter_gives_a_finite_unit_estimate_on_every_broad_sample() {
             let (r, q) = eval::evaluate(kind.build().as_mut(), &rec);
             assert_eq!(r.bad_outputs, 0, "{t} {kind:?}");
             assert_eq!(q.len(), rec.rows.len());
-            assert!(r.total_rmse_deg.is_finite() && r.rmse_samples > 10_000, "{t} {kind:?}");
+            assert!(
+                r.total_rmse_deg.is_finite() && r.rmse_samples > 10_000,
+                "{t} {kind:?}"
+            );
             if kind == FilterKind::Afcf {
                 afcf_total.push(r.total_rmse_deg);
             }
@@ -40,15 +43,28 @@ fn every_filter_gives_a_finite_unit_estimate_on_every_broad_sample() {
     let mean = afcf_total.iter().sum::<f64>() / afcf_total.len() as f64;
     let madgwick = BROAD_TRIALS.map(published_madgwick).iter().sum::<f64>() / 5.0;
     assert!((madgwick - 4.61).abs() < 0.01, "published mean {madgwick}");
-    eprintln!("AFCF defaults on BROAD: {afcf_total:.2?} mean {mean:.2}, published Madgwick {madgwick:.2}");
-    assert!(mean < 7.5, "regression: AFCF default mean total RMSE {mean:.2} deg (measured 7.28)");
+    eprintln!(
+        "AFCF defaults on BROAD: {afcf_total:.2?} mean {mean:.2}, published Madgwick {madgwick:.2}"
+    );
+    assert!(
+        mean < 7.5,
+        "regression: AFCF default mean total RMSE {mean:.2} deg (measured 7.28)"
+    );
 }
 
 #[test]
 fn afcf_defaults_beat_published_madgwick_on_the_undisturbed_slow_trial() {
     let t = BROAD_TRIALS[0];
-    let (r, _) = eval::evaluate(FilterKind::Afcf.build().as_mut(), &load(&format!("broad/{t}.csv")));
-    assert!(r.total_rmse_deg < published_madgwick(t), "{} vs {}", r.total_rmse_deg, published_madgwick(t));
+    let (r, _) = eval::evaluate(
+        FilterKind::Afcf.build().as_mut(),
+        &load(&format!("broad/{t}.csv")),
+    );
+    assert!(
+        r.total_rmse_deg < published_madgwick(t),
+        "{} vs {}",
+        r.total_rmse_deg,
+        published_madgwick(t)
+    );
 }
 
 #[test]
@@ -57,7 +73,10 @@ fn afcf_first_sample_on_broad_is_within_3_degrees() {
     // sample. Only trial 01 has ground truth at row 0 (the others from 1.5 to 12.6 s on).
     let mut checked = 0;
     for t in BROAD_TRIALS {
-        let (r, _) = eval::evaluate(FilterKind::Afcf.build().as_mut(), &load(&format!("broad/{t}.csv")));
+        let (r, _) = eval::evaluate(
+            FilterKind::Afcf.build().as_mut(),
+            &load(&format!("broad/{t}.csv")),
+        );
         if r.first_truth_s == 0.0 {
             assert!(r.first_error_deg < 3.0, "{t}: {}", r.first_error_deg);
             checked += 1;
@@ -70,12 +89,17 @@ fn afcf_first_sample_on_broad_is_within_3_degrees() {
 fn xio_recording_with_uneven_dt_runs_without_a_bad_output() {
     let rec = load("xio/sensor_data.csv");
     let dts: Vec<f64> = rec.rows.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
-    let (lo, hi) = dts.iter().fold((f64::MAX, 0f64), |(l, h), &d| (l.min(d), h.max(d)));
+    let (lo, hi) = dts
+        .iter()
+        .fold((f64::MAX, 0f64), |(l, h), &d| (l.min(d), h.max(d)));
     assert!(hi / lo > 2.0, "the recording's dt is uneven ({lo}..{hi})");
     for kind in FilterKind::ALL {
         let (r, q) = eval::evaluate(kind.build().as_mut(), &rec);
         assert_eq!(r.bad_outputs, 0, "{kind:?}");
         assert_eq!(q.len(), rec.rows.len());
-        assert!(r.total_rmse_deg.is_nan() && r.rmse_samples == 0, "no ground truth");
+        assert!(
+            r.total_rmse_deg.is_nan() && r.rmse_samples == 0,
+            "no ground truth"
+        );
     }
 }

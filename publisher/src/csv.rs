@@ -14,8 +14,7 @@ use std::path::{Path, PathBuf};
 
 /// The columns a recording must have, in the canonical order.
 pub const COLUMNS: [&str; 15] = [
-    "t_s", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "qw", "qx", "qy", "qz",
-    "movement",
+    "t_s", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "qw", "qx", "qy", "qz", "movement",
 ];
 
 /// One sample of a recording.
@@ -112,7 +111,13 @@ impl<R: BufRead> Reader<R> {
                         ),
                     ))
                 }
-                _ => return Err(err(1, Some(want), "appears more than once in the header".into())),
+                _ => {
+                    return Err(err(
+                        1,
+                        Some(want),
+                        "appears more than once in the header".into(),
+                    ))
+                }
             }
         }
         Ok(Reader {
@@ -142,18 +147,17 @@ impl<R: BufRead> Reader<R> {
         if fields.len() != self.width {
             return Err(self.error(
                 None,
-                format!(
-                    "{} fields, the header has {}",
-                    fields.len(),
-                    self.width
-                ),
+                format!("{} fields, the header has {}", fields.len(), self.width),
             ));
         }
         let mut v = [0f64; 15];
         for (k, name) in COLUMNS.iter().enumerate() {
             let s = fields[self.index[k]];
             if s.is_empty() {
-                return Err(self.error(Some(name), "empty value (write NaN for a missing one)".into()));
+                return Err(self.error(
+                    Some(name),
+                    "empty value (write NaN for a missing one)".into(),
+                ));
             }
             v[k] = s
                 .parse::<f64>()
@@ -170,11 +174,9 @@ impl<R: BufRead> Reader<R> {
             ));
         }
         let movement = match v[14] {
-            x if x == 0.0 => false,
-            x if x == 1.0 => true,
-            x => {
-                return Err(self.error(Some("movement"), format!("must be 0 or 1, got `{x}`")))
-            }
+            0.0 => false,
+            1.0 => true,
+            x => return Err(self.error(Some("movement"), format!("must be 0 or 1, got `{x}`"))),
         };
         let q = Quat::new(v[10], v[11], v[12], v[13]);
         let q_sensor_to_enu = if q.is_finite() {

@@ -24,7 +24,10 @@ fn reads_a_broad_trial_with_truth_and_movement_mask() {
     assert_eq!(r.rows.len(), 56940);
     assert_eq!(r.rows.iter().filter(|r| r.movement).count(), 36007);
     assert_eq!(
-        r.rows.iter().filter(|r| r.q_sensor_to_enu.is_none()).count(),
+        r.rows
+            .iter()
+            .filter(|r| r.q_sensor_to_enu.is_none())
+            .count(),
         162
     );
     assert!((r.rows[1].t_s - 0.0035).abs() < 1e-12);
@@ -34,7 +37,10 @@ fn reads_a_broad_trial_with_truth_and_movement_mask() {
 fn reads_the_xio_recording_without_truth() {
     let r = read_recording(&data("xio/sensor_data.csv")).unwrap();
     assert!(r.rows.len() > 10_000);
-    assert!(r.rows.iter().all(|r| r.q_sensor_to_enu.is_none() && !r.movement));
+    assert!(r
+        .rows
+        .iter()
+        .all(|r| r.q_sensor_to_enu.is_none() && !r.movement));
 }
 
 #[test]
@@ -50,7 +56,9 @@ fn accepts_nan_sensor_values_and_reordered_or_extra_columns() {
 
 #[test]
 fn a_bad_number_names_line_and_column() {
-    let e = err("0,0,0,0,0,0,9.8,1,2,3,NaN,NaN,NaN,NaN,0\n0.01,0,abc,0,0,0,9.8,1,2,3,NaN,NaN,NaN,NaN,0");
+    let e = err(
+        "0,0,0,0,0,0,9.8,1,2,3,NaN,NaN,NaN,NaN,0\n0.01,0,abc,0,0,0,9.8,1,2,3,NaN,NaN,NaN,NaN,0",
+    );
     assert_eq!(e, "x.csv:3: column `gy`: `abc` is not a number");
 }
 
@@ -68,14 +76,23 @@ fn an_empty_value_is_refused() {
 
 #[test]
 fn a_missing_column_is_named() {
-    let e = parse_str("t_s,gx,gy\n0,0,0\n", "h.csv").unwrap_err().to_string();
-    assert!(e.starts_with("h.csv:1: column `gz`: missing from the header"), "{e}");
+    let e = parse_str("t_s,gx,gy\n0,0,0\n", "h.csv")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("h.csv:1: column `gz`: missing from the header"),
+        "{e}"
+    );
 }
 
 #[test]
 fn time_going_backwards_is_refused() {
-    let e = err("0.5,0,0,0,0,0,9.8,1,2,3,NaN,NaN,NaN,NaN,0\n0.4,0,0,0,0,0,9.8,1,2,3,NaN,NaN,NaN,NaN,0");
-    assert_eq!(e, "x.csv:3: column `t_s`: time goes backwards: 0.4 after 0.5");
+    let e =
+        err("0.5,0,0,0,0,0,9.8,1,2,3,NaN,NaN,NaN,NaN,0\n0.4,0,0,0,0,0,9.8,1,2,3,NaN,NaN,NaN,NaN,0");
+    assert_eq!(
+        e,
+        "x.csv:3: column `t_s`: time goes backwards: 0.4 after 0.5"
+    );
 }
 
 #[test]
@@ -93,7 +110,10 @@ fn a_non_unit_truth_quaternion_is_refused() {
 fn a_missing_file_and_an_empty_file_say_so() {
     let e = read_recording(std::path::Path::new("/nonexistent/r.csv")).unwrap_err();
     assert!(e.to_string().contains("cannot open"), "{e}");
-    assert!(parse_str("", "e.csv").unwrap_err().to_string().contains("empty file"));
+    assert!(parse_str("", "e.csv")
+        .unwrap_err()
+        .to_string()
+        .contains("empty file"));
 }
 
 proptest::proptest! {

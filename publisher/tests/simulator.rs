@@ -48,7 +48,10 @@ fn noise_matches_the_configured_density() {
         rate_hz: 1000.0,
         ..SimConfig::default()
     };
-    let clean = Simulator::new(SimConfig { noise: false, ..cfg });
+    let clean = Simulator::new(SimConfig {
+        noise: false,
+        ..cfg
+    });
     let n = 20_000;
     let var = Simulator::new(cfg)
         .zip(clean)
@@ -57,7 +60,11 @@ fn noise_matches_the_configured_density() {
         .sum::<f64>()
         / n as f64;
     let want = 0.02 * 1000f64.sqrt();
-    assert!((var.sqrt() / want - 1.0).abs() < 0.05, "{} vs {want}", var.sqrt());
+    assert!(
+        (var.sqrt() / want - 1.0).abs() < 0.05,
+        "{} vs {want}",
+        var.sqrt()
+    );
 }
 
 #[test]

@@ -9,7 +9,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "margbus-eval", about = "Evaluate an attitude filter on a MARG recording")]
+#[command(
+    name = "margbus-eval",
+    about = "Evaluate an attitude filter on a MARG recording"
+)]
 struct Cli {
     /// Which filter.
     #[arg(long, value_enum)]
@@ -84,20 +87,41 @@ fn main() -> ExitCode {
         v["input"] = cli.input.display().to_string().into();
         println!("{v}");
     } else {
-        let f = |x: f64| if x.is_nan() { "n/a".to_string() } else { format!("{x:.3}°") };
+        let f = |x: f64| {
+            if x.is_nan() {
+                "n/a".to_string()
+            } else {
+                format!("{x:.3}°")
+            }
+        };
         println!("filter        {}", cli.filter.name());
-        println!("input         {} ({} samples)", cli.input.display(), report.samples);
-        println!("total RMSE    {}  (over {} samples with movement = 1)", f(report.total_rmse_deg), report.rmse_samples);
+        println!(
+            "input         {} ({} samples)",
+            cli.input.display(),
+            report.samples
+        );
+        println!(
+            "total RMSE    {}  (over {} samples with movement = 1)",
+            f(report.total_rmse_deg),
+            report.rmse_samples
+        );
         println!("heading RMSE  {}", f(report.heading_rmse_deg));
         println!("incl. RMSE    {}", f(report.inclination_rmse_deg));
-        println!("first error   {}  (first sample with truth, t = {:.3} s)", f(report.first_error_deg), report.first_truth_s);
+        println!(
+            "first error   {}  (first sample with truth, t = {:.3} s)",
+            f(report.first_error_deg),
+            report.first_truth_s
+        );
         match report.convergence_s {
             Some(t) => println!("convergence   {t:.3} s (< 3° until movement starts)"),
             None => println!("convergence   n/c"),
         }
     }
     if report.bad_outputs > 0 {
-        eprintln!("margbus-eval: {} non-finite or non-unit estimates", report.bad_outputs);
+        eprintln!(
+            "margbus-eval: {} non-finite or non-unit estimates",
+            report.bad_outputs
+        );
         return ExitCode::from(1);
     }
     ExitCode::SUCCESS

@@ -68,7 +68,11 @@ fn main() {
                 let Some(p) = grid.get(i) else { break };
                 let per: Vec<f64> = trials
                     .iter()
-                    .map(|rec| eval::evaluate(&mut Afcf::new(*p).unwrap(), rec).0.total_rmse_deg)
+                    .map(|rec| {
+                        eval::evaluate(&mut Afcf::new(*p).unwrap(), rec)
+                            .0
+                            .total_rmse_deg
+                    })
                     .collect();
                 results.lock().unwrap().push((*p, per));
             });
@@ -77,7 +81,10 @@ fn main() {
     let mut results = results.into_inner().unwrap();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     results.sort_by(|a, b| mean(&a.1).total_cmp(&mean(&b.1)));
-    println!("| mu_a0 | tau_a s | mu_m0 | tau_m s | ramp e1-e2 | acc_on | {} | mean |", BROAD_TRIALS.map(|t| &t[..2]).join(" | "));
+    println!(
+        "| mu_a0 | tau_a s | mu_m0 | tau_m s | ramp e1-e2 | acc_on | {} | mean |",
+        BROAD_TRIALS.map(|t| &t[..2]).join(" | ")
+    );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (p, per) in results.iter().take(cli.top) {
         println!(
@@ -88,7 +95,10 @@ fn main() {
             p.time_constant_s(p.mu_m0),
             ramp_name(p),
             p.acc_on,
-            per.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(" | "),
+            per.iter()
+                .map(|x| format!("{x:.2}"))
+                .collect::<Vec<_>>()
+                .join(" | "),
             mean(per)
         );
     }
@@ -102,24 +112,32 @@ fn main() {
                 p.mu_a0,
                 p.mu_m0,
                 p.acc_on,
-                per.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(" "),
+                per.iter()
+                    .map(|x| format!("{x:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(" "),
                 mean(per)
             );
             seen.push(r);
         }
     }
     println!("\nleave-one-out: chosen on the other four trials, scored on the held-out one");
-    for held in 0..trials.len() {
+    for (held, held_name) in BROAD_TRIALS.iter().enumerate() {
         let best = results
             .iter()
             .min_by(|a, b| {
-                let m = |v: &[f64]| (0..v.len()).filter(|&i| i != held).map(|i| v[i]).sum::<f64>();
+                let m = |v: &[f64]| {
+                    (0..v.len())
+                        .filter(|&i| i != held)
+                        .map(|i| v[i])
+                        .sum::<f64>()
+                };
                 m(&a.1).total_cmp(&m(&b.1))
             })
             .unwrap();
         println!(
             "held out {}: mu_a0 {} mu_m0 {} ramp {} {:?} -> held-out RMSE {:.2} deg (best possible on it {:.2})",
-            BROAD_TRIALS[held],
+            held_name,
             best.0.mu_a0,
             best.0.mu_m0,
             ramp_name(&best.0),

@@ -208,6 +208,7 @@ struct Coefficients {
     k_m: f64,
     inv_ramp_span: f64,
     eps_f: f64,
+    inv_g_ref: f64,
 }
 
 impl Coefficients {
@@ -217,6 +218,7 @@ impl Coefficients {
             k_m: math::ln(1.0 - p.mu_m0) / p.dt_ref_s,
             inv_ramp_span: 1.0 / (p.e2 - p.e1),
             eps_f: p.eps_f_rel * p.g_ref,
+            inv_g_ref: 1.0 / p.g_ref,
         }
     }
 }
@@ -356,8 +358,8 @@ impl Afcf {
         let nf = f.norm();
         let acc_ok = vec_is_finite(f) && nf.is_finite() && nf > self.coef.eps_f;
         let a = if acc_ok {
-            e_a = (nf - p.g_ref).abs() / p.g_ref;
-            -f / nf
+            e_a = (nf - p.g_ref).abs() * self.coef.inv_g_ref;
+            f * (-1.0 / nf)
         } else {
             fl.insert(Flags::ACC_INVALID);
             Vec3::zeros()
@@ -376,8 +378,10 @@ impl Afcf {
             fl.set(Flags::ACC_DOWNWEIGHTED, fe > 0.0 && fe < 1.0);
             self.gain_a * fe
         };
-        // 7. accelerometer correction (P-11)
-        let q_awc = if mu_a > 0.0 {
+        // 7. accelerometer correction (P-11). `q_raw` is normalised below; the magnetometer
+        // stage takes a_hat = g_b(q_raw) / |q_raw|^2 (g_b is quadratic), so it need not wait
+        // for the square root.
+        let q_raw = if mu_a > 0.0 {
             let base = match p.acc_on {
                 AccOn::Prev => st.q,
                 AccOn::Pred => q_g,
@@ -390,8 +394,9 @@ impl Afcf {
             q_g.blend(1.0 - mu_a, &q_acc, mu_a)
         } else {
             q_g
-        }
-        .normalize();
+        };
+        let inv_n2 = 1.0 / q_raw.norm_squared();
+        let q_awc = q_raw.scale(math::sqrt(inv_n2));
         if acc_ok {
             st.acc_init = true;
         }
@@ -406,7 +411,7 @@ impl Afcf {
             };
             if vec_is_finite(h) && nh.is_finite() && nh > eps_h {
                 let m0 = *st.m0.get_or_insert(nh);
-                let m = h / nh;
+                let m = h * (1.0 / nh);
                 e_m = (nh - m0).abs() / m0;
                 let mu = if !st.mag_init {
                     fl.insert(Flags::MAG_INIT);
@@ -418,7 +423,7 @@ impl Afcf {
                     self.gain_m * fe
                 };
                 if mu > 0.0 {
-                    let a_hat = q_awc.gravity_body();
+                    let a_hat = q_raw.gravity_body() * inv_n2;
                     let m_d = a_hat.dot(&m);
                     let s2 = 1.0 - m_d * m_d;
                     if s2 > p.eps_par {

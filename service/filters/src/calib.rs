@@ -58,7 +58,10 @@ impl core::fmt::Display for CalibError {
             ),
             CalibError::NoStaticWindow => write!(f, "no static window for the gyro bias"),
             CalibError::TooFewMagSamples { got, need } => {
-                write!(f, "{got} magnetometer samples, the fit needs at least {need}")
+                write!(
+                    f,
+                    "{got} magnetometer samples, the fit needs at least {need}"
+                )
             }
             CalibError::MagDegenerate => write!(
                 f,
@@ -77,10 +80,16 @@ impl core::fmt::Display for CalibError {
                 limit * 100.0
             ),
             CalibError::RadiiRatioTooHigh { ratio, limit } => {
-                write!(f, "ellipsoid radii ratio {ratio:.2} above the limit {limit:.2}")
+                write!(
+                    f,
+                    "ellipsoid radii ratio {ratio:.2} above the limit {limit:.2}"
+                )
             }
             CalibError::IllConditioned { cond, limit } => {
-                write!(f, "design matrix condition number {cond:.3e} above {limit:.3e}")
+                write!(
+                    f,
+                    "design matrix condition number {cond:.3e} above {limit:.3e}"
+                )
             }
             CalibError::MagBufferFull { capacity } => {
                 write!(f, "magnetometer buffer full ({capacity} samples)")
@@ -189,7 +198,9 @@ impl Default for Thresholds {
 pub fn classify_face(mean: &Vec3, th: &Thresholds) -> Option<Face> {
     let mut found = None;
     for i in 0..3 {
-        let others_small = (0..3).filter(|&j| j != i).all(|j| mean[j].abs() <= th.delta_a);
+        let others_small = (0..3)
+            .filter(|&j| j != i)
+            .all(|j| mean[j].abs() <= th.delta_a);
         if (mean[i].abs() - th.g).abs() <= th.delta_a && others_small {
             if found.is_some() {
                 return None;
@@ -205,7 +216,8 @@ pub fn classify_face(mean: &Vec3, th: &Thresholds) -> Option<Face> {
 
 /// `true` when a window's accelerometer and gyro spreads are below the stillness limits.
 pub fn is_still(acc: &Stats3, gyro: &Stats3, th: &Thresholds) -> bool {
-    acc.std().iter().all(|&s| s < th.sigma_still) && gyro.std().iter().all(|&s| s < th.sigma_g_still)
+    acc.std().iter().all(|&s| s < th.sigma_still)
+        && gyro.std().iter().all(|&s| s < th.sigma_g_still)
 }
 
 // ---- accelerometer -------------------------------------------------------------------------
@@ -236,7 +248,11 @@ impl AccelCalibration {
 
 /// SPEC §3.1 steps 2–4 (corrected P-3): `u[j]`, `d[j]` are the mean readings with axis j up
 /// and down; `g` is gravity in the same units.
-pub fn solve_six_face(u: &[Vec3; 3], d: &[Vec3; 3], g: f64) -> Result<AccelCalibration, CalibError> {
+pub fn solve_six_face(
+    u: &[Vec3; 3],
+    d: &[Vec3; 3],
+    g: f64,
+) -> Result<AccelCalibration, CalibError> {
     let mut s = Matrix3::zeros();
     let mut b = Vec3::zeros();
     for j in 0..3 {
@@ -511,6 +527,9 @@ pub struct Calibration {
 }
 
 /// What one sample did to the session: for an operator display.
+// `Complete` carries the whole result by value: a no-alloc crate cannot box it, and the
+// event is returned, not stored, so its size costs one copy per sample at most.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Event {
     /// Waiting for a still face; `progress` of the window in [0, 1).
@@ -587,7 +606,9 @@ impl<const N: usize> Session<N> {
 
     /// Faces not yet accepted.
     pub fn missing_faces(&self) -> impl Iterator<Item = Face> + '_ {
-        Face::ALL.into_iter().filter(|f| self.face_mean(*f).is_none())
+        Face::ALL
+            .into_iter()
+            .filter(|f| self.face_mean(*f).is_none())
     }
 
     fn face_mean(&self, f: Face) -> Option<Vec3> {

@@ -160,7 +160,9 @@ impl Ekf {
 
     fn p0(&self, q_var: f64) -> Mat7 {
         let b = self.params.gyro_bias_sigma0 * self.params.gyro_bias_sigma0;
-        Mat7::from_diagonal(&SVector::<f64, 7>::from([q_var, q_var, q_var, q_var, b, b, b]))
+        Mat7::from_diagonal(&SVector::<f64, 7>::from([
+            q_var, q_var, q_var, q_var, b, b, b,
+        ]))
     }
 
     fn output(&self, flags: Flags, mu_a: f64, mu_m: f64, e_a: f64, e_m: f64) -> Estimate {
@@ -219,7 +221,12 @@ impl Ekf {
         if !self.params.gated {
             return Some(1.0);
         }
-        let fe = ramp(e, self.params.e1, self.params.e2, 1.0 / (self.params.e2 - self.params.e1));
+        let fe = ramp(
+            e,
+            self.params.e1,
+            self.params.e2,
+            1.0 / (self.params.e2 - self.params.e1),
+        );
         if fe > 0.0 {
             Some(fe.max(0.01))
         } else {
@@ -277,7 +284,10 @@ impl Ekf {
             _ => None,
         };
         fl.set(Flags::ACC_REJECTED, a.is_some() && wa.is_none());
-        fl.set(Flags::MAG_REJECTED, m.is_some() && wa.is_some() && wm.is_none());
+        fl.set(
+            Flags::MAG_REJECTED,
+            m.is_some() && wa.is_some() && wm.is_none(),
+        );
         let ra = wa.map(|k| self.params.sigma_acc * self.params.sigma_acc / k);
         let rm = wm.map(|k| self.params.sigma_mag * self.params.sigma_mag / k);
         match (a, ra, m, rm, self.state.m_ref) {
@@ -334,7 +344,8 @@ impl Ekf {
         let xi = q.xi();
         let mut f = Mat7::identity();
         let om = omega_matrix(&wc) * hdt;
-        f.fixed_view_mut::<4, 4>(0, 0).copy_from(&(Matrix4::identity() + om));
+        f.fixed_view_mut::<4, 4>(0, 0)
+            .copy_from(&(Matrix4::identity() + om));
         f.fixed_view_mut::<4, 3>(0, 4).copy_from(&(-hdt * xi));
         let sw2 = self.params.gyro_noise_density * self.params.gyro_noise_density / dt;
         let mut qn = Mat7::zeros();
@@ -406,8 +417,8 @@ pub fn omega_matrix(w: &Vec3) -> Matrix4<f64> {
 pub fn measure(q: &Quat, v: &Vec3) -> (Vec3, SMatrix<f64, 3, 4>) {
     let qv = q.vector();
     let c0 = 2.0 * (q.w * v + v.cross(&qv));
-    let rest =
-        2.0 * (qv.dot(v) * Matrix3::identity() + qv * v.transpose() - v * qv.transpose()
+    let rest = 2.0
+        * (qv.dot(v) * Matrix3::identity() + qv * v.transpose() - v * qv.transpose()
             + q.w * skew(v));
     let mut j = SMatrix::<f64, 3, 4>::zeros();
     j.set_column(0, &c0);

@@ -10,6 +10,9 @@
 //! non-unit quaternion, whatever they are fed (SPEC §8).
 #![cfg_attr(not(feature = "std"), no_std)]
 #![forbid(unsafe_code)]
+// `!(x > eps)` is how this crate rejects NaN along with small values: a NaN fails every
+// comparison, so the negated form is the one that is right for non-finite input.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod afcf;
 pub mod calib;

@@ -96,12 +96,18 @@ fn finish(
         let ga = gamma + alpha;
         let k = 1.0 / (2.0 * math::sqrt(gamma * ga * opc));
         let v = (ga * b3xr3 + beta * b3pr3) * k;
-        (Quat::new(ga * opc * k, v.x, v.y, v.z), Branch::AlphaNonNegative)
+        (
+            Quat::new(ga * opc * k, v.x, v.y, v.z),
+            Branch::AlphaNonNegative,
+        )
     } else {
         let gma = gamma - alpha;
         let k = 1.0 / (2.0 * math::sqrt(gamma * gma * opc));
         let v = (beta * b3xr3 + gma * b3pr3) * k;
-        (Quat::new(beta * opc * k, v.x, v.y, v.z), Branch::AlphaNegative)
+        (
+            Quat::new(beta * opc * k, v.x, v.y, v.z),
+            Branch::AlphaNegative,
+        )
     };
     if !q.is_finite() {
         return None;
@@ -111,11 +117,7 @@ fn finish(
     } else {
         q
     };
-    Some(Solution {
-        q,
-        branch,
-        rotated,
-    })
+    Some(Solution { q, branch, rotated })
 }
 
 /// [`markley`] specialised to the FCF geometry of SPEC §4.4: `b1 = a_hat`, `b2 = m`,
@@ -134,7 +136,7 @@ pub fn markley_dynamic_ref(
     if !(m_n >= MARKLEY_EPS) {
         return None;
     }
-    let b3 = a_hat.cross(m) / m_n;
+    let b3 = a_hat.cross(m) * (1.0 / m_n);
     // Guard: b3·r3 = b3_y < 0 → use T r2 = (−m_n, 0, m_d), T r3 = −e2.
     let rotated = b3.y < 0.0;
     let sg = if rotated { -1.0 } else { 1.0 };

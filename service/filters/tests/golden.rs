@@ -195,7 +195,10 @@ fn afcf_reproduces_golden_edge_file_and_hits_every_path() {
 fn fcf_reproduces_golden_edge_file_and_hits_every_path() {
     let c = run_edge(golden_afcf().fcf(), "fcf", false);
     assert_eq!(c.rejected_dt, 4);
-    assert_eq!(c.reinit, 0, "FCF integrates long gaps, it does not re-initialise");
+    assert_eq!(
+        c.reinit, 0,
+        "FCF integrates long gaps, it does not re-initialise"
+    );
     assert_eq!(c.gyro_invalid, 2);
     assert_eq!(c.acc_invalid, 4);
     assert_eq!(c.mag_invalid, 3);
@@ -319,7 +322,10 @@ fn markley_vectors_sign_and_branch_included() {
             assert!(sol.q.angle_to(&q4(truth)) < 1e-7, "{case}");
         }
     }
-    assert!(neg > 0 && rot > 0, "both branches and the guard are exercised");
+    assert!(
+        neg > 0 && rot > 0,
+        "both branches and the guard are exercised"
+    );
 }
 
 #[test]

@@ -9,7 +9,9 @@ use proptest::prelude::*;
 
 fn unit_q() -> impl Strategy<Value = Quat> {
     (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64)
-        .prop_filter("non-degenerate", |(a, b, c, d)| a * a + b * b + c * c + d * d > 0.01)
+        .prop_filter("non-degenerate", |(a, b, c, d)| {
+            a * a + b * b + c * c + d * d > 0.01
+        })
         .prop_map(|(a, b, c, d)| Quat::new(a, b, c, d).normalize())
 }
 
@@ -195,7 +197,10 @@ fn markley_properties_exercise_both_branches_and_the_guard() {
             rot += s.rotated as usize;
         }
     }
-    assert!(neg > n / 10 && rot > n / 10, "alpha<0 {neg}, guard {rot} of {n}");
+    assert!(
+        neg > n / 10 && rot > n / 10,
+        "alpha<0 {neg}, guard {rot} of {n}"
+    );
 }
 
 /// A small deterministic generator in (-1, 1), for tests that count cases.
@@ -231,9 +236,23 @@ fn garbage_input_never_yields_a_bad_quaternion() {
     let mut filters: Vec<Box<dyn AttitudeFilter>> = vec![
         Box::new(Afcf::new(Params::default()).unwrap()),
         Box::new(Afcf::new(Params::spec().fcf()).unwrap()),
-        Box::new(Afcf::new(Params { acc_on: afcf::AccOn::Pred, gyro_mode: afcf::GyroMode::Exact, ..Params::paper() }).unwrap()),
+        Box::new(
+            Afcf::new(Params {
+                acc_on: afcf::AccOn::Pred,
+                gyro_mode: afcf::GyroMode::Exact,
+                ..Params::paper()
+            })
+            .unwrap(),
+        ),
         Box::new(Ekf::new(ekf::Params::default()).unwrap()),
-        Box::new(Ekf::new(ekf::Params { gated: false, init: ekf::Init::Cold, ..ekf::Params::default() }).unwrap()),
+        Box::new(
+            Ekf::new(ekf::Params {
+                gated: false,
+                init: ekf::Init::Cold,
+                ..ekf::Params::default()
+            })
+            .unwrap(),
+        ),
     ];
     for k in 0..100_000 {
         let mut v = || Vec3::new(pick(), pick(), pick());

@@ -61,7 +61,11 @@ impl Table {
     }
 
     pub fn vec3(&self, row: usize, c: [&str; 3]) -> margbus_filters::Vec3 {
-        margbus_filters::Vec3::new(self.get(row, c[0]), self.get(row, c[1]), self.get(row, c[2]))
+        margbus_filters::Vec3::new(
+            self.get(row, c[0]),
+            self.get(row, c[1]),
+            self.get(row, c[2]),
+        )
     }
 
     pub fn quat(&self, row: usize, prefix: &str) -> margbus_filters::Quat {
