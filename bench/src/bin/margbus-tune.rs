@@ -95,10 +95,7 @@ fn main() {
             p.time_constant_s(p.mu_m0),
             ramp_name(p),
             p.acc_on,
-            per.iter()
-                .map(|x| format!("{x:.2}"))
-                .collect::<Vec<_>>()
-                .join(" | "),
+            join(per, " | "),
             mean(per)
         );
     }
@@ -112,10 +109,7 @@ fn main() {
                 p.mu_a0,
                 p.mu_m0,
                 p.acc_on,
-                per.iter()
-                    .map(|x| format!("{x:.2}"))
-                    .collect::<Vec<_>>()
-                    .join(" "),
+                join(per, " "),
                 mean(per)
             );
             seen.push(r);
@@ -153,4 +147,12 @@ fn ramp_name(p: &Params) -> String {
         Adapt::None => "none".into(),
         Adapt::Ramp => format!("{}-{}", p.e1, p.e2),
     }
+}
+
+/// Figures to two decimals, joined by `sep`.
+fn join(v: &[f64], sep: &str) -> String {
+    v.iter()
+        .map(|x| format!("{x:.2}"))
+        .collect::<Vec<_>>()
+        .join(sep)
 }
