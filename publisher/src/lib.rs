@@ -4,6 +4,7 @@
 //! * [`sim`]: the SPEC §10 simulator, with ground truth.
 
 pub mod csv;
+pub mod ingest;
 pub mod sim;
 
 pub use csv::{read_recording, CsvError, Recording, Row};

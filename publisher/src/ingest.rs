@@ -1,0 +1,224 @@
+//! The ingest process: reads a sample source and publishes `MargSample`s on `margbus/marg`,
+//! notifying the sample event after each so subscribers can sleep.
+//!
+//! Pacing: an absolute `clock_nanosleep` deadline per sample (`next += period`), so the rate
+//! does not drift; lateness of each publish against its deadline is recorded.
+
+use crate::csv;
+use crate::sim::{Scenario, SimConfig, Simulator};
+use clap::{Parser, Subcommand};
+use margbus_filters::quat::Q_NED_TO_ENU;
+use iceoryx2::service::port_factory::PortFactory;
+use margbus_msg::stats::{write_json, Stage};
+use margbus_msg::{now_ns, sleep_until_ns, termination_requested, validity, MargSample};
+use serde_json::json;
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(name = "margbus-ingest", about = "Publish MARG samples on margbus/marg")]
+pub struct Cli {
+    /// iceoryx2 domain (processes of one domain share services).
+    #[arg(long, default_value = "margbus")]
+    pub domain: String,
+    /// Stop after this many seconds (default: run until SIGTERM / end of recording).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Before the first sample, wait until this many subscribers are connected (at most 10 s).
+    #[arg(long, default_value_t = 0)]
+    pub wait_subscribers: usize,
+    /// Write a JSON summary here on exit.
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    #[command(subcommand)]
+    pub source: Source,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Source {
+    /// The SPEC §10 simulator with ground truth.
+    Sim {
+        #[arg(long, default_value_t = 2000.0)]
+        rate_hz: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Play the A1/A2/M1/M2 disturbance episodes.
+        #[arg(long)]
+        disturbances: bool,
+        /// Hold still at the initial attitude instead of swinging.
+        #[arg(long)]
+        rest: bool,
+    },
+    /// Replay a recording in the ../shared/data layout.
+    Replay {
+        file: PathBuf,
+        /// Replay speed (1 = real time); the payload keeps the recording's timestamps.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+    },
+}
+
+enum Feed {
+    Sim(Simulator, u64),
+    Replay(Vec<csv::Row>, usize),
+}
+
+/// Runs the ingest until the source ends, the time is up, or SIGINT/SIGTERM.
+pub fn run(cli: Cli) -> Result<(), String> {
+    let (mut feed, period_ns, speed) = match &cli.source {
+        Source::Sim { rate_hz, seed, disturbances, rest } => {
+            if !(*rate_hz > 0.0 && *rate_hz <= 100_000.0) {
+                return Err(format!("--rate-hz {rate_hz}: must be in (0, 100000]"));
+            }
+            let cfg = SimConfig {
+                rate_hz: *rate_hz,
+                seed: *seed,
+                disturbances: *disturbances,
+                scenario: if *rest { Scenario::Rest } else { Scenario::Swing },
+                ..SimConfig::default()
+            };
+            (Feed::Sim(Simulator::new(cfg), 0), (1e9 / rate_hz).round() as u64, 1.0)
+        }
+        Source::Replay { file, speed } => {
+            if !(*speed > 0.0 && speed.is_finite()) {
+                return Err(format!("--speed {speed}: must be > 0"));
+            }
+            let rec = csv::read_recording(file).map_err(|e| e.to_string())?;
+            let p = if rec.rows.len() > 1 { rec.rows[1].t_s - rec.rows[0].t_s } else { 0.01 };
+            (Feed::Replay(rec.rows, 0), (p * 1e9).round() as u64, *speed)
+        }
+    };
+    let node = margbus_msg::node(&cli.domain, "margbus-ingest").map_err(|e| e.to_string())?;
+    let topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
+    let publisher = topic
+        .pubsub
+        .publisher_builder()
+        .create()
+        .map_err(|e| format!("cannot create the margbus/marg publisher: {e:?}"))?;
+    let notifier = topic
+        .event
+        .notifier_builder()
+        .create()
+        .map_err(|e| format!("cannot create the margbus/marg notifier: {e:?}"))?;
+
+    let t_wait = now_ns();
+    while topic.pubsub.dynamic_config().number_of_subscribers() < cli.wait_subscribers {
+        if termination_requested() || now_ns() - t_wait > 10_000_000_000 {
+            return Err(format!(
+                "only {} of {} subscribers connected to margbus/marg after 10 s",
+                topic.pubsub.dynamic_config().number_of_subscribers(),
+                cli.wait_subscribers
+            ));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    println!("READY");
+
+    let mut lateness = Stage::new("ingest deadline -> publish");
+    let t0 = now_ns() + 2_000_000;
+    let end_ns = cli.seconds.map(|s| t0 + (s * 1e9) as u64);
+    let (mut published, mut seq) = (0u64, 0u64);
+    let mut deadline_misses = 0u64;
+    let first_t = match &feed {
+        Feed::Replay(rows, _) => rows.first().map_or(0.0, |r| r.t_s),
+        Feed::Sim(..) => 0.0,
+    };
+    loop {
+        if termination_requested() {
+            break;
+        }
+        // next sample and its deadline
+        let (deadline, mut sample) = match &mut feed {
+            Feed::Sim(sim, k) => {
+                let d = t0 + *k * period_ns;
+                *k += 1;
+                let s = sim.next().expect("the simulator never ends");
+                let q = s.q_true;
+                (d, MargSample {
+                    seq,
+                    t_sample_ns: d,
+                    t_publish_ns: 0,
+                    period_ns,
+                    gyro_rad_s: s.gyro_rad_s.into(),
+                    specific_force_m_s2: s.accel_m_s2.into(),
+                    mag_ut: s.mag_ut.into(),
+                    truth_q_body_to_ned: q.to_array(),
+                    validity: validity::GYRO | validity::ACCEL | validity::MAG | validity::TRUTH,
+                    reserved: 0,
+                })
+            }
+            Feed::Replay(rows, i) => {
+                let Some(r) = rows.get(*i) else { break };
+                *i += 1;
+                let d = t0 + ((r.t_s - first_t) / speed * 1e9) as u64;
+                let fin = |v: &margbus_filters::Vec3| v.iter().all(|x| x.is_finite());
+                let mut bits = 0;
+                if fin(&r.gyro_rad_s) { bits |= validity::GYRO; }
+                if fin(&r.accel_m_s2) { bits |= validity::ACCEL; }
+                if fin(&r.mag_ut) { bits |= validity::MAG; }
+                let truth = match r.q_sensor_to_enu {
+                    Some(q) => {
+                        bits |= validity::TRUTH;
+                        Q_NED_TO_ENU.conj().mul(&q).to_array()
+                    }
+                    None => [f64::NAN; 4],
+                };
+                (d, MargSample {
+                    seq,
+                    t_sample_ns: (r.t_s * 1e9).round() as u64,
+                    t_publish_ns: 0,
+                    period_ns,
+                    gyro_rad_s: r.gyro_rad_s.into(),
+                    specific_force_m_s2: r.accel_m_s2.into(),
+                    mag_ut: r.mag_ut.into(),
+                    truth_q_body_to_ned: truth,
+                    validity: bits,
+                    reserved: 0,
+                })
+            }
+        };
+        if end_ns.is_some_and(|e| deadline >= e) {
+            break;
+        }
+        if seq == 0 {
+            sample.validity |= validity::STREAM_START;
+        }
+        let now = now_ns();
+        if now < deadline {
+            sleep_until_ns(deadline);
+        } else if now > deadline + period_ns {
+            deadline_misses += 1;
+        }
+        let loan = match publisher.loan_uninit() {
+            Ok(l) => l,
+            Err(e) => return Err(format!("loan failed after {published} samples: {e:?}")),
+        };
+        let t_pub = now_ns();
+        sample.t_publish_ns = t_pub;
+        let loan = loan.write_payload(sample);
+        if let Err(e) = loan.send() {
+            return Err(format!("send failed after {published} samples: {e:?}"));
+        }
+        let _ = notifier.notify_with_custom_event_id(margbus_msg::sample_event());
+        lateness.record(t_pub.saturating_sub(deadline));
+        published += 1;
+        seq += 1;
+    }
+    let summary = json!({
+        "process": "ingest",
+        "samples_published": published,
+        "deadline_misses": deadline_misses,
+        "period_ns": period_ns,
+        "latency_ns": { "ingest_deadline_to_publish": lateness.summary() },
+    });
+    eprintln!("margbus-ingest: published {published} samples, {deadline_misses} deadlines missed by more than a period");
+    if let Some(p) = &cli.summary {
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        }
+        write_json(p, &summary).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        if let Some(dir) = p.parent() {
+            let _ = lateness.write_hgrm(&dir.join("ingest_deadline_to_publish.hgrm"));
+        }
+    }
+    Ok(())
+}

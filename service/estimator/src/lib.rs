@@ -1,0 +1,388 @@
+//! margbus-estimator: subscribes to `margbus/marg`, runs one filter per sample, publishes the
+//! `Attitude` on `margbus/attitude/<name>` and notifies its event. Latency of every stage is
+//! recorded in HdrHistograms and written as `.hgrm` files and a JSON summary on exit.
+//!
+//! Loop modes: `event` (sleep on the sample event, wake per sample), `timer` (own ABSTIME
+//! deadline loop at `--rate-hz`, drains what arrived), `poll` (spin; only on an isolated core).
+
+pub mod filter;
+
+pub use filter::FilterKind;
+
+use clap::Parser;
+use margbus_filters::{AttitudeFilter, Vec3};
+use margbus_msg::stats::{table_header, write_json, Stage};
+use margbus_msg::{
+    attitude_flags, estimator_field, now_ns, sleep_until_ns, termination_requested, Attitude,
+    MargSample, Validator,
+};
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Sleep on the sample event; wake for each sample (lowest latency without spinning).
+    Event,
+    /// Own periodic loop (clock_nanosleep ABSTIME at --rate-hz); drain what arrived.
+    Timer,
+    /// Spin on the subscriber (use only on an isolated core).
+    Poll,
+}
+
+#[derive(Parser, Debug)]
+#[command(name = "margbus-estimator", about = "Run an attitude filter on margbus/marg")]
+pub struct Cli {
+    #[arg(long, default_value = "margbus")]
+    pub domain: String,
+    #[arg(long, value_enum, default_value_t = FilterKind::Afcf)]
+    pub filter: FilterKind,
+    /// Service name suffix: publishes on margbus/attitude/<name> (default: the filter's name).
+    #[arg(long)]
+    pub name: Option<String>,
+    #[arg(long, value_enum, default_value_t = Mode::Event)]
+    pub mode: Mode,
+    /// Loop rate of `timer` mode.
+    #[arg(long, default_value_t = 2000.0)]
+    pub rate_hz: f64,
+    /// Pin to this CPU id.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority (1-99); needs CAP_SYS_NICE or an RLIMIT_RTPRIO.
+    #[arg(long)]
+    pub rt_priority: Option<i32>,
+    /// Lock all memory (mlockall) so the loop never page-faults.
+    #[arg(long)]
+    pub mlockall: bool,
+    /// Stop after this many seconds (default: until SIGTERM).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Directory for the .hgrm files and the JSON summary written on exit.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print a latency table every this many seconds (0: only at exit).
+    #[arg(long, default_value_t = 5.0)]
+    pub report_every_s: f64,
+}
+
+/// The latency stages this process measures (ARCHITECTURE.md).
+struct Stages {
+    receive: Stage,
+    compute: Stage,
+    sample_to_publish: Stage,
+    ingest_to_publish: Stage,
+    period: Stage,
+    wake_late: Stage,
+}
+
+impl Stages {
+    fn new() -> Self {
+        Stages {
+            receive: Stage::new("publish -> estimator receive"),
+            compute: Stage::new("filter compute"),
+            sample_to_publish: Stage::new("sample -> attitude publish"),
+            ingest_to_publish: Stage::new("ingest publish -> attitude"),
+            period: Stage::new("loop period"),
+            wake_late: Stage::new("timer wake lateness"),
+        }
+    }
+    fn all(&self) -> [&Stage; 6] {
+        [
+            &self.receive,
+            &self.compute,
+            &self.sample_to_publish,
+            &self.ingest_to_publish,
+            &self.period,
+            &self.wake_late,
+        ]
+    }
+}
+
+fn stage_key(s: &Stage) -> String {
+    s.name
+        .replace(" -> ", "_to_")
+        .replace([' ', '-'], "_")
+        .to_lowercase()
+}
+
+/// Real-time setup: each request is tried once; a refusal is reported, not fatal.
+fn setup_rt(cli: &Cli) -> serde_json::Value {
+    let mut granted = json!({});
+    if let Some(cpu) = cli.cpu {
+        let ok = core_affinity::set_for_current(core_affinity::CoreId { id: cpu });
+        if !ok {
+            eprintln!("margbus-estimator: could not pin to CPU {cpu}; running unpinned");
+        }
+        granted["cpu"] = json!({ "requested": cpu, "granted": ok });
+    }
+    if let Some(p) = cli.rt_priority {
+        let param = libc::sched_param { sched_priority: p };
+        // SAFETY: sched_setscheduler on the calling thread (pid 0) with a valid param.
+        let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        if r != 0 {
+            eprintln!(
+                "margbus-estimator: SCHED_FIFO {p} refused ({}); running SCHED_OTHER",
+                std::io::Error::last_os_error()
+            );
+        }
+        granted["rt_priority"] = json!({ "requested": p, "granted": r == 0 });
+    }
+    if cli.mlockall {
+        // SAFETY: plain syscall with valid flags.
+        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if r != 0 {
+            eprintln!(
+                "margbus-estimator: mlockall refused ({}); memory may page",
+                std::io::Error::last_os_error()
+            );
+        }
+        granted["mlockall"] = json!(r == 0);
+    }
+    granted
+}
+
+/// The per-sample work: filter update and the Attitude it answers with.
+pub struct Processor {
+    filter: Box<dyn AttitudeFilter + Send>,
+    name: [u8; 16],
+    validator: Validator,
+    prev_t_sample_ns: Option<u64>,
+    seq: u64,
+}
+
+impl Processor {
+    pub fn new(filter: Box<dyn AttitudeFilter + Send>, name: &str) -> Self {
+        Processor {
+            filter,
+            name: estimator_field(name),
+            validator: Validator::default(),
+            prev_t_sample_ns: None,
+            seq: 0,
+        }
+    }
+
+    pub fn validator(&self) -> &Validator {
+        &self.validator
+    }
+
+    /// Runs the filter on `s`; `None` when the sample is refused (sequence going backwards).
+    /// Returns the attitude (without its publish time) and the compute time.
+    #[inline]
+    pub fn process(&mut self, s: &MargSample, t_receive_ns: u64) -> Option<(Attitude, u64)> {
+        let mut extra = 0;
+        match self.validator.marg(s) {
+            Err(_) => return None,
+            Ok(true) => {
+                // a new stream: power-on semantics, no dt carried over from the old one
+                if self.prev_t_sample_ns.is_some() {
+                    self.filter.reset();
+                    extra |= attitude_flags::STREAM_RESTART;
+                }
+                self.prev_t_sample_ns = None;
+            }
+            Ok(false) => {}
+        }
+        let dt_ns = match self.prev_t_sample_ns {
+            Some(p) => s.t_sample_ns as i128 - p as i128,
+            None => s.period_ns as i128,
+        };
+        self.prev_t_sample_ns = Some(s.t_sample_ns);
+        let dt = dt_ns as f64 * 1e-9;
+        let w = Vec3::from(s.gyro_rad_s);
+        let t0 = now_ns();
+        let e = self.filter.update(
+            &w,
+            &Vec3::from(s.specific_force_m_s2),
+            &Vec3::from(s.mag_ut),
+            dt,
+        );
+        let compute = now_ns() - t0;
+        let rate = if s.gyro_rad_s.iter().all(|v| v.is_finite()) {
+            s.gyro_rad_s
+        } else {
+            [0.0; 3]
+        };
+        let a = Attitude {
+            seq: self.seq,
+            source_seq: s.seq,
+            t_sample_ns: s.t_sample_ns,
+            t_sample_publish_ns: s.t_publish_ns,
+            t_receive_ns,
+            t_publish_ns: 0,
+            q_body_to_ned: e.q.to_array(),
+            rate_rad_s: rate,
+            flags: e.flags.0 | extra,
+            compute_ns: compute.min(u32::MAX as u64) as u32,
+            estimator: self.name,
+        };
+        self.seq += 1;
+        Some((a, compute))
+    }
+}
+
+/// Runs the estimator until SIGINT/SIGTERM or `--seconds`.
+pub fn run(cli: Cli) -> Result<(), String> {
+    if !(cli.rate_hz > 0.0 && cli.rate_hz <= 100_000.0) {
+        return Err(format!("--rate-hz {}: must be in (0, 100000]", cli.rate_hz));
+    }
+    let name = cli.name.clone().unwrap_or_else(|| cli.filter.name().to_string());
+    if name.is_empty() || name.len() > 16 || !name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_') {
+        return Err(format!("--name `{name}`: 1-16 characters of [A-Za-z0-9_-]"));
+    }
+    let rt = setup_rt(&cli);
+    let node = margbus_msg::node(&cli.domain, &format!("margbus-estimator-{name}")).map_err(|e| e.to_string())?;
+    let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
+    let att = margbus_msg::open_attitude(&node, &name).map_err(|e| e.to_string())?;
+    let subscriber = marg
+        .pubsub
+        .subscriber_builder()
+        .buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
+        .create()
+        .map_err(|e| format!("cannot subscribe to margbus/marg: {e:?}"))?;
+    let listener = marg
+        .event
+        .listener_builder()
+        .create()
+        .map_err(|e| format!("cannot listen on margbus/marg: {e:?}"))?;
+    let publisher = att
+        .pubsub
+        .publisher_builder()
+        .create()
+        .map_err(|e| format!("cannot publish on {}: {e:?}", att.name))?;
+    let notifier = att
+        .event
+        .notifier_builder()
+        .create()
+        .map_err(|e| format!("cannot notify on {}: {e:?}", att.name))?;
+    println!("READY");
+
+    let mut proc = Processor::new(cli.filter.build(), &name);
+    let mut st = Stages::new();
+    let period_ns = (1e9 / cli.rate_hz) as u64;
+    let start = now_ns();
+    let end = cli.seconds.map(|s| start + (s * 1e9) as u64);
+    let mut next_report = start + (cli.report_every_s.max(0.0) * 1e9) as u64;
+    let mut next_tick = start + period_ns;
+    let mut last_wake: Option<u64> = None;
+    let (mut published, mut send_errors, mut receive_errors) = (0u64, 0u64, 0u64);
+    let mut deadline_misses = 0u64;
+
+    loop {
+        if termination_requested() || end.is_some_and(|e| now_ns() >= e) {
+            break;
+        }
+        match cli.mode {
+            Mode::Event => {
+                let _ = listener.timed_wait(|_| {}, Duration::from_millis(50));
+            }
+            Mode::Timer => {
+                sleep_until_ns(next_tick);
+                let late = now_ns().saturating_sub(next_tick);
+                st.wake_late.record(late);
+                if late > period_ns {
+                    deadline_misses += 1;
+                }
+                next_tick += period_ns;
+                if late > 10 * period_ns {
+                    next_tick = now_ns() + period_ns; // do not burst to catch up after a stall
+                }
+            }
+            Mode::Poll => std::hint::spin_loop(),
+        }
+        let wake = now_ns();
+        let mut got = false;
+        loop {
+            let sample = match subscriber.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(_) => {
+                    receive_errors += 1;
+                    break;
+                }
+            };
+            got = true;
+            let t_recv = now_ns();
+            let s = *sample.payload();
+            drop(sample);
+            let Some((mut a, compute)) = proc.process(&s, t_recv) else { continue };
+            let loan = match publisher.loan_uninit() {
+                Ok(l) => l,
+                Err(_) => {
+                    send_errors += 1;
+                    continue;
+                }
+            };
+            let t_pub = now_ns();
+            a.t_publish_ns = t_pub;
+            if loan.write_payload(a).send().is_err() {
+                send_errors += 1;
+                continue;
+            }
+            let _ = notifier.notify_with_custom_event_id(margbus_msg::sample_event());
+            published += 1;
+            st.receive.record(t_recv.saturating_sub(s.t_publish_ns));
+            st.compute.record(compute);
+            st.ingest_to_publish.record(t_pub.saturating_sub(s.t_publish_ns));
+            // the sensor clock is CLOCK_MONOTONIC for live sources; a replay keeps the
+            // recording's clock, for which this stage means nothing
+            if s.t_sample_ns <= t_pub && t_pub - s.t_sample_ns < 10_000_000_000 {
+                st.sample_to_publish.record(t_pub - s.t_sample_ns);
+            }
+        }
+        if got || cli.mode == Mode::Timer {
+            if let Some(l) = last_wake {
+                st.period.record(wake - l);
+            }
+            last_wake = Some(wake);
+        }
+        if cli.report_every_s > 0.0 && wake >= next_report {
+            next_report = wake + (cli.report_every_s * 1e9) as u64;
+            eprintln!("{}", table_header());
+            for s in st.all() {
+                if s.count() > 0 {
+                    eprintln!("{}", s.table_row());
+                }
+            }
+        }
+    }
+
+    let v = proc.validator();
+    let mut lat = serde_json::Map::new();
+    for s in st.all() {
+        if s.count() > 0 {
+            lat.insert(stage_key(s), s.summary());
+        }
+    }
+    let summary = json!({
+        "process": "estimator",
+        "name": name,
+        "filter": cli.filter.name(),
+        "mode": format!("{:?}", cli.mode).to_lowercase(),
+        "samples_received": v.received,
+        "attitudes_published": published,
+        "sequence_gaps": v.gaps,
+        "stream_restarts": v.restarts,
+        "rejected_samples": v.rejected(),
+        "send_errors": send_errors,
+        "receive_errors": receive_errors,
+        "deadline_misses": deadline_misses,
+        "realtime": rt,
+        "latency_ns": lat,
+    });
+    eprintln!(
+        "margbus-estimator[{name}]: {} samples received, {published} attitudes published, {} gaps",
+        v.received, v.gaps
+    );
+    if let Some(dir) = &cli.out {
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        for s in st.all() {
+            if s.count() > 0 {
+                let p = dir.join(format!("{name}_{}.hgrm", stage_key(s)));
+                s.write_hgrm(&p).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+            }
+        }
+        let p = dir.join(format!("estimator_{name}.json"));
+        write_json(&p, &summary).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
+    Ok(())
+}
