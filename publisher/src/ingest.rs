@@ -7,15 +7,18 @@
 use crate::csv;
 use crate::sim::{Scenario, SimConfig, Simulator};
 use clap::{Parser, Subcommand};
-use margbus_filters::quat::Q_NED_TO_ENU;
 use iceoryx2::service::port_factory::PortFactory;
+use margbus_filters::quat::Q_NED_TO_ENU;
 use margbus_msg::stats::{write_json, Stage};
 use margbus_msg::{now_ns, sleep_until_ns, termination_requested, validity, MargSample};
 use serde_json::json;
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
-#[command(name = "margbus-ingest", about = "Publish MARG samples on margbus/marg")]
+#[command(
+    name = "margbus-ingest",
+    about = "Publish MARG samples on margbus/marg"
+)]
 pub struct Cli {
     /// iceoryx2 domain (processes of one domain share services).
     #[arg(long, default_value = "margbus")]
@@ -65,7 +68,12 @@ enum Feed {
 /// Runs the ingest until the source ends, the time is up, or SIGINT/SIGTERM.
 pub fn run(cli: Cli) -> Result<(), String> {
     let (mut feed, period_ns, speed) = match &cli.source {
-        Source::Sim { rate_hz, seed, disturbances, rest } => {
+        Source::Sim {
+            rate_hz,
+            seed,
+            disturbances,
+            rest,
+        } => {
             if !(*rate_hz > 0.0 && *rate_hz <= 100_000.0) {
                 return Err(format!("--rate-hz {rate_hz}: must be in (0, 100000]"));
             }
@@ -73,17 +81,29 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 rate_hz: *rate_hz,
                 seed: *seed,
                 disturbances: *disturbances,
-                scenario: if *rest { Scenario::Rest } else { Scenario::Swing },
+                scenario: if *rest {
+                    Scenario::Rest
+                } else {
+                    Scenario::Swing
+                },
                 ..SimConfig::default()
             };
-            (Feed::Sim(Simulator::new(cfg), 0), (1e9 / rate_hz).round() as u64, 1.0)
+            (
+                Feed::Sim(Simulator::new(cfg), 0),
+                (1e9 / rate_hz).round() as u64,
+                1.0,
+            )
         }
         Source::Replay { file, speed } => {
             if !(*speed > 0.0 && speed.is_finite()) {
                 return Err(format!("--speed {speed}: must be > 0"));
             }
             let rec = csv::read_recording(file).map_err(|e| e.to_string())?;
-            let p = if rec.rows.len() > 1 { rec.rows[1].t_s - rec.rows[0].t_s } else { 0.01 };
+            let p = if rec.rows.len() > 1 {
+                rec.rows[1].t_s - rec.rows[0].t_s
+            } else {
+                0.01
+            };
             (Feed::Replay(rec.rows, 0), (p * 1e9).round() as u64, *speed)
         }
     };
@@ -133,18 +153,24 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 *k += 1;
                 let s = sim.next().expect("the simulator never ends");
                 let q = s.q_true;
-                (d, MargSample {
-                    seq,
-                    t_sample_ns: d,
-                    t_publish_ns: 0,
-                    period_ns,
-                    gyro_rad_s: s.gyro_rad_s.into(),
-                    specific_force_m_s2: s.accel_m_s2.into(),
-                    mag_ut: s.mag_ut.into(),
-                    truth_q_body_to_ned: q.to_array(),
-                    validity: validity::GYRO | validity::ACCEL | validity::MAG | validity::TRUTH,
-                    reserved: 0,
-                })
+                (
+                    d,
+                    MargSample {
+                        seq,
+                        t_sample_ns: d,
+                        t_publish_ns: 0,
+                        period_ns,
+                        gyro_rad_s: s.gyro_rad_s.into(),
+                        specific_force_m_s2: s.accel_m_s2.into(),
+                        mag_ut: s.mag_ut.into(),
+                        truth_q_body_to_ned: q.to_array(),
+                        validity: validity::GYRO
+                            | validity::ACCEL
+                            | validity::MAG
+                            | validity::TRUTH,
+                        reserved: 0,
+                    },
+                )
             }
             Feed::Replay(rows, i) => {
                 let Some(r) = rows.get(*i) else { break };
@@ -152,9 +178,15 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 let d = t0 + ((r.t_s - first_t) / speed * 1e9) as u64;
                 let fin = |v: &margbus_filters::Vec3| v.iter().all(|x| x.is_finite());
                 let mut bits = 0;
-                if fin(&r.gyro_rad_s) { bits |= validity::GYRO; }
-                if fin(&r.accel_m_s2) { bits |= validity::ACCEL; }
-                if fin(&r.mag_ut) { bits |= validity::MAG; }
+                if fin(&r.gyro_rad_s) {
+                    bits |= validity::GYRO;
+                }
+                if fin(&r.accel_m_s2) {
+                    bits |= validity::ACCEL;
+                }
+                if fin(&r.mag_ut) {
+                    bits |= validity::MAG;
+                }
                 let truth = match r.q_sensor_to_enu {
                     Some(q) => {
                         bits |= validity::TRUTH;
@@ -162,18 +194,21 @@ pub fn run(cli: Cli) -> Result<(), String> {
                     }
                     None => [f64::NAN; 4],
                 };
-                (d, MargSample {
-                    seq,
-                    t_sample_ns: (r.t_s * 1e9).round() as u64,
-                    t_publish_ns: 0,
-                    period_ns,
-                    gyro_rad_s: r.gyro_rad_s.into(),
-                    specific_force_m_s2: r.accel_m_s2.into(),
-                    mag_ut: r.mag_ut.into(),
-                    truth_q_body_to_ned: truth,
-                    validity: bits,
-                    reserved: 0,
-                })
+                (
+                    d,
+                    MargSample {
+                        seq,
+                        t_sample_ns: (r.t_s * 1e9).round() as u64,
+                        t_publish_ns: 0,
+                        period_ns,
+                        gyro_rad_s: r.gyro_rad_s.into(),
+                        specific_force_m_s2: r.accel_m_s2.into(),
+                        mag_ut: r.mag_ut.into(),
+                        truth_q_body_to_ned: truth,
+                        validity: bits,
+                        reserved: 0,
+                    },
+                )
             }
         };
         if end_ns.is_some_and(|e| deadline >= e) {
@@ -213,7 +248,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
     eprintln!("margbus-ingest: published {published} samples, {deadline_misses} deadlines missed by more than a period");
     if let Some(p) = &cli.summary {
         if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+            std::fs::create_dir_all(dir)
+                .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         }
         write_json(p, &summary).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
         if let Some(dir) = p.parent() {

@@ -2,7 +2,9 @@
 
 use margbus_filters::{afcf, ekf, Afcf, AttitudeFilter, Ekf, ParamError};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum FilterKind {
     /// AFCF (Li et al. 2017) with margbus's real-data defaults.

@@ -31,7 +31,10 @@ pub enum Mode {
 }
 
 #[derive(Parser, Debug)]
-#[command(name = "margbus-estimator", about = "Run an attitude filter on margbus/marg")]
+#[command(
+    name = "margbus-estimator",
+    about = "Run an attitude filter on margbus/marg"
+)]
 pub struct Cli {
     #[arg(long, default_value = "margbus")]
     pub domain: String,
@@ -225,12 +228,21 @@ pub fn run(cli: Cli) -> Result<(), String> {
     if !(cli.rate_hz > 0.0 && cli.rate_hz <= 100_000.0) {
         return Err(format!("--rate-hz {}: must be in (0, 100000]", cli.rate_hz));
     }
-    let name = cli.name.clone().unwrap_or_else(|| cli.filter.name().to_string());
-    if name.is_empty() || name.len() > 16 || !name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_') {
+    let name = cli
+        .name
+        .clone()
+        .unwrap_or_else(|| cli.filter.name().to_string());
+    if name.is_empty()
+        || name.len() > 16
+        || !name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+    {
         return Err(format!("--name `{name}`: 1-16 characters of [A-Za-z0-9_-]"));
     }
     let rt = setup_rt(&cli);
-    let node = margbus_msg::node(&cli.domain, &format!("margbus-estimator-{name}")).map_err(|e| e.to_string())?;
+    let node = margbus_msg::node(&cli.domain, &format!("margbus-estimator-{name}"))
+        .map_err(|e| e.to_string())?;
     let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
     let att = margbus_msg::open_attitude(&node, &name).map_err(|e| e.to_string())?;
     let subscriber = marg
@@ -304,7 +316,9 @@ pub fn run(cli: Cli) -> Result<(), String> {
             let t_recv = now_ns();
             let s = *sample.payload();
             drop(sample);
-            let Some((mut a, compute)) = proc.process(&s, t_recv) else { continue };
+            let Some((mut a, compute)) = proc.process(&s, t_recv) else {
+                continue;
+            };
             let loan = match publisher.loan_uninit() {
                 Ok(l) => l,
                 Err(_) => {
@@ -322,7 +336,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
             published += 1;
             st.receive.record(t_recv.saturating_sub(s.t_publish_ns));
             st.compute.record(compute);
-            st.ingest_to_publish.record(t_pub.saturating_sub(s.t_publish_ns));
+            st.ingest_to_publish
+                .record(t_pub.saturating_sub(s.t_publish_ns));
             // the sensor clock is CLOCK_MONOTONIC for live sources; a replay keeps the
             // recording's clock, for which this stage means nothing
             if s.t_sample_ns <= t_pub && t_pub - s.t_sample_ns < 10_000_000_000 {
@@ -374,11 +389,13 @@ pub fn run(cli: Cli) -> Result<(), String> {
         v.received, v.gaps
     );
     if let Some(dir) = &cli.out {
-        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         for s in st.all() {
             if s.count() > 0 {
                 let p = dir.join(format!("{name}_{}.hgrm", stage_key(s)));
-                s.write_hgrm(&p).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+                s.write_hgrm(&p)
+                    .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
             }
         }
         let p = dir.join(format!("estimator_{name}.json"));

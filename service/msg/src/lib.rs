@@ -15,7 +15,7 @@ pub mod stats;
 use core::fmt;
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::prelude::*;
-use iceoryx2::service::attribute::{AttributeKey, AttributeVerifier, AttributeValue};
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue, AttributeVerifier};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 /// Bumped whenever a payload's layout or meaning changes.
@@ -108,6 +108,29 @@ pub struct Attitude {
     pub estimator: [u8; 16],
 }
 
+/// The controller stub's output, on `margbus/actuator`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("margbus::ActuatorCommand::v1")]
+#[repr(C)]
+pub struct ActuatorCommand {
+    pub seq: u64,
+    /// `seq` of the Attitude this answers (`u64::MAX` in failsafe without one).
+    pub source_seq: u64,
+    pub t_publish_ns: u64,
+    /// Body torque demand, normalised units (PD law), body FRD.
+    pub torque_cmd: [f64; 3],
+    /// 0 waiting for a first attitude, 1 active, 2 failsafe (stale or invalid attitude).
+    pub state: u32,
+    pub reserved: u32,
+}
+
+pub const ACTUATOR_SERVICE: &str = "margbus/actuator";
+
+/// `margbus/actuator`.
+pub fn open_actuator(node: &Node<ipc::Service>) -> Result<Topic<ActuatorCommand>, OpenError> {
+    open_topic(node, ACTUATOR_SERVICE)
+}
+
 /// `Attitude::flags` bits set by the estimator process (the filter uses bits 0–19).
 pub mod attitude_flags {
     /// The filter's tilt is valid (same bit as the filter's `ATTITUDE_VALID`).
@@ -128,7 +151,8 @@ impl Attitude {
     }
 
     pub fn is_valid(&self) -> bool {
-        self.flags & attitude_flags::ATTITUDE_VALID != 0 && self.flags & attitude_flags::INPUT_STALE == 0
+        self.flags & attitude_flags::ATTITUDE_VALID != 0
+            && self.flags & attitude_flags::INPUT_STALE == 0
     }
 }
 
@@ -161,7 +185,12 @@ pub fn sleep_until_ns(t_ns: u64) {
     loop {
         // SAFETY: a valid absolute timespec; a null remainder is allowed with TIMER_ABSTIME.
         let r = unsafe {
-            libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, core::ptr::null_mut())
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                core::ptr::null_mut(),
+            )
         };
         if r != libc::EINTR {
             break;
@@ -172,9 +201,20 @@ pub fn sleep_until_ns(t_ns: u64) {
     }
 }
 
-/// SIGINT or SIGTERM has arrived (iceoryx2's handler, installed by every node).
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// SIGINT or SIGTERM has arrived (iceoryx2's handler, installed by every node). Sticky: iceoryx2
+/// resets its own flag when read, and a process asks from more than one place.
 pub fn termination_requested() -> bool {
-    iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+    use std::sync::atomic::Ordering;
+    if STOP.load(Ordering::Relaxed) {
+        return true;
+    }
+    let now = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    if now {
+        STOP.store(true, Ordering::Relaxed);
+    }
+    now
 }
 
 /// An error opening a margbus service, with what to do about it.
@@ -195,8 +235,11 @@ impl std::error::Error for OpenError {}
 pub fn config_for_domain(domain: &str) -> Result<Config, OpenError> {
     let mut cfg = Config::global_config().clone();
     let prefix = format!("mb_{domain}_");
-    cfg.global.prefix = FileName::new(prefix.as_bytes())
-        .map_err(|e| OpenError(format!("invalid domain `{domain}` (letters, digits, _ and -, short): {e:?}")))?;
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
+        OpenError(format!(
+            "invalid domain `{domain}` (letters, digits, _ and -, short): {e:?}"
+        ))
+    })?;
     Ok(cfg)
 }
 
@@ -208,7 +251,11 @@ pub fn node(domain: &str, name: &str) -> Result<Node<ipc::Service>, OpenError> {
         .name(&NodeName::new(name).map_err(|e| OpenError(format!("node name `{name}`: {e:?}")))?)
         .config(&cfg)
         .create::<ipc::Service>()
-        .map_err(|e| OpenError(format!("cannot create iceoryx2 node `{name}` in domain `{domain}`: {e:?}")))?;
+        .map_err(|e| {
+            OpenError(format!(
+                "cannot create iceoryx2 node `{name}` in domain `{domain}`: {e:?}"
+            ))
+        })?;
     let _ = node.try_cleanup_dead_nodes();
     Ok(node)
 }
@@ -217,7 +264,10 @@ fn verifier() -> AttributeVerifier {
     let key = |k: &str| AttributeKey::try_from(k).expect("static key fits");
     let val = |v: &str| AttributeValue::try_from(v).expect("static value fits");
     AttributeVerifier::new()
-        .require(&key(ATTR_PAYLOAD_VERSION), &val(&PAYLOAD_VERSION.to_string()))
+        .require(
+            &key(ATTR_PAYLOAD_VERSION),
+            &val(&PAYLOAD_VERSION.to_string()),
+        )
         .and_then(|v| v.require(&key(ATTR_FRAME), &val(FRAME)))
         .expect("two attributes fit")
 }
@@ -283,7 +333,10 @@ pub fn open_marg(node: &Node<ipc::Service>) -> Result<Topic<MargSample>, OpenErr
 }
 
 /// `margbus/attitude/<estimator>`.
-pub fn open_attitude(node: &Node<ipc::Service>, estimator: &str) -> Result<Topic<Attitude>, OpenError> {
+pub fn open_attitude(
+    node: &Node<ipc::Service>,
+    estimator: &str,
+) -> Result<Topic<Attitude>, OpenError> {
     open_topic(node, &format!("{ATTITUDE_SERVICE_PREFIX}{estimator}"))
 }
 

@@ -70,19 +70,49 @@ impl Stage {
     pub fn write_hgrm(&self, path: &Path) -> std::io::Result<()> {
         let h = &self.hist;
         let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-        writeln!(w, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)")?;
+        writeln!(
+            w,
+            "{:>12} {:>14} {:>10} {:>14}\n",
+            "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
+        )?;
         if h.len() > 0 {
             let mut total = 0;
             for v in h.iter_quantiles(5) {
                 total += v.count_since_last_iteration();
                 let q = v.quantile_iterated_to();
-                let inv = if q < 1.0 { format!("{:14.2}", 1.0 / (1.0 - q)) } else { format!("{:>14}", "inf") };
-                writeln!(w, "{:12.3} {:14.12} {:10} {}", v.value_iterated_to() as f64 / 1000.0, q, total, inv)?;
+                let inv = if q < 1.0 {
+                    format!("{:14.2}", 1.0 / (1.0 - q))
+                } else {
+                    format!("{:>14}", "inf")
+                };
+                writeln!(
+                    w,
+                    "{:12.3} {:14.12} {:10} {}",
+                    v.value_iterated_to() as f64 / 1000.0,
+                    q,
+                    total,
+                    inv
+                )?;
             }
         }
-        writeln!(w, "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]", h.mean() / 1000.0, h.stdev() / 1000.0)?;
-        writeln!(w, "#[Max     = {:12.3}, Total count    = {:12}]", h.max() as f64 / 1000.0, h.len())?;
-        writeln!(w, "#[Buckets = {:12}, SubBuckets     = {:12}]", h.buckets(), h.distinct_values())?;
+        writeln!(
+            w,
+            "#[Mean    = {:12.3}, StdDeviation   = {:12.3}]",
+            h.mean() / 1000.0,
+            h.stdev() / 1000.0
+        )?;
+        writeln!(
+            w,
+            "#[Max     = {:12.3}, Total count    = {:12}]",
+            h.max() as f64 / 1000.0,
+            h.len()
+        )?;
+        writeln!(
+            w,
+            "#[Buckets = {:12}, SubBuckets     = {:12}]",
+            h.buckets(),
+            h.distinct_values()
+        )?;
         w.flush()
     }
 }
@@ -97,5 +127,8 @@ pub fn table_header() -> String {
 
 /// Writes `value` as pretty JSON to `path` (the per-process summary the launcher merges).
 pub fn write_json(path: &Path, value: &Value) -> std::io::Result<()> {
-    std::fs::write(path, serde_json::to_string_pretty(value).expect("json") + "\n")
+    std::fs::write(
+        path,
+        serde_json::to_string_pretty(value).expect("json") + "\n",
+    )
 }

@@ -1,0 +1,15 @@
+//! `margbus-controller --help`
+use clap::Parser;
+use iceoryx2::prelude::*;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    set_log_level_from_env_or(LogLevel::Error);
+    match margbus_consumers::controller::run(margbus_consumers::controller::Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("margbus-controller: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,260 @@
+//! margbus-controller: a PD attitude-hold stub on one attitude service.
+//!
+//! Each valid attitude produces a torque demand `−Kp·2·sign(w)·v(q_sp* ⊗ q) − Kd·ω` on
+//! `margbus/actuator`. The controller is in one of three declared states:
+//! `waiting` (no attitude yet), `active`, and `failsafe`. It enters failsafe when the last valid
+//! attitude is older than `--stale-ms` (default 20 ms) or arrives flagged invalid or stale. In
+//! failsafe it commands zero torque, and it returns to `active` on the next fresh valid attitude.
+//! It measures the attitude age and the end-to-end latency (sensor timestamp → controller receive).
+
+use clap::Parser;
+use margbus_msg::stats::{write_json, Stage};
+use margbus_msg::{now_ns, termination_requested, ActuatorCommand, Attitude, Validator};
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "margbus-controller",
+    about = "PD attitude hold with a staleness failsafe"
+)]
+pub struct Cli {
+    #[arg(long, default_value = "margbus")]
+    pub domain: String,
+    /// The attitude service to follow (estimator name).
+    #[arg(long, default_value = "afcf")]
+    pub attitude: String,
+    /// Attitude older than this (ms) puts the controller in failsafe.
+    #[arg(long, default_value_t = 20.0)]
+    pub stale_ms: f64,
+    /// Setpoint roll, pitch, yaw in degrees.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0,0,0",
+        allow_hyphen_values = true
+    )]
+    pub setpoint_rpy_deg: Vec<f64>,
+    #[arg(long, default_value_t = 4.0)]
+    pub kp: f64,
+    #[arg(long, default_value_t = 0.5)]
+    pub kd: f64,
+    /// Directory for the JSON summary and .hgrm files.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum State {
+    Waiting = 0,
+    Active = 1,
+    Failsafe = 2,
+}
+
+fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+
+fn from_rpy(r: f64, p: f64, y: f64) -> [f64; 4] {
+    let (sr, cr) = (0.5 * r).sin_cos();
+    let (sp, cp) = (0.5 * p).sin_cos();
+    let (sy, cy) = (0.5 * y).sin_cos();
+    [
+        cy * cp * cr + sy * sp * sr,
+        cy * cp * sr - sy * sp * cr,
+        cy * sp * cr + sy * cp * sr,
+        sy * cp * cr - cy * sp * sr,
+    ]
+}
+
+/// PD torque toward `sp` (body → NED setpoint) from attitude `q` and body rate `w`.
+pub fn pd_torque(sp: [f64; 4], q: [f64; 4], w: [f64; 3], kp: f64, kd: f64) -> [f64; 3] {
+    let e = qmul([sp[0], -sp[1], -sp[2], -sp[3]], q);
+    let s = if e[0] < 0.0 { -2.0 } else { 2.0 };
+    [
+        -kp * s * e[1] - kd * w[0],
+        -kp * s * e[2] - kd * w[1],
+        -kp * s * e[3] - kd * w[2],
+    ]
+}
+
+/// The declared state, with the time spent in failsafe.
+struct Tracker {
+    state: State,
+    since_ns: u64,
+    failsafe_ns: u64,
+    entries: u64,
+}
+
+impl Tracker {
+    fn new(now: u64) -> Self {
+        Tracker {
+            state: State::Waiting,
+            since_ns: now,
+            failsafe_ns: 0,
+            entries: 0,
+        }
+    }
+
+    fn set(&mut self, s: State, now: u64) {
+        if self.state == State::Failsafe {
+            self.failsafe_ns += now - self.since_ns;
+        }
+        if s != self.state {
+            if s == State::Failsafe {
+                self.entries += 1;
+            }
+            eprintln!("margbus-controller: {:?} -> {:?}", self.state, s);
+        }
+        self.state = s;
+        self.since_ns = now;
+    }
+}
+
+pub fn run(cli: Cli) -> Result<(), String> {
+    if cli.setpoint_rpy_deg.len() != 3 {
+        return Err("--setpoint-rpy-deg takes three values: roll,pitch,yaw".into());
+    }
+    if !(cli.stale_ms > 0.0 && cli.stale_ms.is_finite()) {
+        return Err(format!("--stale-ms {}: must be > 0", cli.stale_ms));
+    }
+    let d = std::f64::consts::PI / 180.0;
+    let sp = from_rpy(
+        cli.setpoint_rpy_deg[0] * d,
+        cli.setpoint_rpy_deg[1] * d,
+        cli.setpoint_rpy_deg[2] * d,
+    );
+    let node = margbus_msg::node(&cli.domain, "margbus-controller").map_err(|e| e.to_string())?;
+    let att = margbus_msg::open_attitude(&node, &cli.attitude).map_err(|e| e.to_string())?;
+    let sub = att
+        .pubsub
+        .subscriber_builder()
+        .buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
+        .create()
+        .map_err(|e| format!("cannot subscribe to {}: {e:?}", att.name))?;
+    let listener = att
+        .event
+        .listener_builder()
+        .create()
+        .map_err(|e| format!("cannot listen on {}: {e:?}", att.name))?;
+    let act = margbus_msg::open_actuator(&node).map_err(|e| e.to_string())?;
+    let publisher = act
+        .pubsub
+        .publisher_builder()
+        .create()
+        .map_err(|e| format!("cannot publish on margbus/actuator: {e:?}"))?;
+    println!("READY");
+
+    let stale_ns = (cli.stale_ms * 1e6) as u64;
+    let poll = Duration::from_nanos((stale_ns / 4).clamp(100_000, 5_000_000));
+    let mut st = Tracker::new(now_ns());
+    let mut v = Validator::default();
+    let mut last_valid_pub: Option<u64> = None;
+    let (mut received, mut commands) = (0u64, 0u64);
+    let mut age = Stage::new("attitude age at use");
+    let mut hop = Stage::new("attitude publish -> controller");
+    let mut e2e = Stage::new("end to end");
+    let mut cmd_seq = 0u64;
+    while !termination_requested() {
+        let _ = listener.timed_wait(|_| {}, poll);
+        let mut newest: Option<Attitude> = None;
+        while let Ok(Some(a)) = sub.receive() {
+            let a: Attitude = *a.payload();
+            let now = now_ns();
+            if v.attitude(&a).is_err() {
+                continue;
+            }
+            received += 1;
+            hop.record(now.saturating_sub(a.t_publish_ns));
+            if a.t_sample_ns <= now && now - a.t_sample_ns < 10_000_000_000 {
+                e2e.record(now - a.t_sample_ns);
+            }
+            newest = Some(a);
+        }
+        let now = now_ns();
+        if let Some(a) = newest {
+            if a.is_valid() {
+                last_valid_pub = Some(a.t_publish_ns);
+                age.record(now.saturating_sub(a.t_publish_ns));
+                st.set(State::Active, now);
+                let torque = pd_torque(sp, a.q_body_to_ned, a.rate_rad_s, cli.kp, cli.kd);
+                if let Ok(l) = publisher.loan_uninit() {
+                    let _ = l
+                        .write_payload(ActuatorCommand {
+                            seq: cmd_seq,
+                            source_seq: a.source_seq,
+                            t_publish_ns: now_ns(),
+                            torque_cmd: torque,
+                            state: State::Active as u32,
+                            reserved: 0,
+                        })
+                        .send();
+                    cmd_seq += 1;
+                    commands += 1;
+                }
+            } else if st.state == State::Active {
+                st.set(State::Failsafe, now);
+            }
+        }
+        if st.state == State::Active
+            && last_valid_pub.is_some_and(|t| now.saturating_sub(t) > stale_ns)
+        {
+            st.set(State::Failsafe, now);
+            if let Ok(l) = publisher.loan_uninit() {
+                let _ = l
+                    .write_payload(ActuatorCommand {
+                        seq: cmd_seq,
+                        source_seq: u64::MAX,
+                        t_publish_ns: now_ns(),
+                        torque_cmd: [0.0; 3],
+                        state: State::Failsafe as u32,
+                        reserved: 0,
+                    })
+                    .send();
+                cmd_seq += 1;
+            }
+        }
+    }
+    st.set(st.state, now_ns()); // close the current interval
+    let (failsafe_ns, failsafe_entries, state) = (st.failsafe_ns, st.entries, st.state);
+    let summary = json!({
+        "process": "controller",
+        "attitude": cli.attitude,
+        "attitudes_received": received,
+        "commands_published": commands,
+        "sequence_gaps": v.gaps,
+        "rejected": v.rejected(),
+        "failsafe_ms": failsafe_ns as f64 / 1e6,
+        "failsafe_entries": failsafe_entries,
+        "final_state": format!("{state:?}").to_lowercase(),
+        "latency_ns": {
+            "attitude_publish_to_controller": hop.summary(),
+            "end_to_end": e2e.summary(),
+            "attitude_age_at_use": age.summary(),
+        },
+    });
+    eprintln!(
+        "margbus-controller: {received} attitudes, {:.1} ms in failsafe ({failsafe_entries} entries)",
+        failsafe_ns as f64 / 1e6
+    );
+    if let Some(dir) = &cli.out {
+        std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
+        for (s, f) in [
+            (&hop, "attitude_publish_to_controller"),
+            (&e2e, "end_to_end"),
+        ] {
+            if s.count() > 0 {
+                s.write_hgrm(&dir.join(format!("{f}.hgrm")))
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        write_json(&dir.join("controller.json"), &summary).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}

@@ -1,0 +1,7 @@
+//! margbus-consumers: processes that use the attitude.
+//!
+//! * [`logger`]: CSV in the `../shared/data` layout plus MCAP, sequence gaps counted.
+//! * [`controller`]: PD attitude hold with a declared staleness failsafe.
+
+pub mod controller;
+pub mod logger;

@@ -1,0 +1,291 @@
+//! margbus-logger: records `margbus/marg` and any set of attitude services.
+//!
+//! * `marg.csv` in the `../shared/data` layout (`t_s,gx,…,movement`), so a log replays with
+//!   `margbus-ingest replay` or `margbus-eval`. `t_s` is the sensor time relative to the first
+//!   sample, printed exactly (shortest round trip), so replayed intervals are the same ns.
+//!   Truth, when the source has it, is written sensor → ENU like the shared recordings.
+//! * `attitude_<name>.csv`: `seq,source_seq,t_s,qw,qx,qy,qz,flags` (q body → NED as published).
+//! * `margbus.mcap`: one channel per service, JSON messages with a JSON schema; finished on
+//!   SIGTERM/SIGINT so Foxglove and PlotJuggler open it.
+//!
+//! The logger never blocks a publisher (safe overflow): a reader that falls behind loses the
+//! oldest samples, and the sequence numbers count every gap. Files are flushed every
+//! `--flush-ms`; a SIGKILL loses at most that much.
+
+use clap::Parser;
+use margbus_msg::stats::write_json;
+use margbus_msg::{now_ns, termination_requested, validity, Attitude, MargSample, Validator};
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "margbus-logger",
+    about = "Log margbus samples and attitudes to CSV and MCAP"
+)]
+pub struct Cli {
+    #[arg(long, default_value = "margbus")]
+    pub domain: String,
+    /// Attitude services to record (estimator names, comma separated).
+    #[arg(long, value_delimiter = ',', default_value = "afcf")]
+    pub attitude: Vec<String>,
+    /// Output directory.
+    #[arg(long, default_value = "margbus-out")]
+    pub out: PathBuf,
+    /// Flush the files at least this often, ms.
+    #[arg(long, default_value_t = 100)]
+    pub flush_ms: u64,
+    /// Do not write the MCAP file.
+    #[arg(long)]
+    pub no_mcap: bool,
+}
+
+const Q_NED_TO_ENU: [f64; 4] = [
+    0.0,
+    core::f64::consts::FRAC_1_SQRT_2,
+    core::f64::consts::FRAC_1_SQRT_2,
+    0.0,
+];
+
+fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+
+struct Mcap {
+    w: mcap::Writer<BufWriter<File>>,
+    marg: u16,
+    att: BTreeMap<String, u16>,
+    seq: u32,
+}
+
+impl Mcap {
+    fn new(path: &std::path::Path, names: &[String]) -> Result<Self, String> {
+        let f = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let mut w = mcap::Writer::new(BufWriter::new(f)).map_err(|e| format!("mcap: {e}"))?;
+        let num = json!({"type": "number"});
+        let arr =
+            |n| json!({"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n});
+        let marg_schema = json!({
+            "type": "object", "title": "margbus.MargSample",
+            "properties": {
+                "seq": num, "t_sample_ns": num, "t_publish_ns": num,
+                "gyro_rad_s": arr(3), "specific_force_m_s2": arr(3), "mag_ut": arr(3),
+                "truth_q_body_to_ned": arr(4), "validity": num
+            }
+        });
+        let att_schema = json!({
+            "type": "object", "title": "margbus.Attitude",
+            "properties": {
+                "seq": num, "source_seq": num, "t_sample_ns": num, "t_publish_ns": num,
+                "q_body_to_ned": arr(4), "rate_rad_s": arr(3), "flags": num, "estimator": {"type": "string"}
+            }
+        });
+        let err = |e: mcap::McapError| format!("mcap: {e}");
+        let ms = w
+            .add_schema(
+                "margbus.MargSample",
+                "jsonschema",
+                marg_schema.to_string().as_bytes(),
+            )
+            .map_err(err)?;
+        let asch = w
+            .add_schema(
+                "margbus.Attitude",
+                "jsonschema",
+                att_schema.to_string().as_bytes(),
+            )
+            .map_err(err)?;
+        let marg = w
+            .add_channel(ms, margbus_msg::MARG_SERVICE, "json", &BTreeMap::new())
+            .map_err(err)?;
+        let mut att = BTreeMap::new();
+        for n in names {
+            let topic = format!("{}{n}", margbus_msg::ATTITUDE_SERVICE_PREFIX);
+            att.insert(
+                n.clone(),
+                w.add_channel(asch, &topic, "json", &BTreeMap::new())
+                    .map_err(err)?,
+            );
+        }
+        Ok(Mcap {
+            w,
+            marg,
+            att,
+            seq: 0,
+        })
+    }
+
+    fn write(
+        &mut self,
+        channel: u16,
+        t_ns: u64,
+        t_pub: u64,
+        v: &serde_json::Value,
+    ) -> Result<(), String> {
+        self.seq = self.seq.wrapping_add(1);
+        let h = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: self.seq,
+            log_time: t_ns,
+            publish_time: t_pub,
+        };
+        self.w
+            .write_to_known_channel(&h, v.to_string().as_bytes())
+            .map_err(|e| format!("mcap: {e}"))
+    }
+}
+
+/// Runs the logger until SIGINT/SIGTERM.
+pub fn run(cli: Cli) -> Result<(), String> {
+    std::fs::create_dir_all(&cli.out)
+        .map_err(|e| format!("cannot create {}: {e}", cli.out.display()))?;
+    let node = margbus_msg::node(&cli.domain, "margbus-logger").map_err(|e| e.to_string())?;
+    let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
+    let marg_sub = marg
+        .pubsub
+        .subscriber_builder()
+        .buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
+        .create()
+        .map_err(|e| format!("cannot subscribe to margbus/marg: {e:?}"))?;
+    let listener = marg
+        .event
+        .listener_builder()
+        .create()
+        .map_err(|e| format!("cannot listen on margbus/marg: {e:?}"))?;
+    let mut atts = Vec::new();
+    for n in &cli.attitude {
+        let t = margbus_msg::open_attitude(&node, n).map_err(|e| e.to_string())?;
+        let sub = t
+            .pubsub
+            .subscriber_builder()
+            .buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
+            .create()
+            .map_err(|e| format!("cannot subscribe to {}: {e:?}", t.name))?;
+        let path = cli.out.join(format!("attitude_{n}.csv"));
+        let mut w = BufWriter::new(
+            File::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?,
+        );
+        writeln!(w, "seq,source_seq,t_s,qw,qx,qy,qz,flags").map_err(|e| e.to_string())?;
+        atts.push((n.clone(), t, sub, w, Validator::default(), 0u64));
+    }
+    let marg_path = cli.out.join("marg.csv");
+    let mut marg_csv = BufWriter::new(
+        File::create(&marg_path)
+            .map_err(|e| format!("cannot create {}: {e}", marg_path.display()))?,
+    );
+    writeln!(
+        marg_csv,
+        "t_s,gx,gy,gz,ax,ay,az,mx,my,mz,qw,qx,qy,qz,movement"
+    )
+    .map_err(|e| e.to_string())?;
+    let mut mcap = if cli.no_mcap {
+        None
+    } else {
+        Some(Mcap::new(&cli.out.join("margbus.mcap"), &cli.attitude)?)
+    };
+    println!("READY");
+
+    let mut marg_v = Validator::default();
+    let mut marg_rows = 0u64;
+    let mut t0: Option<u64> = None;
+    let mut last_flush = now_ns();
+    let io = |e: std::io::Error| format!("write failed: {e}");
+    loop {
+        let stop = termination_requested();
+        let _ = listener.timed_wait(|_| {}, Duration::from_millis(5));
+        while let Ok(Some(s)) = marg_sub.receive() {
+            let s: MargSample = *s.payload();
+            if marg_v.marg(&s).is_err() {
+                continue;
+            }
+            let base = *t0.get_or_insert(s.t_sample_ns);
+            let t_s = s.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
+            let q = if s.validity & validity::TRUTH != 0 {
+                qmul(Q_NED_TO_ENU, s.truth_q_body_to_ned)
+            } else {
+                [f64::NAN; 4]
+            };
+            let (g, f, m) = (s.gyro_rad_s, s.specific_force_m_s2, s.mag_ut);
+            writeln!(
+                marg_csv,
+                "{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{},0",
+                g[0], g[1], g[2], f[0], f[1], f[2], m[0], m[1], m[2], q[0], q[1], q[2], q[3]
+            )
+            .map_err(io)?;
+            marg_rows += 1;
+            if let Some(mc) = &mut mcap {
+                mc.write(mc.marg, s.t_sample_ns, s.t_publish_ns, &json!({
+                    "seq": s.seq, "t_sample_ns": s.t_sample_ns, "t_publish_ns": s.t_publish_ns,
+                    "gyro_rad_s": g, "specific_force_m_s2": f, "mag_ut": m,
+                    "truth_q_body_to_ned": s.truth_q_body_to_ned.map(|v| if v.is_finite() { v } else { 0.0 }),
+                    "validity": s.validity,
+                }))?;
+            }
+        }
+        for (name, _, sub, w, v, rows) in atts.iter_mut() {
+            while let Ok(Some(a)) = sub.receive() {
+                let a: Attitude = *a.payload();
+                if v.attitude(&a).is_err() {
+                    continue;
+                }
+                let base = t0.unwrap_or(a.t_sample_ns);
+                let t_s = a.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
+                let q = a.q_body_to_ned;
+                writeln!(
+                    w,
+                    "{},{},{t_s},{},{},{},{},{}",
+                    a.seq, a.source_seq, q[0], q[1], q[2], q[3], a.flags
+                )
+                .map_err(io)?;
+                *rows += 1;
+                if let Some(mc) = &mut mcap {
+                    let ch = mc.att[name.as_str()];
+                    mc.write(ch, a.t_sample_ns, a.t_publish_ns, &json!({
+                        "seq": a.seq, "source_seq": a.source_seq, "t_sample_ns": a.t_sample_ns,
+                        "t_publish_ns": a.t_publish_ns, "q_body_to_ned": q, "rate_rad_s": a.rate_rad_s,
+                        "flags": a.flags, "estimator": a.estimator_name(),
+                    }))?;
+                }
+            }
+        }
+        let now = now_ns();
+        if stop || now - last_flush >= cli.flush_ms * 1_000_000 {
+            marg_csv.flush().map_err(io)?;
+            for (_, _, _, w, _, _) in atts.iter_mut() {
+                w.flush().map_err(io)?;
+            }
+            last_flush = now;
+        }
+        if stop {
+            break;
+        }
+    }
+    if let Some(mut mc) = mcap {
+        mc.w.finish().map_err(|e| format!("mcap finish: {e}"))?;
+    }
+    let mut per = serde_json::Map::new();
+    let mut gaps = marg_v.gaps;
+    for (name, _, _, _, v, rows) in &atts {
+        per.insert(name.clone(), json!({ "rows": rows, "sequence_gaps": v.gaps, "rejected": v.rejected(), "restarts": v.restarts }));
+        gaps += v.gaps;
+    }
+    let summary = json!({
+        "process": "logger",
+        "marg_rows": marg_rows,
+        "marg_sequence_gaps": marg_v.gaps,
+        "marg_restarts": marg_v.restarts,
+        "attitude": per,
+        "sequence_gaps": gaps,
+    });
+    eprintln!("margbus-logger: {marg_rows} sample rows, {gaps} sequence gaps");
+    write_json(&cli.out.join("logger.json"), &summary).map_err(|e| e.to_string())
+}

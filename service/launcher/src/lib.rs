@@ -1,0 +1,319 @@
+//! `margbus demo`: starts the real processes (ingest sim, estimator(s), logger, controller) as
+//! children, runs for `--seconds`, stops them with SIGTERM and merges their summaries into
+//! `summary.json`. It holds no filter or transport logic of its own.
+
+use clap::{Parser, Subcommand};
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "margbus",
+    about = "margbus: real-time attitude over shared memory"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Cmd {
+    /// Run the pipeline on the simulator: ingest → estimator(s) → logger + controller.
+    Demo(Demo),
+}
+
+#[derive(Parser, Debug)]
+pub struct Demo {
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    #[arg(long, default_value = "margbus-out")]
+    pub out: PathBuf,
+    /// Estimators to run side by side (the controller follows the first).
+    #[arg(long, value_delimiter = ',', default_value = "afcf")]
+    pub filters: Vec<String>,
+    /// iceoryx2 domain (default: one of this process's own, so demos never collide).
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// Estimator loop mode.
+    #[arg(long, default_value = "event")]
+    pub mode: String,
+    /// Sample rate of the simulator.
+    #[arg(long, default_value_t = 2000.0)]
+    pub rate_hz: f64,
+}
+
+struct Proc {
+    name: String,
+    child: Child,
+}
+
+/// Where the sibling binaries are: next to this executable.
+fn bin(name: &str) -> Result<PathBuf, String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let p = exe.parent().unwrap_or(Path::new(".")).join(name);
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(format!(
+            "{} not found next to {} (build the workspace: cargo build --release --workspace)",
+            name,
+            exe.display()
+        ))
+    }
+}
+
+/// Spawns `name args…` and waits for its `READY` line (10 s at most).
+fn spawn(name: &str, args: &[String]) -> Result<Proc, String> {
+    let mut child = Command::new(bin(name)?)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .map_err(|e| format!("cannot start {name}: {e}"))?;
+    let stdout = child.stdout.take().expect("piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut lines = BufReader::new(stdout).lines();
+        let mut sent = false;
+        while let Some(Ok(l)) = lines.next() {
+            if !sent && l.trim() == "READY" {
+                let _ = tx.send(());
+                sent = true;
+            } else if sent {
+                println!("{l}");
+            }
+        }
+    });
+    match rx.recv_timeout(Duration::from_secs(10)) {
+        Ok(()) => Ok(Proc {
+            name: name.to_string(),
+            child,
+        }),
+        Err(_) => {
+            let _ = child.kill();
+            let status = child.wait().map(|s| s.to_string()).unwrap_or_default();
+            Err(format!(
+                "{name} did not become ready within 10 s ({status})"
+            ))
+        }
+    }
+}
+
+fn terminate(p: &mut Proc) -> Result<(), String> {
+    // SAFETY: sending SIGTERM to our own child's pid.
+    unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
+    let t = Instant::now();
+    loop {
+        if let Some(st) = p.child.try_wait().map_err(|e| e.to_string())? {
+            return if st.success() {
+                Ok(())
+            } else {
+                Err(format!("{} exited with {st}", p.name))
+            };
+        }
+        if t.elapsed() > Duration::from_secs(5) {
+            let _ = p.child.kill();
+            let _ = p.child.wait();
+            return Err(format!("{} ignored SIGTERM for 5 s and was killed", p.name));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn read_json(p: &Path) -> Result<Value, String> {
+    let t = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+    serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
+}
+
+pub fn demo(d: Demo) -> Result<Value, String> {
+    if !(d.seconds > 0.0 && d.seconds.is_finite()) {
+        return Err(format!("--seconds {}: must be > 0", d.seconds));
+    }
+    if d.filters.is_empty() {
+        return Err("--filters: name at least one estimator".into());
+    }
+    std::fs::create_dir_all(&d.out)
+        .map_err(|e| format!("cannot create {}: {e}", d.out.display()))?;
+    let out = d.out.display().to_string();
+    let domain = d
+        .domain
+        .clone()
+        .unwrap_or_else(|| format!("demo{}", std::process::id()));
+    let s = |v: &str| v.to_string();
+    let mut procs: Vec<Proc> = Vec::new();
+    let result = (|| -> Result<(), String> {
+        procs.push(spawn(
+            "margbus-controller",
+            &[
+                s("--domain"),
+                domain.clone(),
+                s("--attitude"),
+                d.filters[0].clone(),
+                s("--out"),
+                out.clone(),
+            ],
+        )?);
+        procs.push(spawn(
+            "margbus-logger",
+            &[
+                s("--domain"),
+                domain.clone(),
+                s("--attitude"),
+                d.filters.join(","),
+                s("--out"),
+                out.clone(),
+            ],
+        )?);
+        for f in &d.filters {
+            procs.push(spawn(
+                "margbus-estimator",
+                &[
+                    s("--domain"),
+                    domain.clone(),
+                    s("--filter"),
+                    f.clone(),
+                    s("--mode"),
+                    d.mode.clone(),
+                    s("--out"),
+                    out.clone(),
+                    s("--report-every-s"),
+                    s("0"),
+                ],
+            )?);
+        }
+        procs.push(spawn(
+            "margbus-ingest",
+            &[
+                s("--domain"),
+                domain.clone(),
+                s("--wait-subscribers"),
+                (d.filters.len() + 1).to_string(),
+                s("--summary"),
+                format!("{out}/ingest.json"),
+                s("sim"),
+                s("--rate-hz"),
+                d.rate_hz.to_string(),
+            ],
+        )?);
+        // run for the requested time, watching for a child that dies early
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs_f64(d.seconds) {
+            for p in procs.iter_mut() {
+                if let Some(st) = p.child.try_wait().map_err(|e| e.to_string())? {
+                    return Err(format!("{} exited early with {st}", p.name));
+                }
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Ok(())
+    })();
+    // stop order: the controller first (its failsafe time must not count the shutdown), the
+    // ingest, then after the pipeline drains the estimators, and the logger last so it has
+    // every row
+    let mut errors: Vec<String> = result.err().into_iter().collect();
+    for name in [
+        "margbus-controller",
+        "margbus-ingest",
+        "margbus-estimator",
+        "margbus-logger",
+    ] {
+        for p in procs.iter_mut().filter(|p| p.name == name) {
+            if let Err(e) = terminate(p) {
+                errors.push(e);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    if !errors.is_empty() {
+        return Err(errors.join("; "));
+    }
+    let dir = &d.out;
+    let ingest = read_json(&dir.join("ingest.json"))?;
+    let logger = read_json(&dir.join("logger.json"))?;
+    let controller = read_json(&dir.join("controller.json"))?;
+    let mut latency = serde_json::Map::new();
+    let pick = |v: &Value| json!({"p50": v["p50"], "p99": v["p99"], "p999": v["p999"], "max": v["max"], "count": v["count"]});
+    for (k, v) in ingest["latency_ns"].as_object().into_iter().flatten() {
+        latency.insert(k.clone(), pick(v));
+    }
+    let mut estimators = serde_json::Map::new();
+    let mut attitudes = 0;
+    let mut gaps = logger["sequence_gaps"].as_u64().unwrap_or(0);
+    for f in &d.filters {
+        let e = read_json(&dir.join(format!("estimator_{f}.json")))?;
+        attitudes += e["attitudes_published"].as_u64().unwrap_or(0);
+        gaps += e["sequence_gaps"].as_u64().unwrap_or(0);
+        for (k, v) in e["latency_ns"].as_object().into_iter().flatten() {
+            let key = if d.filters.len() == 1 {
+                k.clone()
+            } else {
+                format!("{f}/{k}")
+            };
+            latency.insert(key, pick(v));
+        }
+        estimators.insert(f.clone(), e);
+    }
+    gaps += controller["sequence_gaps"].as_u64().unwrap_or(0);
+    for (k, v) in controller["latency_ns"].as_object().into_iter().flatten() {
+        latency.insert(k.clone(), pick(v));
+    }
+    let logger_rows: u64 = d
+        .filters
+        .iter()
+        .map(|f| logger["attitude"][f]["rows"].as_u64().unwrap_or(0))
+        .sum();
+    let summary = json!({
+        "samples_published": ingest["samples_published"],
+        "attitudes_published": attitudes,
+        "logger_rows": logger_rows,
+        "logger_sample_rows": logger["marg_rows"],
+        "sequence_gaps": gaps,
+        "failsafe_ms": controller["failsafe_ms"],
+        "controller_attitudes_received": controller["attitudes_received"],
+        "ingest_deadline_misses": ingest["deadline_misses"],
+        "filters": d.filters,
+        "mode": d.mode,
+        "seconds": d.seconds,
+        "latency_ns": latency,
+        "estimators": estimators,
+    });
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary).expect("json") + "\n",
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(summary)
+}
+
+/// The human-readable summary.
+pub fn print_summary(s: &Value, out: &Path) {
+    println!("samples published    {}", s["samples_published"]);
+    println!("attitudes published  {}", s["attitudes_published"]);
+    println!(
+        "logger rows          {} attitude, {} sample",
+        s["logger_rows"], s["logger_sample_rows"]
+    );
+    println!("sequence gaps        {}", s["sequence_gaps"]);
+    println!("controller failsafe  {} ms", s["failsafe_ms"]);
+    println!();
+    println!(
+        "{:<36} {:>9} {:>9} {:>9} {:>9} {:>8}",
+        "latency stage (µs)", "p50", "p99", "p99.9", "max", "count"
+    );
+    for (k, v) in s["latency_ns"].as_object().into_iter().flatten() {
+        let us = |x: &Value| x.as_f64().unwrap_or(f64::NAN) / 1000.0;
+        println!(
+            "{:<36} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
+            k,
+            us(&v["p50"]),
+            us(&v["p99"]),
+            us(&v["p999"]),
+            us(&v["max"]),
+            v["count"]
+        );
+    }
+    println!("\nlogs, .hgrm files and summary.json in {}", out.display());
+}
