@@ -27,7 +27,7 @@ pub enum Cmd {
 
 #[derive(Parser, Debug)]
 pub struct Demo {
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub seconds: f64,
     #[arg(long, default_value = "margbus-out")]
     pub out: PathBuf,

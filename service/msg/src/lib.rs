@@ -32,9 +32,10 @@ pub const ATTITUDE_SERVICE_PREFIX: &str = "margbus/attitude/";
 /// Event id notified after each published sample.
 pub const EVENT_SAMPLE: usize = 1;
 
-/// Samples a subscriber may hold unread: 100 ms at 2 kHz. With safe overflow a slow reader
-/// loses the oldest (and counts the gap); it never blocks a publisher.
-pub const SUBSCRIBER_BUFFER: usize = 200;
+/// Samples a subscriber may hold unread: 0.5 s at 2 kHz, so a logger that is descheduled for
+/// a moment on a busy 2-core machine loses nothing. With safe overflow a reader that falls
+/// further behind loses the oldest (and counts the gap); it never blocks a publisher.
+pub const SUBSCRIBER_BUFFER: usize = 1000;
 pub const MAX_SUBSCRIBERS: usize = 16;
 pub const MAX_PUBLISHERS: usize = 2;
 pub const MAX_NODES: usize = 32;

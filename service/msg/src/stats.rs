@@ -75,7 +75,7 @@ impl Stage {
             "{:>12} {:>14} {:>10} {:>14}\n",
             "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
         )?;
-        if h.len() > 0 {
+        if !h.is_empty() {
             let mut total = 0;
             for v in h.iter_quantiles(5) {
                 total += v.count_since_last_iteration();

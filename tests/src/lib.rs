@@ -1,0 +1,135 @@
+//! Helpers for whole-system tests: find the built binaries, run them as separate processes
+//! on a test's own iceoryx2 domain, stop them with SIGTERM, read what they wrote.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// `target/<profile>/<name>`: the workspace's binaries sit next to the test executable's
+/// `deps/` folder.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>");
+    let p = dir.join(name);
+    assert!(
+        p.exists(),
+        "{} is not built (run cargo test --workspace)",
+        p.display()
+    );
+    p
+}
+
+/// A domain name of this test's own, so tests run in parallel without seeing each other.
+pub fn domain(test: &str) -> String {
+    format!("t{}{}", std::process::id(), test)
+}
+
+/// `../shared/data` beside the project root (or `MARGBUS_DATA`).
+pub fn data_dir() -> PathBuf {
+    std::env::var("MARGBUS_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"))
+}
+
+/// A fresh scratch directory for one test.
+pub fn scratch(test: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("margbus-test-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A running process that printed `READY`.
+pub struct Proc {
+    pub name: String,
+    pub child: Child,
+}
+
+/// Starts `name args…` and waits for its `READY` line (15 s at most).
+pub fn start(name: &str, args: &[&str]) -> Proc {
+    let mut child = Command::new(bin(name))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for l in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if l.trim() == "READY" {
+                let _ = tx.send(());
+            }
+        }
+    });
+    if rx.recv_timeout(Duration::from_secs(15)).is_err() {
+        let _ = child.kill();
+        let out = child.wait_with_output().unwrap();
+        panic!(
+            "{name} never became ready: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    Proc {
+        name: name.into(),
+        child,
+    }
+}
+
+impl Proc {
+    /// SIGTERM, then wait (10 s at most); the exit must be clean.
+    pub fn stop(self) -> String {
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        self.wait_clean(Duration::from_secs(10))
+    }
+
+    /// Waits for the process to end by itself; the exit must be clean. Returns its stderr.
+    pub fn wait_clean(mut self, limit: Duration) -> String {
+        let t = Instant::now();
+        loop {
+            if let Some(st) = self.child.try_wait().unwrap() {
+                let out = self.child.wait_with_output().unwrap();
+                let err = String::from_utf8_lossy(&out.stderr).to_string();
+                assert!(st.success(), "{} exited with {st}: {err}", self.name);
+                return err;
+            }
+            if t.elapsed() > limit {
+                let _ = self.child.kill();
+                panic!("{} did not exit within {limit:?}", self.name);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+pub fn read_json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(
+        &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+    )
+    .unwrap()
+}
+
+/// Rows of a numeric CSV with a header (NaN allowed).
+pub fn read_csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let rows = lines
+        .filter(|l| !l.is_empty())
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    (header, rows)
+}

@@ -1,0 +1,287 @@
+//! The live pipeline as real processes over real iceoryx2 shared memory, each test on its own
+//! domain. Latency is recorded by the processes, never asserted here.
+
+use margbus_filters::{afcf, Afcf, AttitudeFilter, Quat};
+use margbus_tests::*;
+use std::time::Duration;
+
+const Q_NED_TO_ENU: Quat = margbus_filters::quat::Q_NED_TO_ENU;
+
+/// Attitude CSV rows: (seq, source_seq, q body → NED).
+fn attitudes(p: &std::path::Path) -> Vec<(u64, u64, Quat)> {
+    let (h, rows) = read_csv(p);
+    assert_eq!(
+        h,
+        ["seq", "source_seq", "t_s", "qw", "qx", "qy", "qz", "flags"]
+    );
+    rows.iter()
+        .map(|r| (r[0] as u64, r[1] as u64, Quat::new(r[3], r[4], r[5], r[6])))
+        .collect()
+}
+
+fn same_rotation(a: &Quat, b: &Quat) -> f64 {
+    let s = if a.dot(b) < 0.0 { -1.0 } else { 1.0 };
+    let (a, b) = (a.to_array(), b.scale(s).to_array());
+    (0..4).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
+    let (dom, out) = (domain("oto"), scratch("oto"));
+    let o = out.to_str().unwrap();
+    let logger = start(
+        "margbus-logger",
+        &["--domain", &dom, "--attitude", "afcf", "--out", o],
+    );
+    let est = start(
+        "margbus-estimator",
+        &["--domain", &dom, "--out", o, "--report-every-s", "0"],
+    );
+    let ingest = start(
+        "margbus-ingest",
+        &[
+            "--domain",
+            &dom,
+            "--seconds",
+            "2",
+            "--wait-subscribers",
+            "2",
+            "--summary",
+            &format!("{o}/ingest.json"),
+            "sim",
+        ],
+    );
+    ingest.wait_clean(Duration::from_secs(20));
+    std::thread::sleep(Duration::from_millis(200));
+    est.stop();
+    logger.stop();
+
+    let n = read_json(&out.join("ingest.json"))["samples_published"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(n, 4000, "2 s at 2 kHz");
+    let e = read_json(&out.join("estimator_afcf.json"));
+    assert_eq!(e["attitudes_published"].as_u64(), Some(n));
+    assert_eq!(e["sequence_gaps"].as_u64(), Some(0));
+    let l = read_json(&out.join("logger.json"));
+    assert_eq!(l["marg_rows"].as_u64(), Some(n));
+    assert_eq!(l["attitude"]["afcf"]["rows"].as_u64(), Some(n));
+    assert_eq!(l["sequence_gaps"].as_u64(), Some(0));
+
+    // one attitude per sample, in order
+    let att = attitudes(&out.join("attitude_afcf.csv"));
+    assert_eq!(att.len() as u64, n);
+    for (k, (seq, src, q)) in att.iter().enumerate() {
+        assert_eq!((*seq, *src), (k as u64, k as u64));
+        assert!((q.norm() - 1.0).abs() < 1e-9);
+    }
+
+    // the logged samples, replayed offline, give the logged estimates
+    let rec = margbus_publisher::read_recording(&out.join("marg.csv")).unwrap();
+    assert_eq!(rec.rows.len() as u64, n);
+    let mut f = Afcf::new(afcf::Params::default()).unwrap();
+    let dt0 = rec.rows[1].t_s - rec.rows[0].t_s;
+    let mut worst: f64 = 0.0;
+    for (k, r) in rec.rows.iter().enumerate() {
+        let dt = if k == 0 {
+            dt0
+        } else {
+            r.t_s - rec.rows[k - 1].t_s
+        };
+        let q = f.update(&r.gyro_rad_s, &r.accel_m_s2, &r.mag_ut, dt).q;
+        worst = worst.max(same_rotation(&q, &att[k].2));
+    }
+    assert!(worst <= 1e-9, "replayed estimate differs by {worst:e}");
+
+    // the MCAP file opens with the mcap reader and holds every message
+    let bytes = std::fs::read(out.join("margbus.mcap")).unwrap();
+    let (mut marg, mut attn) = (0u64, 0u64);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        match m.channel.topic.as_str() {
+            "margbus/marg" => marg += 1,
+            "margbus/attitude/afcf" => attn += 1,
+            t => panic!("unexpected channel {t}"),
+        }
+        serde_json::from_slice::<serde_json::Value>(&m.data).expect("JSON message");
+    }
+    assert_eq!((marg, attn), (n, n));
+}
+
+#[test]
+fn a_replayed_broad_trial_gives_the_same_quaternions_as_margbus_eval() {
+    let (dom, out) = (domain("broad"), scratch("broad"));
+    let o = out.to_str().unwrap();
+    // the first 6000 rows (21 s) of the fast-rotation trial: rest, then motion
+    let src = std::fs::read_to_string(data_dir().join("broad/07_undisturbed_fast_rotation_B.csv"))
+        .unwrap();
+    let part: Vec<&str> = src.lines().take(6001).collect();
+    let file = out.join("trial07_head.csv");
+    std::fs::write(&file, part.join("\n") + "\n").unwrap();
+    let f = file.to_str().unwrap();
+
+    let logger = start(
+        "margbus-logger",
+        &[
+            "--domain",
+            &dom,
+            "--attitude",
+            "afcf,ekf",
+            "--out",
+            o,
+            "--no-mcap",
+        ],
+    );
+    let a = start(
+        "margbus-estimator",
+        &[
+            "--domain",
+            &dom,
+            "--filter",
+            "afcf",
+            "--out",
+            o,
+            "--report-every-s",
+            "0",
+        ],
+    );
+    let e = start(
+        "margbus-estimator",
+        &[
+            "--domain",
+            &dom,
+            "--filter",
+            "ekf",
+            "--out",
+            o,
+            "--report-every-s",
+            "0",
+        ],
+    );
+    let ingest = start(
+        "margbus-ingest",
+        &[
+            "--domain",
+            &dom,
+            "--wait-subscribers",
+            "3",
+            "--summary",
+            &format!("{o}/ingest.json"),
+            "replay",
+            f,
+            "--speed",
+            "10",
+        ],
+    );
+    ingest.wait_clean(Duration::from_secs(30));
+    std::thread::sleep(Duration::from_millis(200));
+    a.stop();
+    e.stop();
+    logger.stop();
+
+    for filter in ["afcf", "ekf"] {
+        let eval_out = out.join(format!("eval_{filter}.csv"));
+        let st = std::process::Command::new(bin("margbus-eval"))
+            .args([
+                "--filter",
+                filter,
+                "--input",
+                f,
+                "--output",
+                eval_out.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let (_, reference) = read_csv(&eval_out);
+        let att = attitudes(&out.join(format!("attitude_{filter}.csv")));
+        assert_eq!(att.len(), 6000, "{filter}: one attitude per replayed row");
+        let mut worst: f64 = 0.0;
+        for (k, (_, src, q)) in att.iter().enumerate() {
+            assert_eq!(*src, k as u64);
+            let q_enu = Q_NED_TO_ENU.mul(q);
+            let r = &reference[k];
+            worst = worst.max(same_rotation(&q_enu, &Quat::new(r[1], r[2], r[3], r[4])));
+        }
+        assert!(
+            worst <= 1e-9,
+            "{filter}: pipeline vs margbus-eval differ by {worst:e}"
+        );
+    }
+}
+
+#[test]
+fn a_payload_version_mismatch_is_refused_with_a_clear_error() {
+    use iceoryx2::prelude::*;
+    use iceoryx2::service::attribute::{AttributeKey, AttributeSpecifier, AttributeValue};
+    let dom = domain("ver");
+    let node = margbus_msg::node(&dom, "old-publisher").unwrap();
+    let spec = AttributeSpecifier::new()
+        .define(
+            &AttributeKey::try_from(margbus_msg::ATTR_PAYLOAD_VERSION).unwrap(),
+            &AttributeValue::try_from("999").unwrap(),
+        )
+        .unwrap();
+    let name: ServiceName = margbus_msg::MARG_SERVICE.try_into().unwrap();
+    let _service = node
+        .service_builder(&name)
+        .publish_subscribe::<margbus_msg::MargSample>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
+        .history_size(0)
+        .max_subscribers(margbus_msg::MAX_SUBSCRIBERS)
+        .max_publishers(margbus_msg::MAX_PUBLISHERS)
+        .max_nodes(margbus_msg::MAX_NODES)
+        .create_with_attributes(&spec)
+        .unwrap();
+    let out = std::process::Command::new(bin("margbus-estimator"))
+        .args(["--domain", &dom, "--seconds", "1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    eprintln!("refusal as a user sees it: {err}");
+    assert!(
+        err.contains("payload version") && err.contains("margbus/marg"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_controller_leaves_and_reenters_failsafe_with_the_attitude_stream() {
+    // estimator stopped mid-run: the controller goes to failsafe; a new estimator brings it back
+    let (dom, out) = (domain("fs"), scratch("fs"));
+    let o = out.to_str().unwrap();
+    let ctl = start("margbus-controller", &["--domain", &dom, "--out", o]);
+    let est = start(
+        "margbus-estimator",
+        &["--domain", &dom, "--report-every-s", "0"],
+    );
+    let ingest = start(
+        "margbus-ingest",
+        &["--domain", &dom, "--wait-subscribers", "1", "sim"],
+    );
+    std::thread::sleep(Duration::from_millis(700));
+    est.stop();
+    std::thread::sleep(Duration::from_millis(300));
+    let est2 = start(
+        "margbus-estimator",
+        &["--domain", &dom, "--report-every-s", "0"],
+    );
+    std::thread::sleep(Duration::from_millis(700));
+    let err = ctl.stop();
+    est2.stop();
+    ingest.stop();
+    let c = read_json(&out.join("controller.json"));
+    assert_eq!(c["failsafe_entries"].as_u64(), Some(1), "{c}\n{err}");
+    let fs = c["failsafe_ms"].as_f64().unwrap();
+    assert!(
+        fs > 100.0,
+        "about 300 ms without attitude, measured {fs} ms"
+    );
+    assert_eq!(c["final_state"], "active", "{err}");
+}
