@@ -1,11 +1,10 @@
 //! `margbus-controller --help`
-use clap::Parser;
 use iceoryx2::prelude::*;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     set_log_level_from_env_or(LogLevel::Error);
-    match margbus_consumers::controller::run(margbus_consumers::controller::Cli::parse()) {
+    match margbus_consumers::controller::run(margbus_msg::cli_config::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("margbus-controller: {e}");

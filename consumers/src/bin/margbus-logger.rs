@@ -1,11 +1,10 @@
 //! `margbus-logger --help`
-use clap::Parser;
 use iceoryx2::prelude::*;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     set_log_level_from_env_or(LogLevel::Error);
-    match margbus_consumers::logger::run(margbus_consumers::logger::Cli::parse()) {
+    match margbus_consumers::logger::run(margbus_msg::cli_config::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("margbus-logger: {e}");

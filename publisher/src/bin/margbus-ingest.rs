@@ -1,11 +1,10 @@
 //! `margbus-ingest [--domain D] [--seconds S] sim [--rate-hz 2000] | replay FILE [--speed N]`
-use clap::Parser;
 use iceoryx2::prelude::*;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     set_log_level_from_env_or(LogLevel::Error);
-    let cli = margbus_publisher::ingest::Cli::parse();
+    let cli: margbus_publisher::ingest::Cli = margbus_msg::cli_config::parse();
     match margbus_publisher::ingest::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -23,6 +23,14 @@ pub struct Cli {
 pub enum Cmd {
     /// Run the pipeline on the simulator: ingest → estimator(s) → logger + controller.
     Demo(Demo),
+    /// Run the ingest process (`margbus ingest --help`).
+    Ingest,
+    /// Run an estimator process (`margbus estimator --help`).
+    Estimator,
+    /// Run the logger process (`margbus logger --help`).
+    Logger,
+    /// Run the controller process (`margbus controller --help`).
+    Controller,
 }
 
 #[derive(Parser, Debug)]
@@ -50,24 +58,17 @@ struct Proc {
     child: Child,
 }
 
-/// Where the sibling binaries are: next to this executable.
-fn bin(name: &str) -> Result<PathBuf, String> {
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let p = exe.parent().unwrap_or(Path::new(".")).join(name);
-    if p.exists() {
-        Ok(p)
-    } else {
-        Err(format!(
-            "{} not found next to {} (build the workspace: cargo build --release --workspace)",
-            name,
-            exe.display()
-        ))
-    }
+/// `margbus <process>`: this executable runs every process (see main.rs).
+fn command(name: &str) -> Result<Command, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable: {e}"))?;
+    let mut c = Command::new(exe);
+    c.arg(name.trim_start_matches("margbus-"));
+    Ok(c)
 }
 
 /// Spawns `name args…` and waits for its `READY` line (10 s at most).
 fn spawn(name: &str, args: &[String]) -> Result<Proc, String> {
-    let mut child = Command::new(bin(name)?)
+    let mut child = command(name)?
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())

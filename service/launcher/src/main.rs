@@ -1,9 +1,40 @@
-//! `margbus demo [--seconds 10] [--out DIR] [--filters afcf,ekf]`
+//! `margbus demo [--seconds 10] [--out DIR] [--filters afcf,ekf]`, and the processes
+//! themselves: `margbus ingest|estimator|logger|controller [ARGS]` (the same as the
+//! `margbus-<process>` executables).
 use clap::Parser;
+use iceoryx2::prelude::*;
 use margbus::{demo, print_summary, Cli, Cmd};
+use margbus_msg::cli_config::parse_from;
+use std::ffi::OsString;
 use std::process::ExitCode;
 
+fn process(name: &str, argv: Vec<OsString>) -> Option<Result<(), String>> {
+    set_log_level_from_env_or(LogLevel::Error);
+    Some(match name {
+        "ingest" => margbus_publisher::ingest::run(parse_from(argv)),
+        "estimator" => margbus_estimator::run(parse_from(argv)),
+        "logger" => margbus_consumers::logger::run(parse_from(argv)),
+        "controller" => margbus_consumers::controller::run(parse_from(argv)),
+        _ => return None,
+    })
+}
+
 fn main() -> ExitCode {
+    let args: Vec<OsString> = std::env::args_os().collect();
+    if let Some(name) = args.get(1).and_then(|a| a.to_str()).map(str::to_string) {
+        let argv = std::iter::once(OsString::from(format!("margbus-{name}")))
+            .chain(args[2..].iter().cloned())
+            .collect();
+        if let Some(r) = process(&name, argv) {
+            return match r {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("margbus-{name}: {e}");
+                    ExitCode::from(2)
+                }
+            };
+        }
+    }
     match Cli::parse().cmd {
         Cmd::Demo(d) => {
             let out = d.out.clone();
@@ -18,5 +49,7 @@ fn main() -> ExitCode {
                 }
             }
         }
+        // handled above, before clap; listed so `margbus --help` shows them
+        Cmd::Ingest | Cmd::Estimator | Cmd::Logger | Cmd::Controller => ExitCode::from(2),
     }
 }

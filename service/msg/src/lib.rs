@@ -10,6 +10,7 @@
 //!
 //! Every process opens its services through this crate, so they all agree on the settings.
 
+pub mod cli_config;
 pub mod stats;
 
 use core::fmt;

@@ -1,0 +1,30 @@
+//! The example configurations in deploy/config are accepted by their processes.
+
+use margbus_tests::bin;
+use std::path::PathBuf;
+
+#[test]
+fn every_example_config_is_accepted() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/config");
+    for (file, process) in [
+        ("ingest.toml", "margbus-ingest"),
+        ("estimator-afcf.toml", "margbus-estimator"),
+        ("logger.toml", "margbus-logger"),
+        ("controller.toml", "margbus-controller"),
+    ] {
+        let out = std::process::Command::new(bin(process))
+            .args([
+                "--config",
+                dir.join(file).to_str().unwrap(),
+                "--print-config",
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{file}: {err}");
+        assert!(
+            String::from_utf8_lossy(&out.stdout).contains("domain = \"margbus\""),
+            "{file}"
+        );
+    }
+}
