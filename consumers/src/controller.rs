@@ -8,6 +8,7 @@
 //! It measures the attitude age and the end-to-end latency (sensor timestamp → controller receive).
 
 use clap::Parser;
+use margbus_filters::Quat;
 use margbus_msg::stats::{write_json, Stage};
 use margbus_msg::{now_ns, termination_requested, ActuatorCommand, Attitude, Validator};
 use serde_json::json;
@@ -52,30 +53,12 @@ pub enum State {
     Failsafe = 2,
 }
 
-fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    [
-        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
-    ]
-}
-
-fn from_rpy(r: f64, p: f64, y: f64) -> [f64; 4] {
-    let (sr, cr) = (0.5 * r).sin_cos();
-    let (sp, cp) = (0.5 * p).sin_cos();
-    let (sy, cy) = (0.5 * y).sin_cos();
-    [
-        cy * cp * cr + sy * sp * sr,
-        cy * cp * sr - sy * sp * cr,
-        cy * sp * cr + sy * cp * sr,
-        sy * cp * cr - cy * sp * sr,
-    ]
-}
-
 /// PD torque toward `sp` (body → NED setpoint) from attitude `q` and body rate `w`.
 pub fn pd_torque(sp: [f64; 4], q: [f64; 4], w: [f64; 3], kp: f64, kd: f64) -> [f64; 3] {
-    let e = qmul([sp[0], -sp[1], -sp[2], -sp[3]], q);
+    let e = Quat::from_array(sp)
+        .conj()
+        .mul(&Quat::from_array(q))
+        .to_array();
     let s = if e[0] < 0.0 { -2.0 } else { 2.0 };
     [
         -kp * s * e[1] - kd * w[0],
@@ -125,30 +108,18 @@ pub fn run(cli: Cli) -> Result<(), String> {
         return Err(format!("--stale-ms {}: must be > 0", cli.stale_ms));
     }
     let d = std::f64::consts::PI / 180.0;
-    let sp = from_rpy(
+    let sp = Quat::from_euler(
         cli.setpoint_rpy_deg[0] * d,
         cli.setpoint_rpy_deg[1] * d,
         cli.setpoint_rpy_deg[2] * d,
-    );
+    )
+    .to_array();
     let node = margbus_msg::node(&cli.domain, "margbus-controller").map_err(|e| e.to_string())?;
     let att = margbus_msg::open_attitude(&node, &cli.attitude).map_err(|e| e.to_string())?;
-    let sub = att
-        .pubsub
-        .subscriber_builder()
-        .buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
-        .create()
-        .map_err(|e| format!("cannot subscribe to {}: {e:?}", att.name))?;
-    let listener = att
-        .event
-        .listener_builder()
-        .create()
-        .map_err(|e| format!("cannot listen on {}: {e:?}", att.name))?;
+    let sub = att.subscriber().map_err(|e| e.to_string())?;
+    let listener = att.listener().map_err(|e| e.to_string())?;
     let act = margbus_msg::open_actuator(&node).map_err(|e| e.to_string())?;
-    let publisher = act
-        .pubsub
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("cannot publish on margbus/actuator: {e:?}"))?;
+    let publisher = act.publisher().map_err(|e| e.to_string())?;
     println!("READY");
 
     let stale_ns = (cli.stale_ms * 1e6) as u64;

@@ -13,6 +13,7 @@
 //! `--flush-ms`; a SIGKILL loses at most that much.
 
 use clap::Parser;
+use margbus_filters::quat::{Quat, Q_NED_TO_ENU};
 use margbus_msg::stats::write_json;
 use margbus_msg::{now_ns, termination_requested, validity, Attitude, MargSample, Validator};
 use serde_json::json;
@@ -42,22 +43,6 @@ pub struct Cli {
     /// Do not write the MCAP file.
     #[arg(long)]
     pub no_mcap: bool,
-}
-
-const Q_NED_TO_ENU: [f64; 4] = [
-    0.0,
-    core::f64::consts::FRAC_1_SQRT_2,
-    core::f64::consts::FRAC_1_SQRT_2,
-    0.0,
-];
-
-fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    [
-        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
-    ]
 }
 
 struct Mcap {
@@ -150,26 +135,12 @@ pub fn run(cli: Cli) -> Result<(), String> {
         .map_err(|e| format!("cannot create {}: {e}", cli.out.display()))?;
     let node = margbus_msg::node(&cli.domain, "margbus-logger").map_err(|e| e.to_string())?;
     let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-    let marg_sub = marg
-        .pubsub
-        .subscriber_builder()
-        .buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
-        .create()
-        .map_err(|e| format!("cannot subscribe to margbus/marg: {e:?}"))?;
-    let listener = marg
-        .event
-        .listener_builder()
-        .create()
-        .map_err(|e| format!("cannot listen on margbus/marg: {e:?}"))?;
+    let marg_sub = marg.subscriber().map_err(|e| e.to_string())?;
+    let listener = marg.listener().map_err(|e| e.to_string())?;
     let mut atts = Vec::new();
     for n in &cli.attitude {
         let t = margbus_msg::open_attitude(&node, n).map_err(|e| e.to_string())?;
-        let sub = t
-            .pubsub
-            .subscriber_builder()
-            .buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
-            .create()
-            .map_err(|e| format!("cannot subscribe to {}: {e:?}", t.name))?;
+        let sub = t.subscriber().map_err(|e| e.to_string())?;
         let path = cli.out.join(format!("attitude_{n}.csv"));
         let mut w = BufWriter::new(
             File::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?,
@@ -210,7 +181,9 @@ pub fn run(cli: Cli) -> Result<(), String> {
             let base = *t0.get_or_insert(s.t_sample_ns);
             let t_s = s.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
             let q = if s.validity & validity::TRUTH != 0 {
-                qmul(Q_NED_TO_ENU, s.truth_q_body_to_ned)
+                Q_NED_TO_ENU
+                    .mul(&Quat::from_array(s.truth_q_body_to_ned))
+                    .to_array()
             } else {
                 [f64::NAN; 4]
             };

@@ -7,7 +7,6 @@
 use crate::csv;
 use crate::sim::{Scenario, SimConfig, Simulator};
 use clap::{Parser, Subcommand};
-use iceoryx2::service::port_factory::PortFactory;
 use margbus_filters::quat::Q_NED_TO_ENU;
 use margbus_msg::stats::{write_json, Stage};
 use margbus_msg::{now_ns, sleep_until_ns, termination_requested, validity, MargSample};
@@ -109,23 +108,15 @@ pub fn run(cli: Cli) -> Result<(), String> {
     };
     let node = margbus_msg::node(&cli.domain, "margbus-ingest").map_err(|e| e.to_string())?;
     let topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-    let publisher = topic
-        .pubsub
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("cannot create the margbus/marg publisher: {e:?}"))?;
-    let notifier = topic
-        .event
-        .notifier_builder()
-        .create()
-        .map_err(|e| format!("cannot create the margbus/marg notifier: {e:?}"))?;
+    let publisher = topic.publisher().map_err(|e| e.to_string())?;
+    let notifier = topic.notifier().map_err(|e| e.to_string())?;
 
     let t_wait = now_ns();
-    while topic.pubsub.dynamic_config().number_of_subscribers() < cli.wait_subscribers {
+    while topic.subscribers() < cli.wait_subscribers {
         if termination_requested() || now_ns() - t_wait > 10_000_000_000 {
             return Err(format!(
                 "only {} of {} subscribers connected to margbus/marg after 10 s",
-                topic.pubsub.dynamic_config().number_of_subscribers(),
+                topic.subscribers(),
                 cli.wait_subscribers
             ));
         }

@@ -66,6 +66,33 @@ pub struct Cli {
     /// Print a latency table every this many seconds (0: only at exit).
     #[arg(long, default_value_t = 5.0)]
     pub report_every_s: f64,
+    /// Filter parameters: a TOML file with an `[afcf]` table (AFCF and FCF) and/or an `[ekf]`
+    /// table, keys as in `margbus_filters::afcf::Params` / `ekf::Params`; missing keys keep
+    /// their defaults.
+    #[arg(long)]
+    pub filter_params: Option<PathBuf>,
+}
+
+/// The filter-parameter file.
+#[derive(serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ParamsFile {
+    afcf: Option<margbus_filters::afcf::Params>,
+    ekf: Option<margbus_filters::ekf::Params>,
+}
+
+/// Builds the chosen filter with the parameters of `file` (defaults without one).
+pub fn build_filter(kind: FilterKind, file: Option<&std::path::Path>) -> Result<Box<dyn AttitudeFilter + Send>, String> {
+    let pf = match file {
+        None => ParamsFile::default(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+            toml::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?
+        }
+    };
+    let where_ = file.map(|p| format!("{}: ", p.display())).unwrap_or_default();
+    kind.build_with(pf.afcf.unwrap_or_default(), pf.ekf.unwrap_or_default())
+        .map_err(|e| format!("{where_}{e}"))
 }
 
 /// The latency stages this process measures (ARCHITECTURE.md).
@@ -240,35 +267,19 @@ pub fn run(cli: Cli) -> Result<(), String> {
     {
         return Err(format!("--name `{name}`: 1-16 characters of [A-Za-z0-9_-]"));
     }
+    let filter = build_filter(cli.filter, cli.filter_params.as_deref())?;
     let rt = setup_rt(&cli);
     let node = margbus_msg::node(&cli.domain, &format!("margbus-estimator-{name}"))
         .map_err(|e| e.to_string())?;
     let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
     let att = margbus_msg::open_attitude(&node, &name).map_err(|e| e.to_string())?;
-    let subscriber = marg
-        .pubsub
-        .subscriber_builder()
-        .buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
-        .create()
-        .map_err(|e| format!("cannot subscribe to margbus/marg: {e:?}"))?;
-    let listener = marg
-        .event
-        .listener_builder()
-        .create()
-        .map_err(|e| format!("cannot listen on margbus/marg: {e:?}"))?;
-    let publisher = att
-        .pubsub
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("cannot publish on {}: {e:?}", att.name))?;
-    let notifier = att
-        .event
-        .notifier_builder()
-        .create()
-        .map_err(|e| format!("cannot notify on {}: {e:?}", att.name))?;
+    let subscriber = marg.subscriber().map_err(|e| e.to_string())?;
+    let listener = marg.listener().map_err(|e| e.to_string())?;
+    let publisher = att.publisher().map_err(|e| e.to_string())?;
+    let notifier = att.notifier().map_err(|e| e.to_string())?;
     println!("READY");
 
-    let mut proc = Processor::new(cli.filter.build(), &name);
+    let mut proc = Processor::new(filter, &name);
     let mut st = Stages::new();
     let period_ns = (1e9 / cli.rate_hz) as u64;
     let start = now_ns();

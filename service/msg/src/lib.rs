@@ -296,6 +296,47 @@ pub struct Topic<T: core::fmt::Debug + ZeroCopySend + 'static> {
     pub name: String,
 }
 
+type Port<P> = Result<P, OpenError>;
+
+impl<T: core::fmt::Debug + ZeroCopySend + 'static> Topic<T> {
+    /// A subscriber with the margbus buffer (0.5 s at 2 kHz).
+    pub fn subscriber(&self) -> Port<iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>> {
+        self.pubsub
+            .subscriber_builder()
+            .buffer_size(SUBSCRIBER_BUFFER)
+            .create()
+            .map_err(|e| OpenError(format!("cannot subscribe to {}: {e:?}", self.name)))
+    }
+
+    pub fn publisher(&self) -> Port<iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>> {
+        self.pubsub
+            .publisher_builder()
+            .create()
+            .map_err(|e| OpenError(format!("cannot publish on {}: {e:?}", self.name)))
+    }
+
+    /// A listener on the topic's sample event.
+    pub fn listener(&self) -> Port<iceoryx2::port::listener::Listener<ipc::Service>> {
+        self.event
+            .listener_builder()
+            .create()
+            .map_err(|e| OpenError(format!("cannot listen on {}: {e:?}", self.name)))
+    }
+
+    pub fn notifier(&self) -> Port<iceoryx2::port::notifier::Notifier<ipc::Service>> {
+        self.event
+            .notifier_builder()
+            .create()
+            .map_err(|e| OpenError(format!("cannot notify on {}: {e:?}", self.name)))
+    }
+
+    /// Subscribers connected now.
+    pub fn subscribers(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory;
+        self.pubsub.dynamic_config().number_of_subscribers()
+    }
+}
+
 fn open_topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
