@@ -82,15 +82,21 @@ struct ParamsFile {
 }
 
 /// Builds the chosen filter with the parameters of `file` (defaults without one).
-pub fn build_filter(kind: FilterKind, file: Option<&std::path::Path>) -> Result<Box<dyn AttitudeFilter + Send>, String> {
+pub fn build_filter(
+    kind: FilterKind,
+    file: Option<&std::path::Path>,
+) -> Result<Box<dyn AttitudeFilter + Send>, String> {
     let pf = match file {
         None => ParamsFile::default(),
         Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| format!("cannot read {}: {e}", p.display()))?;
             toml::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?
         }
     };
-    let where_ = file.map(|p| format!("{}: ", p.display())).unwrap_or_default();
+    let where_ = file
+        .map(|p| format!("{}: ", p.display()))
+        .unwrap_or_default();
     kind.build_with(pf.afcf.unwrap_or_default(), pf.ekf.unwrap_or_default())
         .map_err(|e| format!("{where_}{e}"))
 }

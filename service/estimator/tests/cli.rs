@@ -59,6 +59,8 @@ fn filter_parameters_come_from_toml_and_bad_ones_are_named() {
     // the [ekf] table is checked when the EKF is built
     let p = dir.join("e.toml");
     std::fs::write(&p, "[ekf]\nsigma_acc = -1\n").unwrap();
-    let e = margbus_estimator::build_filter(margbus_estimator::FilterKind::Ekf, Some(&p)).map(|_| ()).unwrap_err();
+    let e = margbus_estimator::build_filter(margbus_estimator::FilterKind::Ekf, Some(&p))
+        .map(|_| ())
+        .unwrap_err();
     assert!(e.contains("`sigma_acc` must be finite and > 0"), "{e}");
 }
