@@ -277,10 +277,12 @@ fn the_controller_leaves_and_reenters_failsafe_with_the_attitude_stream() {
     est2.stop();
     ingest.stop();
     let c = read_json(&out.join("controller.json"));
-    assert_eq!(c["failsafe_entries"].as_u64(), Some(1), "{c}\n{err}");
+    // at least the one entry for the 300 ms without an estimator (a VM stall of > 20 ms while
+    // active would rightly add another: ~21 ms scheduling stalls were seen on this machine)
+    assert!(c["failsafe_entries"].as_u64().unwrap() >= 1, "{c}\n{err}");
     let fs = c["failsafe_ms"].as_f64().unwrap();
     assert!(
-        fs > 100.0,
+        fs > 250.0,
         "about 300 ms without attitude, measured {fs} ms"
     );
     assert_eq!(c["final_state"], "active", "{err}");
