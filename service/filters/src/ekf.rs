@@ -286,7 +286,7 @@ impl Ekf {
         fl.set(Flags::ACC_REJECTED, a.is_some() && wa.is_none());
         fl.set(
             Flags::MAG_REJECTED,
-            m.is_some() && wa.is_some() && wm.is_none(),
+            m.is_some() && self.state.m_ref.is_some() && wm.is_none(),
         );
         let ra = wa.map(|k| self.params.sigma_acc * self.params.sigma_acc / k);
         let rm = wm.map(|k| self.params.sigma_mag * self.params.sigma_mag / k);
@@ -313,11 +313,10 @@ impl Ekf {
             (_, _, Some(m), Some(rm), Some(mr)) => {
                 let (hm, jm) = measure(&self.state.q, &mr);
                 self.correct(&m, &hm, &jm, &Vec3::repeat(rm));
-                self.state.heading_valid = true;
             }
             _ => {}
         }
-        if rm.is_some() && m.is_some() {
+        if rm.is_some() {
             self.state.heading_valid = true;
         }
         let s = &self.state;
@@ -330,9 +329,7 @@ impl Ekf {
             fl.insert(Flags::NUMERIC_GUARD);
             return self.output(fl, 0.0, 0.0, e_a, e_m);
         }
-        let mu_a = if ra.is_some() { wa.unwrap_or(0.0) } else { 0.0 };
-        let mu_m = if rm.is_some() { wm.unwrap_or(0.0) } else { 0.0 };
-        self.output(fl, mu_a, mu_m, e_a, e_m)
+        self.output(fl, wa.unwrap_or(0.0), wm.unwrap_or(0.0), e_a, e_m)
     }
 
     fn predict(&mut self, w: &Vec3, dt: f64) {

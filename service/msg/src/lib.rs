@@ -281,7 +281,7 @@ fn explain<E: fmt::Debug>(what: &str, e: E) -> OpenError {
             ": the service exists with another payload version or layout (this process speaks \
              {ATTR_PAYLOAD_VERSION} = {PAYLOAD_VERSION}); stop the other processes or rebuild them from the same margbus version"
         )
-    } else if s.contains("InsufficientPermissions") || s.contains("Permission") {
+    } else if s.contains("Permission") {
         ": permission denied (iceoryx2 segments belong to the user that created them; run every margbus process as the same service user)".to_string()
     } else {
         String::new()
