@@ -1,9 +1,11 @@
-//! Per-update cost of margbus's filters on recorded samples (BROAD trial 07, fast rotation,
-//! 20 000 samples looped), concrete types (no dynamic dispatch).
+//! Per-update cost of margbus's filters and the peer crates a user would pick instead
+//! (ahrs Madgwick and Mahony, imu-fusion, vqf-rs), on the same recorded samples (BROAD trial
+//! 07, fast rotation, 20 000 samples looped) in one run, concrete types (no dynamic dispatch).
+//! Prints a table of the medians and their ratio to AFCF after criterion's own output.
 //! `cargo bench -p margbus-bench --bench filters`
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use margbus_bench::data_dir;
+use criterion::{criterion_group, Criterion, Throughput};
+use margbus_bench::{data_dir, peers};
 use margbus_filters::{afcf, ekf, Afcf, AttitudeFilter, Ekf};
 use margbus_publisher::Row;
 use std::hint::black_box;
@@ -60,8 +62,45 @@ fn per_update(c: &mut Criterion) {
         rows,
         dt,
     );
+    bench_one(&mut g, "madgwick", peers::Madgwick::new(dt), rows, dt);
+    bench_one(&mut g, "mahony", peers::Mahony::new(dt), rows, dt);
+    bench_one(&mut g, "fusion", peers::Fusion::new(dt), rows, dt);
+    bench_one(&mut g, "vqf", peers::Vqf::new(dt), rows, dt);
     g.finish();
 }
 
+/// criterion's estimate for `update/<name>`: (median, lower, upper) ns.
+fn median(name: &str) -> Option<(f64, f64, f64)> {
+    let dir = std::env::var("CARGO_TARGET_DIR")
+        .unwrap_or_else(|_| format!("{}/../target", env!("CARGO_MANIFEST_DIR")));
+    let p = format!("{dir}/criterion/update/{name}/new/estimates.json");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok()?;
+    let m = &v["median"];
+    Some((
+        m["point_estimate"].as_f64()?,
+        m["confidence_interval"]["lower_bound"].as_f64()?,
+        m["confidence_interval"]["upper_bound"].as_f64()?,
+    ))
+}
+
+fn table() {
+    let names = ["afcf", "fcf", "ekf", "madgwick", "mahony", "fusion", "vqf"];
+    let Some((afcf, ..)) = median("afcf") else {
+        return;
+    };
+    println!("\n| filter | ns/update (median) | 95% interval | ratio to AFCF |");
+    println!("|---|---:|---:|---:|");
+    for n in names {
+        if let Some((m, lo, hi)) = median(n) {
+            println!("| {n} | {m:.1} | {lo:.1}–{hi:.1} | {:.2} |", m / afcf);
+        }
+    }
+}
+
 criterion_group!(benches, per_update);
-criterion_main!(benches);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    table();
+}

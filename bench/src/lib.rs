@@ -1,8 +1,13 @@
 //! margbus-bench: evaluation harnesses shared by `margbus-eval`, the accuracy tests and the
 //! benchmarks.
 
+pub mod accuracy;
 pub mod eval;
+pub mod latency;
+pub mod peers;
+pub mod plot;
 pub mod simeval;
+pub mod soak;
 
 use std::path::PathBuf;
 

@@ -129,6 +129,36 @@ impl Mcap {
     }
 }
 
+/// A CSV file written in whole lines only: rows go into a buffer, and each flush hands the
+/// kernel one `write()` of complete lines, so a SIGKILL between flushes loses at most the
+/// rows of the last flush interval and leaves no half line behind. (A kill that lands
+/// *inside* that write() can, on Linux, still end a file at a page boundary: the kernel
+/// checks for fatal signals between the pages of one write. The window is the syscall's
+/// few microseconds per flush.)
+pub struct LineFile {
+    f: File,
+    /// Complete lines not yet written.
+    pub buf: Vec<u8>,
+}
+
+impl LineFile {
+    pub fn create(path: &std::path::Path) -> Result<Self, String> {
+        Ok(LineFile {
+            f: File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?,
+            buf: Vec::with_capacity(1 << 16),
+        })
+    }
+
+    /// Writes the buffered lines.
+    pub fn commit(&mut self) -> std::io::Result<()> {
+        if !self.buf.is_empty() {
+            self.f.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+}
+
 /// Runs the logger until SIGINT/SIGTERM.
 pub fn run(cli: Cli) -> Result<(), String> {
     std::fs::create_dir_all(&cli.out)
@@ -142,19 +172,14 @@ pub fn run(cli: Cli) -> Result<(), String> {
         let t = margbus_msg::open_attitude(&node, n).map_err(|e| e.to_string())?;
         let sub = t.subscriber().map_err(|e| e.to_string())?;
         let path = cli.out.join(format!("attitude_{n}.csv"));
-        let mut w = BufWriter::new(
-            File::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?,
-        );
-        writeln!(w, "seq,source_seq,t_s,qw,qx,qy,qz,flags").map_err(|e| e.to_string())?;
+        let mut w = LineFile::create(&path)?;
+        writeln!(w.buf, "seq,source_seq,t_s,qw,qx,qy,qz,flags").map_err(|e| e.to_string())?;
         atts.push((n.clone(), t, sub, w, Validator::default(), 0u64));
     }
     let marg_path = cli.out.join("marg.csv");
-    let mut marg_csv = BufWriter::new(
-        File::create(&marg_path)
-            .map_err(|e| format!("cannot create {}: {e}", marg_path.display()))?,
-    );
+    let mut marg_csv = LineFile::create(&marg_path)?;
     writeln!(
-        marg_csv,
+        marg_csv.buf,
         "t_s,gx,gy,gz,ax,ay,az,mx,my,mz,qw,qx,qy,qz,movement"
     )
     .map_err(|e| e.to_string())?;
@@ -189,7 +214,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             };
             let (g, f, m) = (s.gyro_rad_s, s.specific_force_m_s2, s.mag_ut);
             writeln!(
-                marg_csv,
+                marg_csv.buf,
                 "{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{},0",
                 g[0], g[1], g[2], f[0], f[1], f[2], m[0], m[1], m[2], q[0], q[1], q[2], q[3]
             )
@@ -214,7 +239,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 let t_s = a.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
                 let q = a.q_body_to_ned;
                 writeln!(
-                    w,
+                    w.buf,
                     "{},{},{t_s},{},{},{},{},{}",
                     a.seq, a.source_seq, q[0], q[1], q[2], q[3], a.flags
                 )
@@ -232,9 +257,9 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
         let now = now_ns();
         if stop || now - last_flush >= cli.flush_ms * 1_000_000 {
-            marg_csv.flush().map_err(io)?;
+            marg_csv.commit().map_err(io)?;
             for (_, _, _, w, _, _) in atts.iter_mut() {
-                w.flush().map_err(io)?;
+                w.commit().map_err(io)?;
             }
             last_flush = now;
         }

@@ -31,6 +31,15 @@ pub struct Cli {
     /// Write a JSON summary here on exit.
     #[arg(long)]
     pub summary: Option<PathBuf>,
+    /// Pin to this CPU id.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority (1-99) for the publishing loop; needs CAP_SYS_NICE or RLIMIT_RTPRIO.
+    #[arg(long)]
+    pub rt_priority: Option<i32>,
+    /// Lock all memory (mlockall) so the loop never page-faults.
+    #[arg(long)]
+    pub mlockall: bool,
     #[command(subcommand)]
     pub source: Source,
 }
@@ -62,6 +71,24 @@ pub enum Source {
 enum Feed {
     Sim(Simulator, u64),
     Replay(Vec<csv::Row>, usize),
+}
+
+/// The simulator's next sample as the payload, stamped with `deadline` (CLOCK_MONOTONIC ns)
+/// as its sensor time; `t_publish_ns` is left for the publisher to fill in.
+pub fn sim_sample(sim: &mut Simulator, seq: u64, deadline: u64, period_ns: u64) -> MargSample {
+    let s = sim.next().expect("the simulator never ends");
+    MargSample {
+        seq,
+        t_sample_ns: deadline,
+        t_publish_ns: 0,
+        period_ns,
+        gyro_rad_s: s.gyro_rad_s.into(),
+        specific_force_m_s2: s.accel_m_s2.into(),
+        mag_ut: s.mag_ut.into(),
+        truth_q_body_to_ned: s.q_true.to_array(),
+        validity: validity::GYRO | validity::ACCEL | validity::MAG | validity::TRUTH,
+        reserved: 0,
+    }
 }
 
 /// Runs the ingest until the source ends, the time is up, or SIGINT/SIGTERM.
@@ -106,6 +133,14 @@ pub fn run(cli: Cli) -> Result<(), String> {
             (Feed::Replay(rec.rows, 0), (p * 1e9).round() as u64, *speed)
         }
     };
+    let rt = margbus_msg::rt::setup(
+        "margbus-ingest",
+        margbus_msg::rt::Request {
+            cpu: cli.cpu,
+            rt_priority: cli.rt_priority,
+            mlockall: cli.mlockall,
+        },
+    );
     let node = margbus_msg::node(&cli.domain, "margbus-ingest").map_err(|e| e.to_string())?;
     let topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
     let publisher = topic.publisher().map_err(|e| e.to_string())?;
@@ -142,26 +177,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             Feed::Sim(sim, k) => {
                 let d = t0 + *k * period_ns;
                 *k += 1;
-                let s = sim.next().expect("the simulator never ends");
-                let q = s.q_true;
-                (
-                    d,
-                    MargSample {
-                        seq,
-                        t_sample_ns: d,
-                        t_publish_ns: 0,
-                        period_ns,
-                        gyro_rad_s: s.gyro_rad_s.into(),
-                        specific_force_m_s2: s.accel_m_s2.into(),
-                        mag_ut: s.mag_ut.into(),
-                        truth_q_body_to_ned: q.to_array(),
-                        validity: validity::GYRO
-                            | validity::ACCEL
-                            | validity::MAG
-                            | validity::TRUTH,
-                        reserved: 0,
-                    },
-                )
+                (d, sim_sample(sim, seq, d, period_ns))
             }
             Feed::Replay(rows, i) => {
                 let Some(r) = rows.get(*i) else { break };
@@ -234,6 +250,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "samples_published": published,
         "deadline_misses": deadline_misses,
         "period_ns": period_ns,
+        "realtime": rt,
         "latency_ns": { "ingest_deadline_to_publish": lateness.summary() },
     });
     eprintln!("margbus-ingest: published {published} samples, {deadline_misses} deadlines missed by more than a period");

@@ -1,6 +1,7 @@
 //! The CSV reader reads the shared recordings and reports malformed input precisely.
 
 use margbus_publisher::csv::{parse_str, read_recording};
+use proptest::strategy::Strategy;
 use std::path::PathBuf;
 
 const HEADER: &str = "t_s,gx,gy,gz,ax,ay,az,mx,my,mz,qw,qx,qy,qz,movement";
@@ -116,12 +117,45 @@ fn a_missing_file_and_an_empty_file_say_so() {
         .contains("empty file"));
 }
 
+/// Cases per fuzz property: 2000 by default (CI); `bench/fuzz.sh` runs 10^6.
+fn fuzz_cases() -> u32 {
+    std::env::var("MARGBUS_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2000)
+}
+
 proptest::proptest! {
-    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(fuzz_cases()))]
     /// Whatever bytes arrive, the reader answers with rows or an error, never a panic.
     #[test]
-    fn arbitrary_text_never_panics(body in "[0-9a-zA-Z.,+\\-\\n ]{0,400}") {
+    fn fuzz_arbitrary_text_never_panics(body in "[0-9a-zA-Z.,+\\-\\n ]{0,400}") {
         let _ = parse_str(&format!("{HEADER}\n{body}"), "fuzz.csv");
         let _ = parse_str(&body, "fuzz.csv");
+    }
+
+    /// Rows that look almost right (numbers, NaN, inf, missing and extra fields, stray
+    /// characters) after a valid header: rows or an error naming a line, never a panic.
+    #[test]
+    fn fuzz_near_valid_rows_never_panic(
+        rows in proptest::collection::vec(
+            proptest::collection::vec(
+                proptest::prop_oneof![
+                    proptest::num::f64::ANY.prop_map(|v| v.to_string()),
+                    proptest::strategy::Just("NaN".to_string()),
+                    proptest::strategy::Just("inf".to_string()),
+                    proptest::strategy::Just(String::new()),
+                    "[-+0-9.eE]{1,12}",
+                ],
+                0..18,
+            ),
+            0..8,
+        )
+    ) {
+        let body: Vec<String> = rows.iter().map(|r| r.join(",")).collect();
+        match parse_str(&format!("{HEADER}\n{}", body.join("\n")), "fuzz.csv") {
+            Ok(_) => {}
+            Err(e) => proptest::prop_assert!(e.to_string().contains("fuzz.csv"), "{}", e),
+        }
     }
 }

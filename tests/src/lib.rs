@@ -84,6 +84,17 @@ pub fn start(name: &str, args: &[&str]) -> Proc {
 }
 
 impl Proc {
+    /// SIGKILL (a crash: no clean-up of any kind) and reap.
+    pub fn kill9(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// The pid, for signals.
+    pub fn pid(&self) -> i32 {
+        self.child.id() as i32
+    }
+
     /// SIGTERM, then wait (10 s at most); the exit must be clean.
     pub fn stop(self) -> String {
         // SAFETY: signalling our own child.
@@ -132,4 +143,35 @@ pub fn read_csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
     (header, rows)
+}
+
+/// Once every process of `dom` has exited: runs margbus's domain clean-up (what the launcher
+/// does after its children) and asserts nothing of the domain is left in `/dev/shm` or the
+/// iceoryx2 root path.
+pub fn assert_domain_clean(dom: &str) {
+    let left = margbus_msg::cleanup_domain(dom).expect("cleanup");
+    assert!(left.is_empty(), "left behind by domain {dom}: {left:#?}");
+}
+
+/// Numeric CSV that must be whole: every line has the header's column count and parses.
+pub fn read_csv_strict(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    assert!(
+        text.is_empty() || text.ends_with('\n'),
+        "{}: the last line is torn: {:?}",
+        p.display(),
+        text.lines().last()
+    );
+    let (h, rows) = read_csv(p);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(
+            r.len(),
+            h.len(),
+            "{} line {}: {} columns",
+            p.display(),
+            i + 2,
+            r.len()
+        );
+    }
+    (h, rows)
 }

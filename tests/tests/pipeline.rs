@@ -7,7 +7,8 @@ use std::time::Duration;
 
 const Q_NED_TO_ENU: Quat = margbus_filters::quat::Q_NED_TO_ENU;
 
-/// Attitude CSV rows: (seq, source_seq, q body → NED).
+/// Attitude CSV rows: (seq, source_seq, q body → NED), fresh estimates only: the
+/// `INPUT_STALE` republishes after the ingest ends are tested in faults.rs.
 fn attitudes(p: &std::path::Path) -> Vec<(u64, u64, Quat)> {
     let (h, rows) = read_csv(p);
     assert_eq!(
@@ -15,6 +16,7 @@ fn attitudes(p: &std::path::Path) -> Vec<(u64, u64, Quat)> {
         ["seq", "source_seq", "t_s", "qw", "qx", "qy", "qz", "flags"]
     );
     rows.iter()
+        .filter(|r| (r[7] as u32) & margbus_msg::attitude_flags::INPUT_STALE == 0)
         .map(|r| (r[0] as u64, r[1] as u64, Quat::new(r[3], r[4], r[5], r[6])))
         .collect()
 }
@@ -55,6 +57,7 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     std::thread::sleep(Duration::from_millis(200));
     est.stop();
     logger.stop();
+    assert_domain_clean(&dom);
 
     let n = read_json(&out.join("ingest.json"))["samples_published"]
         .as_u64()
@@ -65,7 +68,8 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     assert_eq!(e["sequence_gaps"].as_u64(), Some(0));
     let l = read_json(&out.join("logger.json"));
     assert_eq!(l["marg_rows"].as_u64(), Some(n));
-    assert_eq!(l["attitude"]["afcf"]["rows"].as_u64(), Some(n));
+    let stale = e["stale_published"].as_u64().unwrap();
+    assert_eq!(l["attitude"]["afcf"]["rows"].as_u64(), Some(n + stale));
     assert_eq!(l["sequence_gaps"].as_u64(), Some(0));
 
     // one attitude per sample, in order
@@ -105,7 +109,7 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
         }
         serde_json::from_slice::<serde_json::Value>(&m.data).expect("JSON message");
     }
-    assert_eq!((marg, attn), (n, n));
+    assert_eq!((marg, attn), (n, n + stale));
 }
 
 #[test]
@@ -178,6 +182,7 @@ fn a_replayed_broad_trial_gives_the_same_quaternions_as_margbus_eval() {
     a.stop();
     e.stop();
     logger.stop();
+    assert_domain_clean(&dom);
 
     for filter in ["afcf", "ekf"] {
         let eval_out = out.join(format!("eval_{filter}.csv"));
@@ -232,7 +237,7 @@ fn a_payload_version_mismatch_is_refused_with_a_clear_error() {
         .publish_subscribe::<margbus_msg::MargSample>()
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
-        .history_size(0)
+        .history_size(margbus_msg::MARG_HISTORY)
         .max_subscribers(margbus_msg::MAX_SUBSCRIBERS)
         .max_publishers(margbus_msg::MAX_PUBLISHERS)
         .max_nodes(margbus_msg::MAX_NODES)
@@ -249,6 +254,9 @@ fn a_payload_version_mismatch_is_refused_with_a_clear_error() {
         err.contains("payload version") && err.contains("margbus/marg"),
         "{err}"
     );
+    drop(_service);
+    drop(node);
+    assert_domain_clean(&dom);
 }
 
 #[test]
@@ -276,6 +284,7 @@ fn the_controller_leaves_and_reenters_failsafe_with_the_attitude_stream() {
     let err = ctl.stop();
     est2.stop();
     ingest.stop();
+    assert_domain_clean(&dom);
     let c = read_json(&out.join("controller.json"));
     // at least the one entry for the 300 ms without an estimator (a VM stall of > 20 ms while
     // active would rightly add another: ~21 ms scheduling stalls were seen on this machine)

@@ -57,6 +57,11 @@ pub struct Cli {
     /// Lock all memory (mlockall) so the loop never page-faults.
     #[arg(long)]
     pub mlockall: bool,
+    /// Input deadline, ms: when no sample has arrived for this long (the ingest died or
+    /// stalled), the last attitude is republished flagged `INPUT_STALE` (not valid), once per
+    /// deadline, until samples return. 0 disables it.
+    #[arg(long, default_value_t = 20.0)]
+    pub input_timeout_ms: f64,
     /// Stop after this many seconds (default: until SIGTERM).
     #[arg(long)]
     pub seconds: Option<f64>,
@@ -141,41 +146,19 @@ fn stage_key(s: &Stage) -> String {
         .to_lowercase()
 }
 
-/// Real-time setup: each request is tried once; a refusal is reported, not fatal.
 fn setup_rt(cli: &Cli) -> serde_json::Value {
-    let mut granted = json!({});
-    if let Some(cpu) = cli.cpu {
-        let ok = core_affinity::set_for_current(core_affinity::CoreId { id: cpu });
-        if !ok {
-            eprintln!("margbus-estimator: could not pin to CPU {cpu}; running unpinned");
-        }
-        granted["cpu"] = json!({ "requested": cpu, "granted": ok });
-    }
-    if let Some(p) = cli.rt_priority {
-        let param = libc::sched_param { sched_priority: p };
-        // SAFETY: sched_setscheduler on the calling thread (pid 0) with a valid param.
-        let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-        if r != 0 {
-            eprintln!(
-                "margbus-estimator: SCHED_FIFO {p} refused ({}); running SCHED_OTHER",
-                std::io::Error::last_os_error()
-            );
-        }
-        granted["rt_priority"] = json!({ "requested": p, "granted": r == 0 });
-    }
-    if cli.mlockall {
-        // SAFETY: plain syscall with valid flags.
-        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-        if r != 0 {
-            eprintln!(
-                "margbus-estimator: mlockall refused ({}); memory may page",
-                std::io::Error::last_os_error()
-            );
-        }
-        granted["mlockall"] = json!(r == 0);
-    }
-    granted
+    margbus_msg::rt::setup(
+        "margbus-estimator",
+        margbus_msg::rt::Request {
+            cpu: cli.cpu,
+            rt_priority: cli.rt_priority,
+            mlockall: cli.mlockall,
+        },
+    )
 }
+
+/// How far back a restarted estimator's warm start reaches into the history, s.
+pub const WARM_WINDOW_S: f64 = 1.0;
 
 /// The per-sample work: filter update and the Attitude it answers with.
 pub struct Processor {
@@ -184,6 +167,13 @@ pub struct Processor {
     validator: Validator,
     prev_t_sample_ns: Option<u64>,
     seq: u64,
+    /// Samples published before this process subscribed (iceoryx2 history), held for the
+    /// warm start; capacity fixed at construction, so pushing never allocates.
+    history: Vec<MargSample>,
+    /// CLOCK_MONOTONIC time of subscribing: samples published earlier are history.
+    connected_ns: u64,
+    /// History samples taken into a warm start.
+    pub history_used: u64,
 }
 
 impl Processor {
@@ -194,11 +184,81 @@ impl Processor {
             validator: Validator::default(),
             prev_t_sample_ns: None,
             seq: 0,
+            history: Vec::with_capacity(margbus_msg::MARG_HISTORY),
+            connected_ns: 0,
+            history_used: 0,
         }
+    }
+
+    /// Samples published before `t_ns` (CLOCK_MONOTONIC) are history: they are not answered,
+    /// they seed the first estimate. Call it when the subscriber is created.
+    pub fn set_connected(&mut self, t_ns: u64) {
+        self.connected_ns = t_ns;
+    }
+
+    /// The first estimate's inputs from the history plus the sample `s` it answers: the mean
+    /// specific force and field over the last [`WARM_WINDOW_S`], each sample's vectors carried
+    /// into `s`'s body frame by integrating the gyro between them. A single sample is noisy
+    /// and, while swinging, tilted by the lever-arm acceleration; their mean over a second is
+    /// neither (measured on the SPEC simulator: a worst first-sample error of 14.9° from one
+    /// sample, 3.9° from a 1 s window, over 387 restart times while swinging). `None`
+    /// without usable history.
+    fn warm_mean(&self, s: &MargSample) -> Option<(Vec3, Vec3)> {
+        use margbus_filters::afcf::{propagate, GyroMode};
+        let fin = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+        let usable =
+            |k: &MargSample| fin(&k.specific_force_m_s2) && fin(&k.mag_ut) && fin(&k.gyro_rad_s);
+        if !usable(s) {
+            return None;
+        }
+        // the oldest history sample reachable from `s` without a gap or a bad value
+        let h = &self.history;
+        let mut start = h.len();
+        let mut later = s.t_sample_ns;
+        while start > 0 {
+            let k = &h[start - 1];
+            let dt = later as f64 * 1e-9 - k.t_sample_ns as f64 * 1e-9;
+            let age = s.t_sample_ns as f64 * 1e-9 - k.t_sample_ns as f64 * 1e-9;
+            if !(dt > 0.0 && dt < 0.05 && age <= WARM_WINDOW_S && usable(k)) {
+                break;
+            }
+            later = k.t_sample_ns;
+            start -= 1;
+        }
+        if start == h.len() {
+            return None;
+        }
+        // integrate the body's turn from the oldest sample to `s`, summing in that frame
+        let (mut q, mut f_sum, mut h_sum) = (
+            margbus_filters::Quat::IDENTITY,
+            Vec3::zeros(),
+            Vec3::zeros(),
+        );
+        let mut prev_t = h[start].t_sample_ns;
+        let mut n = 0usize;
+        for k in h[start..].iter().chain(core::iter::once(s)) {
+            let dt = k.t_sample_ns.saturating_sub(prev_t) as f64 * 1e-9;
+            if dt > 0.0 {
+                q = propagate(&q, &Vec3::from(k.gyro_rad_s), dt, GyroMode::Exact).normalize();
+            }
+            prev_t = k.t_sample_ns;
+            f_sum += q.rotate(&Vec3::from(k.specific_force_m_s2));
+            h_sum += q.rotate(&Vec3::from(k.mag_ut));
+            n += 1;
+        }
+        let inv = 1.0 / n as f64;
+        Some((q.rotate_inv(&(f_sum * inv)), q.rotate_inv(&(h_sum * inv))))
     }
 
     pub fn validator(&self) -> &Validator {
         &self.validator
+    }
+
+    /// Takes the next attitude sequence number for a message that is not a new estimate
+    /// (a stale republish), so the attitude stream's `seq` stays gap-free.
+    pub fn next_seq(&mut self) -> u64 {
+        self.seq += 1;
+        self.seq - 1
     }
 
     /// Runs the filter on `s`; `None` when the sample is refused (sequence going backwards).
@@ -215,8 +275,27 @@ impl Processor {
                     extra |= attitude_flags::STREAM_RESTART;
                 }
                 self.prev_t_sample_ns = None;
+                self.history.clear();
             }
             Ok(false) => {}
+        }
+        if self.prev_t_sample_ns.is_none() && s.t_publish_ns < self.connected_ns {
+            // published before we subscribed: keep it for the warm start, do not answer it
+            if self.history.len() == self.history.capacity() {
+                self.history.remove(0);
+            }
+            self.history.push(*s);
+            return None;
+        }
+        let mut f_in = Vec3::from(s.specific_force_m_s2);
+        let mut h_in = Vec3::from(s.mag_ut);
+        if self.prev_t_sample_ns.is_none() && !self.history.is_empty() {
+            if let Some((f, h)) = self.warm_mean(s) {
+                (f_in, h_in) = (f, h);
+                extra |= attitude_flags::WARM_START;
+                self.history_used += self.history.len() as u64;
+            }
+            self.history.clear();
         }
         let dt_ns = match self.prev_t_sample_ns {
             Some(p) => s.t_sample_ns as i128 - p as i128,
@@ -226,12 +305,7 @@ impl Processor {
         let dt = dt_ns as f64 * 1e-9;
         let w = Vec3::from(s.gyro_rad_s);
         let t0 = now_ns();
-        let e = self.filter.update(
-            &w,
-            &Vec3::from(s.specific_force_m_s2),
-            &Vec3::from(s.mag_ut),
-            dt,
-        );
+        let e = self.filter.update(&w, &f_in, &h_in, dt);
         let compute = now_ns() - t0;
         let rate = if s.gyro_rad_s.iter().all(|v| v.is_finite()) {
             s.gyro_rad_s
@@ -273,19 +347,29 @@ pub fn run(cli: Cli) -> Result<(), String> {
     {
         return Err(format!("--name `{name}`: 1-16 characters of [A-Za-z0-9_-]"));
     }
+    if !(cli.input_timeout_ms >= 0.0 && cli.input_timeout_ms <= 60_000.0) {
+        return Err(format!(
+            "--input-timeout-ms {}: must be in [0, 60000]",
+            cli.input_timeout_ms
+        ));
+    }
     let filter = build_filter(cli.filter, cli.filter_params.as_deref())?;
     let rt = setup_rt(&cli);
     let node = margbus_msg::node(&cli.domain, &format!("margbus-estimator-{name}"))
         .map_err(|e| e.to_string())?;
     let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
     let att = margbus_msg::open_attitude(&node, &name).map_err(|e| e.to_string())?;
-    let subscriber = marg.subscriber().map_err(|e| e.to_string())?;
+    let subscriber = marg
+        .subscriber_with_history(margbus_msg::MARG_HISTORY)
+        .map_err(|e| e.to_string())?;
+    let connected = now_ns();
     let listener = marg.listener().map_err(|e| e.to_string())?;
     let publisher = att.publisher().map_err(|e| e.to_string())?;
     let notifier = att.notifier().map_err(|e| e.to_string())?;
     println!("READY");
 
     let mut proc = Processor::new(filter, &name);
+    proc.set_connected(connected);
     let mut st = Stages::new();
     let period_ns = (1e9 / cli.rate_hz) as u64;
     let start = now_ns();
@@ -295,6 +379,15 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let mut last_wake: Option<u64> = None;
     let (mut published, mut send_errors, mut receive_errors) = (0u64, 0u64, 0u64);
     let mut deadline_misses = 0u64;
+    let input_timeout_ns = (cli.input_timeout_ms * 1e6) as u64;
+    let event_wait = if input_timeout_ns > 0 {
+        Duration::from_nanos(input_timeout_ns.min(50_000_000) / 2)
+    } else {
+        Duration::from_millis(50)
+    };
+    let (mut last_input_ns, mut last_stale_ns) = (now_ns(), 0u64);
+    let mut last_att: Option<Attitude> = None;
+    let mut stale_published = 0u64;
 
     loop {
         if termination_requested() || end.is_some_and(|e| now_ns() >= e) {
@@ -302,7 +395,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
         match cli.mode {
             Mode::Event => {
-                let _ = listener.timed_wait(|_| {}, Duration::from_millis(50));
+                let _ = listener.timed_wait(|_| {}, event_wait);
             }
             Mode::Timer => {
                 sleep_until_ns(next_tick);
@@ -331,6 +424,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             };
             got = true;
             let t_recv = now_ns();
+            last_input_ns = t_recv;
             let s = *sample.payload();
             drop(sample);
             let Some((mut a, compute)) = proc.process(&s, t_recv) else {
@@ -350,6 +444,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 continue;
             }
             let _ = notifier.notify_with_custom_event_id(margbus_msg::sample_event());
+            last_att = Some(a);
             published += 1;
             st.receive.record(t_recv.saturating_sub(s.t_publish_ns));
             st.compute.record(compute);
@@ -359,6 +454,25 @@ pub fn run(cli: Cli) -> Result<(), String> {
             // recording's clock, for which this stage means nothing
             if s.t_sample_ns <= t_pub && t_pub - s.t_sample_ns < 10_000_000_000 {
                 st.sample_to_publish.record(t_pub - s.t_sample_ns);
+            }
+        }
+        // input deadline: say so rather than let the last attitude look fresh
+        if input_timeout_ns > 0 && !got {
+            let now = now_ns();
+            if now - last_input_ns > input_timeout_ns && now - last_stale_ns > input_timeout_ns {
+                if let Some(mut a) = last_att {
+                    a.flags |= margbus_msg::attitude_flags::INPUT_STALE;
+                    if let Ok(loan) = publisher.loan_uninit() {
+                        a.seq = proc.next_seq();
+                        a.t_publish_ns = now_ns();
+                        if loan.write_payload(a).send().is_ok() {
+                            let _ =
+                                notifier.notify_with_custom_event_id(margbus_msg::sample_event());
+                            stale_published += 1;
+                        }
+                    }
+                }
+                last_stale_ns = now;
             }
         }
         if got || cli.mode == Mode::Timer {
@@ -392,6 +506,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "mode": format!("{:?}", cli.mode).to_lowercase(),
         "samples_received": v.received,
         "attitudes_published": published,
+        "stale_published": stale_published,
+        "history_used": proc.history_used,
         "sequence_gaps": v.gaps,
         "stream_restarts": v.restarts,
         "rejected_samples": v.rejected(),

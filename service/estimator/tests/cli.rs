@@ -32,6 +32,8 @@ fn bad_values_are_refused_with_exit_code_2() {
         &["--name", "seventeen-chars-x"],
         &["--filter", "kalman"],
         &["--mode", "fast"],
+        &["--input-timeout-ms", "-1"],
+        &["--rt-priority", "many"],
     ] {
         let out = Command::new(BIN).args(args).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
@@ -63,4 +65,28 @@ fn filter_parameters_come_from_toml_and_bad_ones_are_named() {
         .map(|_| ())
         .unwrap_err();
     assert!(e.contains("`sigma_acc` must be finite and > 0"), "{e}");
+}
+
+#[test]
+fn bad_config_files_are_refused_by_key_with_exit_code_2() {
+    let dir = std::env::temp_dir().join(format!("margbus-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (text, flag, must_name) in [
+        ("rate_hz = -5\n", "--config", "rate-hz"),
+        ("unknown_key = 1\n", "--config", "unknown_key"),
+        ("mode = 7\n", "--config", "mode"),
+        ("[afcf]\nmu_a0 = 2.0\n", "--filter-params", "mu_a0"),
+        ("[afcf]\ne1 = 0.3\ne2 = 0.1\n", "--filter-params", "e"),
+    ] {
+        let p = dir.join("bad.toml");
+        std::fs::write(&p, text).unwrap();
+        let out = Command::new(BIN)
+            .args([flag, p.to_str().unwrap(), "--seconds", "0.1"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{text:?}: {err}");
+        assert!(err.contains(must_name), "{text:?}: {err}");
+        assert!(!err.contains("panicked") && !err.contains("backtrace"), "{err}");
+    }
 }

@@ -51,11 +51,72 @@ pub struct Demo {
     /// Sample rate of the simulator.
     #[arg(long, default_value_t = 2000.0)]
     pub rate_hz: f64,
+    /// Pin the estimator(s) to this CPU id.
+    #[arg(long)]
+    pub estimator_cpu: Option<usize>,
+    /// Pin the ingest to this CPU id.
+    #[arg(long)]
+    pub ingest_cpu: Option<usize>,
+    /// SCHED_FIFO priority for the ingest and estimator(s) (the hot path); consumers stay
+    /// SCHED_OTHER.
+    #[arg(long)]
+    pub rt_priority: Option<i32>,
+    /// mlockall in the ingest and estimator(s).
+    #[arg(long)]
+    pub mlockall: bool,
+    /// Respawn a child that dies (back-off 100 ms, doubling to 2 s; reset after 5 s up).
+    #[arg(long)]
+    pub restart: bool,
+    /// Fault injection: SIGKILL a process at a time, `NAME@SECONDS` (NAME: ingest,
+    /// estimator, logger, controller; repeatable, comma-separated). With `--restart` the
+    /// demo shows the recovery.
+    #[arg(long, value_delimiter = ',')]
+    pub kill: Vec<String>,
+}
+
+/// One `--kill NAME@SECONDS`.
+fn parse_kill(s: &str) -> Result<(String, f64), String> {
+    let (name, t) = s
+        .split_once('@')
+        .ok_or_else(|| format!("--kill `{s}`: expected NAME@SECONDS, e.g. estimator@3"))?;
+    let t: f64 = t
+        .parse()
+        .map_err(|_| format!("--kill `{s}`: `{t}` is not a number of seconds"))?;
+    if !["ingest", "estimator", "logger", "controller"].contains(&name) {
+        return Err(format!(
+            "--kill `{s}`: `{name}` is not one of ingest, estimator, logger, controller"
+        ));
+    }
+    if !(t >= 0.0 && t.is_finite()) {
+        return Err(format!("--kill `{s}`: the time must be >= 0"));
+    }
+    Ok((format!("margbus-{name}"), t))
+}
+
+/// `--cpu N --rt-priority P --mlockall` for a hot-path process.
+fn rt_args(cpu: Option<usize>, d: &Demo) -> Vec<String> {
+    let mut v = Vec::new();
+    if let Some(c) = cpu {
+        v.extend(["--cpu".to_string(), c.to_string()]);
+    }
+    if let Some(p) = d.rt_priority {
+        v.extend(["--rt-priority".to_string(), p.to_string()]);
+    }
+    if d.mlockall {
+        v.push("--mlockall".to_string());
+    }
+    v
 }
 
 struct Proc {
     name: String,
     child: Child,
+    args: Vec<String>,
+    restarts: u32,
+    started: Instant,
+    /// When a dead child may be respawned (back-off).
+    respawn_at: Option<Instant>,
+    backoff: Duration,
 }
 
 /// `margbus <process>`: this executable runs every process (see main.rs).
@@ -92,6 +153,11 @@ fn spawn(name: &str, args: &[String]) -> Result<Proc, String> {
         Ok(()) => Ok(Proc {
             name: name.to_string(),
             child,
+            args: args.to_vec(),
+            restarts: 0,
+            started: Instant::now(),
+            respawn_at: None,
+            backoff: Duration::from_millis(100),
         }),
         Err(_) => {
             let _ = child.kill();
@@ -136,6 +202,12 @@ pub fn demo(d: Demo) -> Result<Value, String> {
     if d.filters.is_empty() {
         return Err("--filters: name at least one estimator".into());
     }
+    let mut kills: Vec<(String, f64)> = d
+        .kill
+        .iter()
+        .map(|k| parse_kill(k))
+        .collect::<Result<_, _>>()?;
+    kills.sort_by(|a, b| a.1.total_cmp(&b.1));
     std::fs::create_dir_all(&d.out)
         .map_err(|e| format!("cannot create {}: {e}", d.out.display()))?;
     let out = d.out.display().to_string();
@@ -172,42 +244,93 @@ pub fn demo(d: Demo) -> Result<Value, String> {
             procs.push(spawn(
                 "margbus-estimator",
                 &[
-                    s("--domain"),
-                    domain.clone(),
-                    s("--filter"),
-                    f.clone(),
-                    s("--mode"),
-                    d.mode.clone(),
-                    s("--out"),
-                    out.clone(),
-                    s("--report-every-s"),
-                    s("0"),
-                ],
+                    rt_args(d.estimator_cpu, &d),
+                    vec![
+                        s("--domain"),
+                        domain.clone(),
+                        s("--filter"),
+                        f.clone(),
+                        s("--mode"),
+                        d.mode.clone(),
+                        s("--out"),
+                        out.clone(),
+                        s("--report-every-s"),
+                        s("0"),
+                    ],
+                ]
+                .concat(),
             )?);
         }
         procs.push(spawn(
             "margbus-ingest",
             &[
-                s("--domain"),
-                domain.clone(),
-                s("--wait-subscribers"),
-                (d.filters.len() + 1).to_string(),
-                s("--summary"),
-                format!("{out}/ingest.json"),
-                s("sim"),
-                s("--rate-hz"),
-                d.rate_hz.to_string(),
-            ],
+                rt_args(d.ingest_cpu, &d),
+                vec![
+                    s("--domain"),
+                    domain.clone(),
+                    s("--wait-subscribers"),
+                    (d.filters.len() + 1).to_string(),
+                    s("--summary"),
+                    format!("{out}/ingest.json"),
+                    s("sim"),
+                    s("--rate-hz"),
+                    d.rate_hz.to_string(),
+                ],
+            ]
+            .concat(),
         )?);
-        // run for the requested time, watching for a child that dies early
+        // run for the requested time: inject the requested kills, watch for children that
+        // die, and respawn them with --restart
         let t = Instant::now();
+        let mut kills = kills.into_iter().peekable();
         while t.elapsed() < Duration::from_secs_f64(d.seconds) {
+            while let Some((name, at)) = kills.peek() {
+                if t.elapsed().as_secs_f64() < *at {
+                    break;
+                }
+                for p in procs.iter_mut().filter(|p| &p.name == name) {
+                    eprintln!(
+                        "margbus demo: SIGKILL {} at {at} s (fault injection)",
+                        p.name
+                    );
+                    let _ = p.child.kill();
+                }
+                kills.next();
+            }
             for p in procs.iter_mut() {
-                if let Some(st) = p.child.try_wait().map_err(|e| e.to_string())? {
-                    return Err(format!("{} exited early with {st}", p.name));
+                if p.respawn_at.is_none() {
+                    if let Some(st) = p.child.try_wait().map_err(|e| e.to_string())? {
+                        if !d.restart {
+                            return Err(format!("{} exited early with {st}", p.name));
+                        }
+                        if p.started.elapsed() > Duration::from_secs(5) {
+                            p.backoff = Duration::from_millis(100);
+                        }
+                        eprintln!(
+                            "margbus demo: {} exited ({st}); restarting in {:?}",
+                            p.name, p.backoff
+                        );
+                        p.respawn_at = Some(Instant::now() + p.backoff);
+                        p.backoff = (p.backoff * 2).min(Duration::from_secs(2));
+                    }
+                }
+                if p.respawn_at.is_some_and(|r| Instant::now() >= r) {
+                    let mut args = p.args.clone();
+                    if p.name == "margbus-ingest" {
+                        // a restarted ingest must not wait for subscribers that are already there
+                        if let Some(i) = args.iter().position(|a| a == "--wait-subscribers") {
+                            args[i + 1] = "0".into();
+                        }
+                    }
+                    let fresh = spawn(&p.name, &args)?;
+                    p.child = fresh.child;
+                    p.restarts += 1;
+                    p.started = Instant::now();
+                    p.respawn_at = None;
+                    eprintln!("margbus demo: {} restarted ({} so far)", p.name, p.restarts);
                 }
             }
-            std::thread::sleep(Duration::from_millis(20));
+            std::thread::sleep(Duration::from_millis(5));
         }
         Ok(())
     })();
@@ -222,11 +345,31 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "margbus-logger",
     ] {
         for p in procs.iter_mut().filter(|p| p.name == name) {
+            if p.respawn_at.is_some() {
+                continue; // dead and not yet respawned
+            }
             if let Err(e) = terminate(p) {
                 errors.push(e);
             }
         }
         std::thread::sleep(Duration::from_millis(100));
+    }
+    let restarts: serde_json::Map<String, Value> = procs
+        .iter()
+        .filter(|p| p.restarts > 0)
+        .map(|p| (p.name.clone(), json!(p.restarts)))
+        .collect();
+    // every child has exited: remove what the killed ones left and the domain's persistent
+    // segment, so the demo leaves nothing in /dev/shm
+    let left = margbus_msg::cleanup_domain(&domain).map_err(|e| e.to_string())?;
+    if !left.is_empty() {
+        errors.push(format!(
+            "iceoryx2 resources left behind: {}",
+            left.iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
     }
     if !errors.is_empty() {
         return Err(errors.join("; "));
@@ -275,6 +418,9 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "failsafe_ms": controller["failsafe_ms"],
         "controller_attitudes_received": controller["attitudes_received"],
         "ingest_deadline_misses": ingest["deadline_misses"],
+        "ingest_realtime": ingest["realtime"],
+        "restarts": restarts,
+        "kills": d.kill,
         "filters": d.filters,
         "mode": d.mode,
         "seconds": d.seconds,
@@ -299,6 +445,15 @@ pub fn print_summary(s: &Value, out: &Path) {
     );
     println!("sequence gaps        {}", s["sequence_gaps"]);
     println!("controller failsafe  {} ms", s["failsafe_ms"]);
+    if let Some(r) = s["restarts"].as_object().filter(|r| !r.is_empty()) {
+        println!(
+            "restarts             {} (counts above are the last instance's of each process)",
+            r.iter()
+                .map(|(k, v)| format!("{k} x{v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     println!();
     println!(
         "{:<36} {:>9} {:>9} {:>9} {:>9} {:>8}",

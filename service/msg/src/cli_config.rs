@@ -54,9 +54,10 @@ fn toml_value_args(key: &str, v: &toml::Value) -> Result<Vec<OsString>, String> 
         toml::Value::Boolean(false) => vec![],
         toml::Value::Array(a) => {
             let parts = a.iter().map(scalar).collect::<Result<Vec<_>, _>>()?;
-            vec![flag.into(), parts.join(",").into()]
+            vec![format!("{flag}={}", parts.join(",")).into()]
         }
-        other => vec![flag.into(), scalar(other)?.into()],
+        // `--key=value`, so a negative number is a value, not a flag
+        other => vec![format!("{flag}={}", scalar(other)?).into()],
     })
 }
 

@@ -11,6 +11,11 @@
 //! Every process opens its services through this crate, so they all agree on the settings.
 
 pub mod cli_config;
+pub mod rt;
+
+/// The iceoryx2 release margbus is built and tested against (checked against Cargo.lock by
+/// `tests/validation.rs`); a plug-in must use the same version's bindings.
+pub const ICEORYX2_VERSION: &str = "0.10.0";
 pub mod stats;
 
 use core::fmt;
@@ -33,10 +38,10 @@ pub const ATTITUDE_SERVICE_PREFIX: &str = "margbus/attitude/";
 /// Event id notified after each published sample.
 pub const EVENT_SAMPLE: usize = 1;
 
-/// Samples a subscriber may hold unread: 0.5 s at 2 kHz, so a logger that is descheduled for
+/// Samples a subscriber may hold unread: 1 s at 2 kHz (and a restarted estimator its whole history), so a logger that is descheduled for
 /// a moment on a busy 2-core machine loses nothing. With safe overflow a reader that falls
 /// further behind loses the oldest (and counts the gap); it never blocks a publisher.
-pub const SUBSCRIBER_BUFFER: usize = 1000;
+pub const SUBSCRIBER_BUFFER: usize = 2000;
 pub const MAX_SUBSCRIBERS: usize = 16;
 pub const MAX_PUBLISHERS: usize = 2;
 pub const MAX_NODES: usize = 32;
@@ -130,7 +135,7 @@ pub const ACTUATOR_SERVICE: &str = "margbus/actuator";
 
 /// `margbus/actuator`.
 pub fn open_actuator(node: &Node<ipc::Service>) -> Result<Topic<ActuatorCommand>, OpenError> {
-    open_topic(node, ACTUATOR_SERVICE)
+    open_topic(node, ACTUATOR_SERVICE, 0)
 }
 
 /// `Attitude::flags` bits set by the estimator process (the filter uses bits 0–19).
@@ -144,6 +149,9 @@ pub mod attitude_flags {
     pub const INPUT_STALE: u32 = 1 << 24;
     /// The estimator re-initialised on this sample (new stream or gap).
     pub const STREAM_RESTART: u32 = 1 << 25;
+    /// The filter started from the mean of the samples published before this estimator
+    /// connected (iceoryx2 history), not from this one sample alone.
+    pub const WARM_START: u32 = 1 << 26;
 }
 
 impl Attitude {
@@ -254,13 +262,94 @@ pub fn node(domain: &str, name: &str) -> Result<Node<ipc::Service>, OpenError> {
         .config(&cfg)
         .create::<ipc::Service>()
         .map_err(|e| {
+            let s = format!("{e:?}");
+            let hint = if s.contains("Permission") {
+                PERMISSION_HINT.to_string()
+            } else {
+                root_path_denied(&cfg).unwrap_or_default()
+            };
             OpenError(format!(
-                "cannot create iceoryx2 node `{name}` in domain `{domain}`: {e:?}"
+                "cannot create iceoryx2 node `{name}` in domain `{domain}`: {s}{hint}"
             ))
         })?;
     let _ = node.try_cleanup_dead_nodes();
     Ok(node)
 }
+
+/// Files of `domain` that iceoryx2 left in `/dev/shm` and its root path (`/tmp/iceoryx2`):
+/// every name that starts with the domain's prefix `mb_<domain>_`.
+pub fn domain_resources(domain: &str) -> Vec<std::path::PathBuf> {
+    let prefix = format!("mb_{domain}_");
+    let mut found = Vec::new();
+    let root = Config::global_config().global.root_path();
+    let root = std::path::PathBuf::from(root.to_string());
+    fn walk(dir: &std::path::Path, prefix: &str, found: &mut Vec<std::path::PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(p);
+            } else if p.is_dir() {
+                walk(&p, prefix, found);
+            }
+        }
+    }
+    walk(std::path::Path::new("/dev/shm"), &prefix, &mut found);
+    walk(&root, &prefix, &mut found);
+    found.sort();
+    found
+}
+
+/// After every process of `domain` has exited: removes what crashed (SIGKILLed) processes
+/// left behind (iceoryx2's dead-node cleanup) and the domain's persistent node counter (the
+/// `…node.<version>.global_mgmt` segment iceoryx2 keeps by design), so nothing of the domain
+/// stays in `/dev/shm` or the iceoryx2 root path. Returns what is still there (empty when
+/// clean). Must not run while a process of the domain is alive: that is the caller's promise
+/// (the launcher calls it after its children exited; tests after theirs).
+pub fn cleanup_domain(domain: &str) -> Result<Vec<std::path::PathBuf>, OpenError> {
+    let cfg = config_for_domain(domain)?;
+    {
+        // a node of our own runs iceoryx2's dead-node cleanup over the whole domain
+        let n = NodeBuilder::new()
+            .config(&cfg)
+            .create::<ipc::Service>()
+            .map_err(|e| OpenError(format!("cannot create a node in `{domain}`: {e:?}")))?;
+        let _ = n.try_cleanup_dead_nodes();
+        let _ = Node::<ipc::Service>::list(&cfg, |info| {
+            if let NodeState::Dead(dead) = info {
+                let _ = dead.try_remove_stale_resources();
+            }
+            CallbackProgression::Continue
+        });
+    }
+    // SAFETY: iceoryx2 requires that no other process uses the domain; see the doc above.
+    let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) };
+    Ok(domain_resources(domain))
+}
+
+/// Why a node cannot be created when iceoryx2 only says `InternalError`: the root path
+/// (`/tmp/iceoryx2`) exists but belongs to another user.
+fn root_path_denied(cfg: &Config) -> Option<String> {
+    use std::os::unix::fs::MetadataExt;
+    let root = cfg.global.root_path().to_string();
+    let md = std::fs::metadata(&root).ok()?;
+    let c = std::ffi::CString::new(root.clone()).ok()?;
+    // SAFETY: a valid NUL-terminated path.
+    let ok = unsafe { libc::access(c.as_ptr(), libc::R_OK | libc::W_OK | libc::X_OK) } == 0;
+    (!ok).then(|| {
+        format!(
+            ": permission denied on iceoryx2's root path {root} (owner uid {}, mode {:o}); \
+             run every margbus process as the same service user",
+            md.uid(),
+            md.mode() & 0o7777
+        )
+    })
+}
+
+const PERMISSION_HINT: &str = ": permission denied (iceoryx2 segments belong to the user that \
+created them; run every margbus process as the same service user)";
 
 fn verifier() -> AttributeVerifier {
     let key = |k: &str| AttributeKey::try_from(k).expect("static key fits");
@@ -282,7 +371,7 @@ fn explain<E: fmt::Debug>(what: &str, e: E) -> OpenError {
              {ATTR_PAYLOAD_VERSION} = {PAYLOAD_VERSION}); stop the other processes or rebuild them from the same margbus version"
         )
     } else if s.contains("Permission") {
-        ": permission denied (iceoryx2 segments belong to the user that created them; run every margbus process as the same service user)".to_string()
+        PERMISSION_HINT.to_string()
     } else {
         String::new()
     };
@@ -299,11 +388,22 @@ pub struct Topic<T: core::fmt::Debug + ZeroCopySend + 'static> {
 type Port<P> = Result<P, OpenError>;
 
 impl<T: core::fmt::Debug + ZeroCopySend + 'static> Topic<T> {
-    /// A subscriber with the margbus buffer (0.5 s at 2 kHz).
+    /// A subscriber with the margbus buffer (1 s at 2 kHz) that starts with the next sample.
     pub fn subscriber(&self) -> Port<iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>> {
+        self.subscriber_with_history(0)
+    }
+
+    /// A subscriber that is also handed the last `history` samples the publisher sent before
+    /// it connected (at most the service's history size: [`MARG_HISTORY`] on `margbus/marg`,
+    /// 0 elsewhere). A restarted estimator uses them for a warm start.
+    pub fn subscriber_with_history(
+        &self,
+        history: usize,
+    ) -> Port<iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>> {
         self.pubsub
             .subscriber_builder()
             .buffer_size(SUBSCRIBER_BUFFER)
+            .history_request(history)
             .create()
             .map_err(|e| OpenError(format!("cannot subscribe to {}: {e:?}", self.name)))
     }
@@ -337,9 +437,14 @@ impl<T: core::fmt::Debug + ZeroCopySend + 'static> Topic<T> {
     }
 }
 
+/// Samples `margbus/marg` keeps for subscribers that connect later (1 s at 2 kHz): a
+/// restarted estimator starts from their mean instead of one sample.
+pub const MARG_HISTORY: usize = 2000;
+
 fn open_topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
+    history: usize,
 ) -> Result<Topic<T>, OpenError> {
     let sn: ServiceName = name
         .try_into()
@@ -349,7 +454,7 @@ fn open_topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
         .publish_subscribe::<T>()
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .history_size(0)
+        .history_size(history)
         .max_subscribers(MAX_SUBSCRIBERS)
         .max_publishers(MAX_PUBLISHERS)
         .max_nodes(MAX_NODES)
@@ -372,7 +477,7 @@ fn open_topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
 
 /// `margbus/marg`.
 pub fn open_marg(node: &Node<ipc::Service>) -> Result<Topic<MargSample>, OpenError> {
-    open_topic(node, MARG_SERVICE)
+    open_topic(node, MARG_SERVICE, MARG_HISTORY)
 }
 
 /// `margbus/attitude/<estimator>`.
@@ -380,7 +485,7 @@ pub fn open_attitude(
     node: &Node<ipc::Service>,
     estimator: &str,
 ) -> Result<Topic<Attitude>, OpenError> {
-    open_topic(node, &format!("{ATTITUDE_SERVICE_PREFIX}{estimator}"))
+    open_topic(node, &format!("{ATTITUDE_SERVICE_PREFIX}{estimator}"), 0)
 }
 
 /// The event id every publisher notifies after a sample.

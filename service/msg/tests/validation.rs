@@ -70,3 +70,74 @@ fn payloads_have_a_fixed_layout() {
     assert_eq!(core::mem::align_of::<MargSample>(), 8);
     assert_eq!(attitude(0, [1.0, 0.0, 0.0, 0.0]).estimator_name(), "afcf");
 }
+
+#[test]
+fn the_recorded_iceoryx2_version_is_the_one_in_cargo_lock() {
+    let lock = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../Cargo.lock"))
+        .expect("Cargo.lock at the workspace root");
+    let at = lock
+        .find("name = \"iceoryx2\"\n")
+        .expect("iceoryx2 in Cargo.lock");
+    let version = lock[at..]
+        .lines()
+        .nth(1)
+        .and_then(|l| l.strip_prefix("version = \""))
+        .and_then(|l| l.strip_suffix('"'))
+        .expect("a version line");
+    assert_eq!(version, margbus_msg::ICEORYX2_VERSION);
+}
+
+/// Cases per fuzz property: 2000 by default (CI); `bench/fuzz.sh` runs 10^6.
+fn fuzz_cases() -> u32 {
+    std::env::var("MARGBUS_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2000)
+}
+
+/// A payload made of arbitrary bytes, as a buggy or hostile publisher could send.
+fn from_bytes<T: Copy>(b: &[u8]) -> T {
+    assert_eq!(b.len(), std::mem::size_of::<T>());
+    // SAFETY: the payloads are plain numbers: every bit pattern is a valid value.
+    unsafe { std::ptr::read_unaligned(b.as_ptr() as *const T) }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(fuzz_cases()))]
+
+    /// Any bytes as an Attitude: the validator never panics, and what it accepts is finite
+    /// and unit.
+    #[test]
+    fn fuzz_attitude_bytes_accepted_only_when_finite_and_unit(
+        raw in proptest::collection::vec(proptest::num::u8::ANY, 128..=128),
+        prev in 0u64..1000,
+    ) {
+        let mut v = Validator::default();
+        let _ = v.attitude(&attitude(prev, [1.0, 0.0, 0.0, 0.0]));
+        let a: Attitude = from_bytes(&raw);
+        if v.attitude(&a).is_ok() {
+            let q = a.q_body_to_ned;
+            let n2: f64 = q.iter().map(|x| x * x).sum();
+            proptest::prop_assert!(q.iter().all(|x| x.is_finite()));
+            proptest::prop_assert!((n2 - 1.0).abs() <= 1e-6);
+            proptest::prop_assert!(a.seq > prev || (a.seq == 0 && prev > 0));
+        }
+        proptest::prop_assert_eq!(v.received, 2);
+    }
+
+    /// Any bytes as a MargSample: never a panic; only a sequence number that moves forward
+    /// (or a stream start) is accepted, and every refusal is counted.
+    #[test]
+    fn fuzz_sample_bytes_are_checked_by_sequence(
+        raw in proptest::collection::vec(proptest::num::u8::ANY, 144..=144),
+        prev in 0u64..1000,
+    ) {
+        let mut v = Validator::default();
+        let _ = v.marg(&sample(prev, true));
+        let s: MargSample = from_bytes(&raw);
+        let ok = v.marg(&s).is_ok();
+        let start = s.validity & validity::STREAM_START != 0;
+        proptest::prop_assert_eq!(ok, start || s.seq > prev || (s.seq == 0 && prev > 0));
+        proptest::prop_assert_eq!(v.rejected() + v.accepted, 2);
+    }
+}

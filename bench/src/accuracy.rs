@@ -1,0 +1,224 @@
+//! `margbus-bench accuracy`: every BROAD recording through margbus's filters and the peer
+//! crates, with BROAD's metrics, beside the dataset authors' published Madgwick figures.
+
+use crate::{eval, peers, FilterKind};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+/// One filter on one recording.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Row {
+    pub trial: String,
+    pub filter: String,
+    #[serde(flatten)]
+    pub report: eval::Report,
+}
+
+/// Every filter name this harness runs: margbus's own first, then the peers.
+pub fn all_filters() -> Vec<String> {
+    FilterKind::ALL
+        .iter()
+        .map(|k| k.name().to_string())
+        .chain(peers::PEERS.iter().map(|p| p.to_string()))
+        .collect()
+}
+
+/// The BROAD recordings in `dir` (`NN_*.csv`), sorted, whose stem contains one of `select`
+/// (all when `select` is empty).
+pub fn recordings(dir: &Path, select: &[String]) -> Result<Vec<PathBuf>, String> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| format!("cannot list {}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+        .filter(|p| {
+            let stem = p.file_stem().unwrap_or_default().to_string_lossy();
+            select.is_empty() || select.iter().any(|s| stem.contains(s.as_str()))
+        })
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        return Err(format!(
+            "no recording in {} matches {select:?}",
+            dir.display()
+        ));
+    }
+    Ok(v)
+}
+
+/// A margbus filter or a peer, by name, for sample period `dt`.
+pub fn build(
+    filter: &str,
+    dt: f64,
+) -> Result<Box<dyn margbus_filters::AttitudeFilter + Send>, String> {
+    match <FilterKind as clap::ValueEnum>::from_str(filter, true) {
+        Ok(k) => Ok(k.build()),
+        Err(_) => peers::build(filter, dt).ok_or_else(|| {
+            format!(
+                "unknown filter `{filter}`; known: {}",
+                all_filters().join(", ")
+            )
+        }),
+    }
+}
+
+fn period(rec: &margbus_publisher::Recording) -> f64 {
+    if rec.rows.len() > 1 {
+        rec.rows[1].t_s - rec.rows[0].t_s
+    } else {
+        0.01
+    }
+}
+
+/// Runs `filter` (a margbus filter or a peer name) over `rec`.
+pub fn run_one(filter: &str, rec: &margbus_publisher::Recording) -> Result<eval::Report, String> {
+    let mut f = build(filter, period(rec))?;
+    Ok(eval::evaluate(f.as_mut(), rec).0)
+}
+
+/// `margbus-bench loop`: `updates` updates of `filter` over BROAD trial 07 (looped), the
+/// same samples as the criterion bench; prints a checksum so nothing is optimised away.
+pub fn run_loop(filter: &str, updates: usize) -> Result<(), String> {
+    let path = crate::data_dir().join("broad/07_undisturbed_fast_rotation_B.csv");
+    let rec = margbus_publisher::read_recording(&path).map_err(|e| e.to_string())?;
+    let rows = &rec.rows[..20_000.min(rec.rows.len())];
+    let dt = period(&rec);
+    let mut f = build(filter, dt)?;
+    let mut sum = 0.0;
+    for k in 0..updates {
+        let r = &rows[k % rows.len()];
+        sum += std::hint::black_box(f.update(&r.gyro_rad_s, &r.accel_m_s2, &r.mag_ut, dt))
+            .q
+            .w;
+    }
+    println!("{filter}: {updates} updates, checksum {sum:.6}");
+    Ok(())
+}
+
+/// The published Madgwick figures (`tagp_parameters`) per trial stem, if the file is there.
+pub fn published_madgwick(dir: &Path) -> Value {
+    std::fs::read_to_string(dir.join("published_madgwick_rmse.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .map(|v| v["trials"].clone())
+        .unwrap_or(Value::Null)
+}
+
+fn cell(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.2}")
+    } else {
+        "n/a".into()
+    }
+}
+
+/// The markdown table: one row per trial and filter, then the mean total RMSE per filter.
+pub fn markdown(rows: &[Row], filters: &[String], published: &Value) -> String {
+    let mut s = String::new();
+    s += "| trial | filter | total ° | heading ° | inclination ° | first-sample ° | convergence s |\n";
+    s += "|---|---|---:|---:|---:|---:|---:|\n";
+    let mut trials: Vec<&str> = rows.iter().map(|r| r.trial.as_str()).collect();
+    trials.dedup();
+    for t in &trials {
+        for r in rows.iter().filter(|r| r.trial == *t) {
+            s += &format!(
+                "| {} | {} | {} | {} | {} | {} | {} |\n",
+                r.trial,
+                r.filter,
+                cell(r.report.total_rmse_deg),
+                cell(r.report.heading_rmse_deg),
+                cell(r.report.inclination_rmse_deg),
+                cell(r.report.first_error_deg),
+                r.report
+                    .convergence_s
+                    .map(|c| format!("{c:.2}"))
+                    .unwrap_or_else(|| "n/c".into()),
+            );
+        }
+        let p = &published[*t]["tagp_parameters"];
+        if p.is_object() {
+            let g = |k: &str| cell(p[k].as_f64().unwrap_or(f64::NAN));
+            s += &format!(
+                "| {t} | *Madgwick, published* | {} | {} | {} | | |\n",
+                g("total_rmse_deg"),
+                g("heading_rmse_deg"),
+                g("inclination_rmse_deg")
+            );
+        }
+    }
+    s += "\n| filter | mean total RMSE ° | worst trial ° |\n|---|---:|---:|\n";
+    for f in filters {
+        let v: Vec<f64> = rows
+            .iter()
+            .filter(|r| &r.filter == f)
+            .map(|r| r.report.total_rmse_deg)
+            .collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let worst = v.iter().cloned().fold(f64::NAN, f64::max);
+        s += &format!("| {f} | {} | {} |\n", cell(mean), cell(worst));
+    }
+    let pubs: Vec<f64> = trials
+        .iter()
+        .filter_map(|t| published[*t]["tagp_parameters"]["total_rmse_deg"].as_f64())
+        .collect();
+    if pubs.len() == trials.len() {
+        s += &format!(
+            "| *Madgwick, published* | {} | {} |\n",
+            cell(pubs.iter().sum::<f64>() / pubs.len() as f64),
+            cell(pubs.iter().cloned().fold(f64::NAN, f64::max))
+        );
+    }
+    s
+}
+
+/// Runs every filter over every selected recording; writes `accuracy.json` (and
+/// `accuracy.md`) into `out`. Returns the markdown table.
+pub fn run(
+    data: &Path,
+    select: &[String],
+    filters: &[String],
+    out: &Path,
+) -> Result<String, String> {
+    let files = recordings(data, select)?;
+    let published = published_madgwick(data);
+    let mut rows = Vec::new();
+    for path in &files {
+        let trial = path
+            .file_stem()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .to_string();
+        let rec = margbus_publisher::read_recording(path).map_err(|e| e.to_string())?;
+        for f in filters {
+            let report = run_one(f, &rec)?;
+            if report.bad_outputs > 0 {
+                return Err(format!(
+                    "{f} on {trial}: {} non-finite or non-unit estimates",
+                    report.bad_outputs
+                ));
+            }
+            rows.push(Row {
+                trial: trial.clone(),
+                filter: f.clone(),
+                report,
+            });
+        }
+    }
+    let md = markdown(&rows, filters, &published);
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let j = json!({
+        "data": data.display().to_string(),
+        "metrics": "BROAD: total / heading / inclination RMSE over movement == 1, sensor -> ENU",
+        "rows": rows,
+        "published_madgwick": published,
+    });
+    let write = |name: &str, text: String| {
+        let p = out.join(name);
+        std::fs::write(&p, text).map_err(|e| format!("cannot write {}: {e}", p.display()))
+    };
+    write(
+        "accuracy.json",
+        serde_json::to_string_pretty(&j).expect("json") + "\n",
+    )?;
+    write("accuracy.md", md.clone())?;
+    Ok(md)
+}

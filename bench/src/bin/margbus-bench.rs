@@ -1,0 +1,260 @@
+//! `margbus-bench latency | accuracy`: the pipeline-latency and accuracy benchmarks (the
+//! per-update cost is `cargo bench -p margbus-bench --bench filters`). The `floor` and
+//! `sock-*` subcommands are the processes `latency` starts.
+
+use clap::{Parser, Subcommand};
+use margbus_bench::{accuracy, data_dir, latency};
+use margbus_msg::rt::Request;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "margbus-bench",
+    about = "margbus benchmarks: pipeline latency, accuracy on BROAD"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(clap::Args, Clone)]
+struct Rt {
+    /// Pin to this CPU id.
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// SCHED_FIFO priority.
+    #[arg(long)]
+    rt_priority: Option<i32>,
+    /// mlockall.
+    #[arg(long)]
+    mlockall: bool,
+}
+
+impl Rt {
+    fn request(&self) -> Request {
+        Request {
+            cpu: self.cpu,
+            rt_priority: self.rt_priority,
+            mlockall: self.mlockall,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Pipeline latency per stage: iceoryx2 in each estimator mode, the machine's wake-up
+    /// floor and a Unix-socket baseline, side by side in one run.
+    Latency {
+        /// Seconds per run (floor, each mode, socket).
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// 3 s per run, for CI.
+        #[arg(long)]
+        smoke: bool,
+        #[arg(long, default_value_t = 2000.0)]
+        rate_hz: f64,
+        /// Estimator modes to run.
+        #[arg(long, value_delimiter = ',', default_value = "event,timer,poll")]
+        modes: Vec<String>,
+        /// CPU pinning: `--cpus INGEST,ESTIMATOR` (e.g. `0,1`); `none` leaves both unpinned.
+        #[arg(long, default_value = "0,1")]
+        cpus: String,
+        /// SCHED_FIFO priority of the ingest and estimator (not in poll mode); `0` for none.
+        #[arg(long, default_value_t = 80)]
+        rt_priority: i32,
+        /// mlockall in the hot-path processes.
+        #[arg(long)]
+        mlockall: bool,
+        #[arg(long, default_value = "target/bench-latency")]
+        out: PathBuf,
+    },
+    /// Every BROAD recording through margbus's filters and the peer crates.
+    Accuracy {
+        /// Directory with the BROAD CSV files (default ../shared/data/broad).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Only recordings whose name contains one of these (e.g. `01,24`).
+        #[arg(long, value_delimiter = ',')]
+        trials: Vec<String>,
+        /// Filters to run (default: all).
+        #[arg(long, value_delimiter = ',')]
+        filters: Vec<String>,
+        #[arg(long, default_value = "target/bench-accuracy")]
+        out: PathBuf,
+    },
+    /// The whole pipeline for a long time, then the sequence accounting end to end
+    /// (samples published = attitudes = logger rows); exit 1 if it does not close.
+    Soak {
+        /// Seconds (600 = the 10-minute soak; CI runs 30).
+        #[arg(long, default_value_t = 600.0)]
+        seconds: f64,
+        /// Inject crashes, `NAME@SECONDS` (see `margbus demo --kill`); turns on `--restart`.
+        #[arg(long, value_delimiter = ',')]
+        kill: Vec<String>,
+        #[arg(long, default_value = "target/bench-soak")]
+        out: PathBuf,
+    },
+    /// Run one filter over a BROAD trial, looped, `--updates` times (for callgrind:
+    /// `bench/callgrind.sh` turns two runs into instructions per update).
+    Loop {
+        /// margbus filter or peer name.
+        #[arg(long)]
+        filter: String,
+        #[arg(long, default_value_t = 100_000)]
+        updates: usize,
+    },
+    #[command(hide = true)]
+    Floor {
+        #[arg(long)]
+        seconds: f64,
+        #[arg(long)]
+        rate_hz: f64,
+        #[command(flatten)]
+        rt: Rt,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    #[command(hide = true)]
+    SockIngest {
+        #[arg(long)]
+        socket: PathBuf,
+        #[arg(long)]
+        seconds: f64,
+        #[arg(long)]
+        rate_hz: f64,
+        #[command(flatten)]
+        rt: Rt,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    #[command(hide = true)]
+    SockEstimator {
+        #[arg(long)]
+        listen: PathBuf,
+        #[arg(long)]
+        forward: PathBuf,
+        #[command(flatten)]
+        rt: Rt,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    #[command(hide = true)]
+    SockConsumer {
+        #[arg(long)]
+        listen: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn parse_cpus(s: &str) -> Result<(Option<usize>, Option<usize>), String> {
+    if s == "none" {
+        return Ok((None, None));
+    }
+    let v: Vec<&str> = s.split(',').collect();
+    let n = |x: &str| {
+        x.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("--cpus `{s}`: expected INGEST,ESTIMATOR CPU ids or `none`"))
+    };
+    match v.as_slice() {
+        [i, e] => Ok((Some(n(i)?), Some(n(e)?))),
+        _ => Err(format!(
+            "--cpus `{s}`: expected INGEST,ESTIMATOR CPU ids or `none`"
+        )),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Latency {
+            seconds,
+            smoke,
+            rate_hz,
+            modes,
+            cpus,
+            rt_priority,
+            mlockall,
+            out,
+        } => parse_cpus(&cpus).and_then(|(ingest_cpu, estimator_cpu)| {
+            if !(0..=99).contains(&rt_priority) {
+                return Err(format!("--rt-priority {rt_priority}: must be in 0..=99"));
+            }
+            let o = latency::Opts {
+                seconds: if smoke { 3.0 } else { seconds },
+                rate_hz,
+                modes,
+                estimator_cpu,
+                ingest_cpu,
+                rt_priority: (rt_priority > 0).then_some(rt_priority),
+                mlockall,
+                out: out.clone(),
+            };
+            let res = latency::run(&o)?;
+            println!("{}", latency::table(&res));
+            println!(
+                "results.json, latency.png and .hgrm files in {}",
+                out.display()
+            );
+            Ok(())
+        }),
+        Cmd::Accuracy {
+            data,
+            trials,
+            filters,
+            out,
+        } => {
+            let data = data.unwrap_or_else(|| data_dir().join("broad"));
+            let filters = if filters.is_empty() {
+                accuracy::all_filters()
+            } else {
+                filters
+            };
+            accuracy::run(&data, &trials, &filters, &out).map(|md| {
+                println!("{md}");
+                println!("accuracy.json in {}", out.display());
+            })
+        }
+        Cmd::Soak { seconds, kill, out } => match margbus_bench::soak::run(seconds, &kill, &out) {
+            Ok((report, closed)) => {
+                println!("{}", serde_json::to_string_pretty(&report).expect("json"));
+                if !closed {
+                    eprintln!("margbus-bench soak: the sequence accounting does not close");
+                    return ExitCode::from(1);
+                }
+                Ok(())
+            }
+            Err(e) => Err(e),
+        },
+        Cmd::Loop { filter, updates } => margbus_bench::accuracy::run_loop(&filter, updates),
+        Cmd::Floor {
+            seconds,
+            rate_hz,
+            rt,
+            out,
+        } => latency::floor(seconds, rate_hz, rt.request(), &out),
+        Cmd::SockIngest {
+            socket,
+            seconds,
+            rate_hz,
+            rt,
+            out,
+        } => latency::sock_ingest(&socket, seconds, rate_hz, rt.request(), &out),
+        Cmd::SockEstimator {
+            listen,
+            forward,
+            rt,
+            out,
+        } => latency::sock_estimator(&listen, &forward, rt.request(), &out),
+        Cmd::SockConsumer { listen, out } => latency::sock_consumer(&listen, &out),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("margbus-bench: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,780 @@
+//! `margbus-bench latency`: the real pipeline (`margbus demo`: ingest sim → estimator →
+//! controller + logger) at 2 kHz in each estimator mode, and, in the same run, two baselines:
+//! the machine's wake-up floor (a cyclictest-style clock_nanosleep probe on the estimator's
+//! core and priority) and the same MargSample/Attitude stream over Unix datagram sockets
+//! between three processes (`sock-ingest` → `sock-estimator` → `sock-consumer`), so the
+//! iceoryx2 hop can be compared with what a user would otherwise write.
+//!
+//! Every figure is measured in this run; ratios are taken between runs of this one command
+//! because the shared 2-core VM's absolute times drift from minute to minute.
+
+use margbus_estimator::Processor;
+use margbus_msg::stats::{write_json, Stage};
+use margbus_msg::{now_ns, sleep_until_ns, Attitude, MargSample};
+use margbus_publisher::sim::{Scenario, SimConfig, Simulator};
+use serde_json::{json, Map, Value};
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What `margbus-bench latency` was asked for.
+#[derive(Clone, Debug)]
+pub struct Opts {
+    pub seconds: f64,
+    pub rate_hz: f64,
+    pub modes: Vec<String>,
+    pub estimator_cpu: Option<usize>,
+    pub ingest_cpu: Option<usize>,
+    pub rt_priority: Option<i32>,
+    pub mlockall: bool,
+    pub out: PathBuf,
+}
+
+/// Percentiles every table row shows, with their JSON keys.
+const QUANTILES: [(&str, &str); 5] = [
+    ("p50", "p50"),
+    ("p90", "p90"),
+    ("p99", "p99"),
+    ("p99.9", "p999"),
+    ("max", "max"),
+];
+
+// ---------------------------------------------------------------- environment
+
+fn read_trim(p: &str) -> Option<String> {
+    std::fs::read_to_string(p)
+        .ok()
+        .map(|s| s.trim().to_string())
+}
+
+/// Kernel, PREEMPT_RT, RT throttling, cores and build: what the figures depend on.
+pub fn environment(o: &Opts) -> Value {
+    let version = read_trim("/proc/version").unwrap_or_default();
+    let preempt_rt =
+        read_trim("/sys/kernel/realtime").as_deref() == Some("1") || version.contains("PREEMPT_RT");
+    json!({
+        "kernel": read_trim("/proc/sys/kernel/osrelease"),
+        "kernel_version": version,
+        "preempt_rt": preempt_rt,
+        "sched_rt_runtime_us": read_trim("/proc/sys/kernel/sched_rt_runtime_us"),
+        "sched_rt_period_us": read_trim("/proc/sys/kernel/sched_rt_period_us"),
+        "online_cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+        "estimator_cpu": o.estimator_cpu,
+        "ingest_cpu": o.ingest_cpu,
+        "rt_priority_requested": o.rt_priority,
+        "mlockall_requested": o.mlockall,
+        "iceoryx2_version": margbus_msg::ICEORYX2_VERSION,
+        "build_profile": if cfg!(debug_assertions) { "debug" } else { "release" },
+        "rate_hz": o.rate_hz,
+        "seconds": o.seconds,
+    })
+}
+
+/// Per-core busy fraction between two `/proc/stat` readings.
+fn cpu_times() -> Vec<(u64, u64)> {
+    let t = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    t.lines()
+        .filter(|l| l.starts_with("cpu") && l.as_bytes().get(3).is_some_and(u8::is_ascii_digit))
+        .map(|l| {
+            let v: Vec<u64> = l
+                .split_whitespace()
+                .skip(1)
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            let total: u64 = v.iter().take(8).sum();
+            let idle = v.get(3).copied().unwrap_or(0) + v.get(4).copied().unwrap_or(0);
+            (total, idle)
+        })
+        .collect()
+}
+
+fn cpu_busy(a: &[(u64, u64)], b: &[(u64, u64)]) -> Vec<f64> {
+    a.iter()
+        .zip(b)
+        .map(|(&(t0, i0), &(t1, i1))| {
+            let dt = t1.saturating_sub(t0).max(1) as f64;
+            let di = i1.saturating_sub(i0) as f64;
+            ((1.0 - di / dt) * 1000.0).round() / 10.0
+        })
+        .collect()
+}
+
+// ---------------------------------------------------------------- child processes
+
+fn sibling(name: &str) -> Result<PathBuf, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable: {e}"))?;
+    let p = exe.with_file_name(name);
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(format!(
+            "{} not found beside {}: build it first (`cargo build --release --workspace`)",
+            p.display(),
+            exe.display()
+        ))
+    }
+}
+
+fn wait_ready(child: &mut Child, what: &str) -> Result<(), String> {
+    use std::io::BufRead;
+    let out = child.stdout.take().expect("piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut lines = std::io::BufReader::new(out).lines();
+        let mut sent = false;
+        while let Some(Ok(l)) = lines.next() {
+            if !sent && l.trim() == "READY" {
+                let _ = tx.send(());
+                sent = true;
+            }
+        }
+    });
+    rx.recv_timeout(Duration::from_secs(10))
+        .map_err(|_| format!("{what} did not become ready within 10 s"))
+}
+
+fn finish(mut child: Child, what: &str, limit: Duration) -> Result<(), String> {
+    let t = Instant::now();
+    loop {
+        if let Some(st) = child.try_wait().map_err(|e| e.to_string())? {
+            return if st.success() {
+                Ok(())
+            } else {
+                Err(format!("{what} exited with {st}"))
+            };
+        }
+        if t.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(format!(
+                "{what} did not finish within {limit:?} and was killed"
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn read_json(p: &Path) -> Result<Value, String> {
+    let t = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+    serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
+}
+
+fn rt_args(cpu: Option<usize>, prio: Option<i32>, mlock: bool) -> Vec<String> {
+    let mut v = Vec::new();
+    if let Some(c) = cpu {
+        v.extend(["--cpu".into(), c.to_string()]);
+    }
+    if let Some(p) = prio {
+        v.extend(["--rt-priority".into(), p.to_string()]);
+    }
+    if mlock {
+        v.push("--mlockall".into());
+    }
+    v
+}
+
+// ---------------------------------------------------------------- the floor probe
+
+/// `margbus-bench floor`: clock_nanosleep(TIMER_ABSTIME) at `rate_hz` for `seconds`,
+/// recording how late each wake-up is: the best a periodic loop can do on this kernel.
+pub fn floor(
+    seconds: f64,
+    rate_hz: f64,
+    rt: margbus_msg::rt::Request,
+    out: &Path,
+) -> Result<(), String> {
+    let granted = margbus_msg::rt::setup("margbus-bench floor", rt);
+    let period = (1e9 / rate_hz) as u64;
+    let mut late = Stage::new("timer wake lateness");
+    let mut misses = 0u64;
+    let start = now_ns() + 1_000_000;
+    let n = (seconds * rate_hz) as u64;
+    let mut next = start;
+    for _ in 0..n {
+        sleep_until_ns(next);
+        let l = now_ns().saturating_sub(next);
+        late.record(l);
+        if l > period {
+            misses += 1;
+        }
+        next += period;
+    }
+    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
+    late.write_hgrm(&out.join("timer_wake_lateness.hgrm"))
+        .map_err(|e| e.to_string())?;
+    let v = json!({
+        "process": "floor",
+        "deadline_misses": misses,
+        "realtime": granted,
+        "latency_ns": { "timer_wake_lateness": late.summary() },
+    });
+    write_json(&out.join("floor.json"), &v).map_err(|e| e.to_string())
+}
+
+// ---------------------------------------------------------------- the socket transport
+
+fn as_bytes<T: Copy>(v: &T) -> &[u8] {
+    // SAFETY: T is a repr(C) payload of plain numbers without padding (checked by the
+    // payload-size tests in margbus-msg), so every byte is initialised.
+    unsafe { std::slice::from_raw_parts(v as *const T as *const u8, std::mem::size_of::<T>()) }
+}
+
+fn from_bytes<T: Copy>(b: &[u8]) -> Option<T> {
+    if b.len() != std::mem::size_of::<T>() {
+        return None;
+    }
+    // SAFETY: length checked; every bit pattern is a valid payload (numbers only).
+    Some(unsafe { std::ptr::read_unaligned(b.as_ptr() as *const T) })
+}
+
+/// `margbus-bench sock-ingest`: the simulator at `rate_hz`, each sample sent as one datagram
+/// to `socket`; an empty datagram ends the stream.
+pub fn sock_ingest(
+    socket: &Path,
+    seconds: f64,
+    rate_hz: f64,
+    rt: margbus_msg::rt::Request,
+    out: &Path,
+) -> Result<(), String> {
+    let granted = margbus_msg::rt::setup("margbus-bench sock-ingest", rt);
+    let tx = UnixDatagram::unbound().map_err(|e| e.to_string())?;
+    tx.connect(socket)
+        .map_err(|e| format!("cannot connect to {}: {e}", socket.display()))?;
+    let mut sim = Simulator::new(SimConfig {
+        rate_hz,
+        scenario: Scenario::Swing,
+        ..SimConfig::default()
+    });
+    println!("READY");
+    let period = (1e9 / rate_hz).round() as u64;
+    let mut late = Stage::new("ingest deadline -> publish");
+    let (mut published, mut misses, mut send_errors) = (0u64, 0u64, 0u64);
+    let t0 = now_ns() + 2_000_000;
+    let n = (seconds * rate_hz) as u64;
+    for k in 0..n {
+        let d = t0 + k * period;
+        let mut s = margbus_publisher::ingest::sim_sample(&mut sim, k, d, period);
+        if k == 0 {
+            s.validity |= margbus_msg::validity::STREAM_START;
+        }
+        let now = now_ns();
+        if now < d {
+            sleep_until_ns(d);
+        } else if now > d + period {
+            misses += 1;
+        }
+        let t_pub = now_ns();
+        s.t_publish_ns = t_pub;
+        if tx.send(as_bytes(&s)).is_err() {
+            send_errors += 1;
+            continue;
+        }
+        late.record(t_pub.saturating_sub(d));
+        published += 1;
+    }
+    let _ = tx.send(&[]);
+    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
+    late.write_hgrm(&out.join("ingest_deadline_to_publish.hgrm"))
+        .map_err(|e| e.to_string())?;
+    write_json(
+        &out.join("ingest.json"),
+        &json!({
+            "process": "sock-ingest",
+            "samples_published": published,
+            "deadline_misses": misses,
+            "send_errors": send_errors,
+            "realtime": granted,
+            "latency_ns": { "ingest_deadline_to_publish": late.summary() },
+        }),
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// `margbus-bench sock-estimator`: blocks on `listen`, runs AFCF on each sample (the same
+/// [`Processor`] as the iceoryx2 estimator) and sends the Attitude to `forward`.
+pub fn sock_estimator(
+    listen: &Path,
+    forward: &Path,
+    rt: margbus_msg::rt::Request,
+    out: &Path,
+) -> Result<(), String> {
+    let granted = margbus_msg::rt::setup("margbus-bench sock-estimator", rt);
+    let _ = std::fs::remove_file(listen);
+    let rx =
+        UnixDatagram::bind(listen).map_err(|e| format!("cannot bind {}: {e}", listen.display()))?;
+    rx.set_read_timeout(Some(Duration::from_secs(10)))
+        .map_err(|e| e.to_string())?;
+    let tx = UnixDatagram::unbound().map_err(|e| e.to_string())?;
+    tx.connect(forward)
+        .map_err(|e| format!("cannot connect to {}: {e}", forward.display()))?;
+    let mut proc = Processor::new(margbus_estimator::FilterKind::Afcf.build(), "afcf-sock");
+    let mut hop = Stage::new("publish -> estimator receive");
+    let mut compute = Stage::new("filter compute");
+    let mut to_pub = Stage::new("ingest publish -> attitude");
+    let mut sample_to_pub = Stage::new("sample -> attitude publish");
+    let (mut received, mut published, mut malformed, mut send_errors) = (0u64, 0u64, 0u64, 0u64);
+    println!("READY");
+    let mut buf = [0u8; 512];
+    loop {
+        let n = match rx.recv(&mut buf) {
+            Ok(n) => n,
+            Err(e) => return Err(format!("no sample for 10 s ({e}); the ingest died?")),
+        };
+        let t_recv = now_ns();
+        if n == 0 {
+            break;
+        }
+        let Some(s) = from_bytes::<MargSample>(&buf[..n]) else {
+            malformed += 1;
+            continue;
+        };
+        received += 1;
+        let Some((mut a, c)) = proc.process(&s, t_recv) else {
+            continue;
+        };
+        let t_pub = now_ns();
+        a.t_publish_ns = t_pub;
+        if tx.send(as_bytes(&a)).is_err() {
+            send_errors += 1;
+            continue;
+        }
+        published += 1;
+        hop.record(t_recv.saturating_sub(s.t_publish_ns));
+        compute.record(c);
+        to_pub.record(t_pub.saturating_sub(s.t_publish_ns));
+        sample_to_pub.record(t_pub.saturating_sub(s.t_sample_ns));
+    }
+    let _ = tx.send(&[]);
+    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
+    let mut lat = Map::new();
+    for st in [&hop, &compute, &to_pub, &sample_to_pub] {
+        let key = stage_key(st.name);
+        st.write_hgrm(&out.join(format!("afcf_{key}.hgrm")))
+            .map_err(|e| e.to_string())?;
+        lat.insert(key, st.summary());
+    }
+    let v = proc.validator();
+    write_json(
+        &out.join("estimator_afcf.json"),
+        &json!({
+            "process": "sock-estimator",
+            "samples_received": received,
+            "attitudes_published": published,
+            "sequence_gaps": v.gaps,
+            "malformed": malformed,
+            "send_errors": send_errors,
+            "deadline_misses": 0,
+            "realtime": granted,
+            "latency_ns": lat,
+        }),
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// `margbus-bench sock-consumer`: the controller's receive side over a socket.
+pub fn sock_consumer(listen: &Path, out: &Path) -> Result<(), String> {
+    let _ = std::fs::remove_file(listen);
+    let rx =
+        UnixDatagram::bind(listen).map_err(|e| format!("cannot bind {}: {e}", listen.display()))?;
+    rx.set_read_timeout(Some(Duration::from_secs(10)))
+        .map_err(|e| e.to_string())?;
+    let mut hop = Stage::new("attitude publish -> controller");
+    let mut e2e = Stage::new("end to end");
+    let (mut received, mut gaps, mut malformed) = (0u64, 0u64, 0u64);
+    let mut last: Option<u64> = None;
+    println!("READY");
+    let mut buf = [0u8; 512];
+    loop {
+        let n = rx
+            .recv(&mut buf)
+            .map_err(|e| format!("no attitude for 10 s ({e}); the estimator died?"))?;
+        let t = now_ns();
+        if n == 0 {
+            break;
+        }
+        let Some(a) = from_bytes::<Attitude>(&buf[..n]) else {
+            malformed += 1;
+            continue;
+        };
+        received += 1;
+        if let Some(l) = last {
+            gaps += a.seq.saturating_sub(l + 1);
+        }
+        last = Some(a.seq);
+        hop.record(t.saturating_sub(a.t_publish_ns));
+        e2e.record(t.saturating_sub(a.t_sample_ns));
+    }
+    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
+    let mut lat = Map::new();
+    for st in [&hop, &e2e] {
+        let key = stage_key(st.name);
+        st.write_hgrm(&out.join(format!("{key}.hgrm")))
+            .map_err(|e| e.to_string())?;
+        lat.insert(key, st.summary());
+    }
+    write_json(
+        &out.join("controller.json"),
+        &json!({
+            "process": "sock-consumer",
+            "attitudes_received": received,
+            "sequence_gaps": gaps,
+            "malformed": malformed,
+            "latency_ns": lat,
+        }),
+    )
+    .map_err(|e| e.to_string())
+}
+
+fn stage_key(name: &str) -> String {
+    name.replace(" -> ", "_to_")
+        .replace([' ', '-'], "_")
+        .to_lowercase()
+}
+
+// ---------------------------------------------------------------- the harness
+
+/// Per-stage summaries of one run, keyed like the processes' JSON (`p50…max, count`, ns).
+fn stages_of(ingest: &Value, est: &Value, ctl: &Value) -> Map<String, Value> {
+    let mut m = Map::new();
+    for v in [ingest, est, ctl] {
+        for (k, s) in v["latency_ns"].as_object().into_iter().flatten() {
+            m.insert(k.clone(), s.clone());
+        }
+    }
+    m
+}
+
+fn run_floor(o: &Opts, exe: &Path) -> Result<Value, String> {
+    let dir = o.out.join("floor");
+    let mut c = Command::new(exe);
+    c.arg("floor")
+        .args(["--seconds", &o.seconds.to_string()])
+        .args(["--rate-hz", &o.rate_hz.to_string()])
+        .args(rt_args(o.estimator_cpu, o.rt_priority, o.mlockall))
+        .arg("--out")
+        .arg(&dir);
+    let t0 = cpu_times();
+    let child = c
+        .stdout(Stdio::null())
+        .spawn()
+        .map_err(|e| format!("cannot start the floor probe: {e}"))?;
+    finish(
+        child,
+        "floor probe",
+        Duration::from_secs_f64(o.seconds + 30.0),
+    )?;
+    let busy = cpu_busy(&t0, &cpu_times());
+    let v = read_json(&dir.join("floor.json"))?;
+    Ok(json!({
+        "transport": "none",
+        "mode": "floor",
+        "stages": v["latency_ns"],
+        "deadline_misses": { "estimator": v["deadline_misses"] },
+        "realtime": { "estimator": v["realtime"] },
+        "cpu_busy_pct": busy,
+        "dir": "floor",
+    }))
+}
+
+fn run_iceoryx2(o: &Opts, mode: &str) -> Result<Value, String> {
+    let margbus = sibling("margbus")?;
+    let dir = o.out.join(format!("iceoryx2-{mode}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut c = Command::new(&margbus);
+    c.arg("demo")
+        .args(["--mode", mode])
+        .args(["--seconds", &o.seconds.to_string()])
+        .args(["--rate-hz", &o.rate_hz.to_string()])
+        .args([
+            "--domain",
+            &format!("lat{}{}", std::process::id(), &mode[..1]),
+        ])
+        .arg("--out")
+        .arg(&dir);
+    if let Some(cpu) = o.estimator_cpu {
+        c.args(["--estimator-cpu", &cpu.to_string()]);
+    }
+    if let Some(cpu) = o.ingest_cpu {
+        c.args(["--ingest-cpu", &cpu.to_string()]);
+    }
+    // poll mode spins: at SCHED_FIFO on a non-isolated core RT throttling stalls it for
+    // tens of ms every second, so it runs SCHED_OTHER (recorded in the results)
+    if let Some(p) = o.rt_priority.filter(|_| mode != "poll") {
+        c.args(["--rt-priority", &p.to_string()]);
+    }
+    if o.mlockall {
+        c.arg("--mlockall");
+    }
+    let t0 = cpu_times();
+    let child = c
+        .stdout(Stdio::null())
+        .spawn()
+        .map_err(|e| format!("cannot start {}: {e}", margbus.display()))?;
+    finish(
+        child,
+        &format!("margbus demo --mode {mode}"),
+        Duration::from_secs_f64(o.seconds + 60.0),
+    )?;
+    let busy = cpu_busy(&t0, &cpu_times());
+    let summary = read_json(&dir.join("summary.json"))?;
+    let ingest = read_json(&dir.join("ingest.json"))?;
+    let est = read_json(&dir.join("estimator_afcf.json"))?;
+    let ctl = read_json(&dir.join("controller.json"))?;
+    Ok(json!({
+        "transport": "iceoryx2",
+        "mode": mode,
+        "stages": stages_of(&ingest, &est, &ctl),
+        "samples_published": summary["samples_published"],
+        "attitudes_published": summary["attitudes_published"],
+        "consumer_received": ctl["attitudes_received"],
+        "logger_rows": summary["logger_rows"],
+        "sequence_gaps": summary["sequence_gaps"],
+        "deadline_misses": {
+            "ingest": ingest["deadline_misses"],
+            "estimator": est["deadline_misses"],
+        },
+        "realtime": { "ingest": ingest["realtime"], "estimator": est["realtime"] },
+        "cpu_busy_pct": busy,
+        "dir": format!("iceoryx2-{mode}"),
+    }))
+}
+
+fn run_socket(o: &Opts, exe: &Path) -> Result<Value, String> {
+    let dir = o.out.join("socket");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let sock_dir = std::env::temp_dir().join(format!("margbus-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&sock_dir).map_err(|e| e.to_string())?;
+    let (marg, att) = (sock_dir.join("marg.sock"), sock_dir.join("att.sock"));
+    let spawn = |args: Vec<String>, what: &str| -> Result<Child, String> {
+        let mut child = Command::new(exe)
+            .args(&args)
+            .stdout(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("cannot start {what}: {e}"))?;
+        wait_ready(&mut child, what)?;
+        Ok(child)
+    };
+    let s = |v: &Path| v.display().to_string();
+    let t0 = cpu_times();
+    let consumer = spawn(
+        vec![
+            "sock-consumer".into(),
+            "--listen".into(),
+            s(&att),
+            "--out".into(),
+            s(&dir),
+        ],
+        "sock-consumer",
+    )?;
+    let estimator = spawn(
+        [
+            vec![
+                "sock-estimator".into(),
+                "--listen".into(),
+                s(&marg),
+                "--forward".into(),
+                s(&att),
+                "--out".into(),
+                s(&dir),
+            ],
+            rt_args(o.estimator_cpu, o.rt_priority, o.mlockall),
+        ]
+        .concat(),
+        "sock-estimator",
+    )?;
+    let ingest = spawn(
+        [
+            vec![
+                "sock-ingest".into(),
+                "--socket".into(),
+                s(&marg),
+                "--seconds".into(),
+                o.seconds.to_string(),
+                "--rate-hz".into(),
+                o.rate_hz.to_string(),
+                "--out".into(),
+                s(&dir),
+            ],
+            rt_args(o.ingest_cpu, o.rt_priority, o.mlockall),
+        ]
+        .concat(),
+        "sock-ingest",
+    )?;
+    let limit = Duration::from_secs_f64(o.seconds + 30.0);
+    let r = finish(ingest, "sock-ingest", limit)
+        .and(finish(estimator, "sock-estimator", limit))
+        .and(finish(consumer, "sock-consumer", limit));
+    let _ = std::fs::remove_dir_all(&sock_dir);
+    r?;
+    let busy = cpu_busy(&t0, &cpu_times());
+    let ingest = read_json(&dir.join("ingest.json"))?;
+    let est = read_json(&dir.join("estimator_afcf.json"))?;
+    let ctl = read_json(&dir.join("controller.json"))?;
+    let gaps =
+        est["sequence_gaps"].as_u64().unwrap_or(0) + ctl["sequence_gaps"].as_u64().unwrap_or(0);
+    Ok(json!({
+        "transport": "unix-dgram",
+        "mode": "blocking",
+        "stages": stages_of(&ingest, &est, &ctl),
+        "samples_published": ingest["samples_published"],
+        "attitudes_published": est["attitudes_published"],
+        "consumer_received": ctl["attitudes_received"],
+        "sequence_gaps": gaps,
+        "deadline_misses": { "ingest": ingest["deadline_misses"], "estimator": 0 },
+        "realtime": { "ingest": ingest["realtime"], "estimator": est["realtime"] },
+        "cpu_busy_pct": busy,
+        "dir": "socket",
+    }))
+}
+
+fn get(run: &Value, stage: &str, q: &str) -> Option<f64> {
+    run["stages"][stage][q].as_f64()
+}
+
+fn ratio(a: Option<f64>, b: Option<f64>) -> Value {
+    match (a, b) {
+        (Some(a), Some(b)) if b > 0.0 => json!((a / b * 100.0).round() / 100.0),
+        _ => Value::Null,
+    }
+}
+
+/// The stages a table shows, in pipeline order.
+pub const STAGES: [&str; 9] = [
+    "ingest_deadline_to_publish",
+    "publish_to_estimator_receive",
+    "filter_compute",
+    "ingest_publish_to_attitude",
+    "sample_to_attitude_publish",
+    "attitude_publish_to_controller",
+    "end_to_end",
+    "loop_period",
+    "timer_wake_lateness",
+];
+
+/// The human-readable report: one block per run, then the ratios.
+pub fn table(results: &Value) -> String {
+    let mut s = String::new();
+    let env = &results["environment"];
+    s += &format!(
+        "kernel {} (PREEMPT_RT: {}), sched_rt_runtime_us {}, iceoryx2 {}, {} build, {} s at {} Hz\n\n",
+        env["kernel"].as_str().unwrap_or("?"),
+        env["preempt_rt"],
+        env["sched_rt_runtime_us"].as_str().unwrap_or("?"),
+        env["iceoryx2_version"].as_str().unwrap_or("?"),
+        env["build_profile"].as_str().unwrap_or("?"),
+        env["seconds"],
+        env["rate_hz"],
+    );
+    for run in results["runs"].as_array().into_iter().flatten() {
+        s += &format!(
+            "## {} / {}   published {} · attitudes {} · consumer {} · gaps {} · missed deadlines ingest {} estimator {} · CPU busy % {}\n",
+            run["transport"].as_str().unwrap_or(""),
+            run["mode"].as_str().unwrap_or(""),
+            run["samples_published"],
+            run["attitudes_published"],
+            run["consumer_received"],
+            run["sequence_gaps"],
+            run["deadline_misses"]["ingest"],
+            run["deadline_misses"]["estimator"],
+            run["cpu_busy_pct"],
+        );
+        s += &format!("{:<32}", "stage (µs)");
+        for (label, _) in QUANTILES {
+            s += &format!(" {label:>9}");
+        }
+        s += &format!(" {:>8}\n", "count");
+        for st in STAGES {
+            let Some(v) = run["stages"].get(st) else {
+                continue;
+            };
+            s += &format!("{st:<32}");
+            for (_, key) in QUANTILES {
+                s += &format!(" {:>9.1}", v[key].as_f64().unwrap_or(f64::NAN) / 1000.0);
+            }
+            s += &format!(" {:>8}\n", v["count"]);
+        }
+        s += "\n";
+    }
+    s += "ratios (p99):\n";
+    for (k, v) in results["ratios"].as_object().into_iter().flatten() {
+        s += &format!("  {k:<44} {v}\n");
+    }
+    s
+}
+
+/// Runs everything `o` asks for, writes `results.json`, `latency.png` and the `.hgrm` files
+/// into `o.out`, and returns the results.
+pub fn run(o: &Opts) -> Result<Value, String> {
+    if !(o.seconds > 0.0 && o.seconds.is_finite()) {
+        return Err(format!("--seconds {}: must be > 0", o.seconds));
+    }
+    for m in &o.modes {
+        if !["event", "timer", "poll"].contains(&m.as_str()) {
+            return Err(format!("--modes: `{m}` is not one of event, timer, poll"));
+        }
+    }
+    std::fs::create_dir_all(&o.out)
+        .map_err(|e| format!("cannot create {}: {e}", o.out.display()))?;
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let mut runs = Vec::new();
+    eprintln!("margbus-bench latency: floor probe, {} s", o.seconds);
+    runs.push(run_floor(o, &exe)?);
+    for m in &o.modes {
+        eprintln!(
+            "margbus-bench latency: iceoryx2 pipeline, {m} mode, {} s",
+            o.seconds
+        );
+        runs.push(run_iceoryx2(o, m)?);
+    }
+    eprintln!(
+        "margbus-bench latency: unix-socket pipeline, {} s",
+        o.seconds
+    );
+    runs.push(run_socket(o, &exe)?);
+
+    let find = |t: &str, m: &str| {
+        runs.iter()
+            .find(|r| r["transport"] == t && r["mode"] == m)
+            .cloned()
+    };
+    let sock = find("unix-dgram", "blocking");
+    let floor = find("none", "floor");
+    let hop = "publish_to_estimator_receive";
+    let mut ratios = Map::new();
+    // the like-for-like hops: both wake on arrival (event) or iceoryx2 spinning (poll); a
+    // timer-mode hop includes the wait for the next tick, so it has no socket counterpart
+    for m in o.modes.iter().filter(|m| *m != "timer") {
+        if let (Some(r), Some(sk)) = (find("iceoryx2", m), &sock) {
+            ratios.insert(
+                format!("socket hop / iceoryx2 {m} hop"),
+                ratio(get(sk, hop, "p99"), get(&r, hop, "p99")),
+            );
+        }
+    }
+    if let (Some(t), Some(f)) = (find("iceoryx2", "timer"), &floor) {
+        ratios.insert(
+            "estimator timer wake / floor".into(),
+            ratio(
+                get(&t, "timer_wake_lateness", "p99"),
+                get(f, "timer_wake_lateness", "p99"),
+            ),
+        );
+    }
+    let results = json!({
+        "environment": environment(o),
+        "runs": runs,
+        "ratios": ratios,
+        "goals": {
+            "socket hop / iceoryx2 hop (p99)": ">= 5",
+            "estimator timer wake / floor (p99)": "<= 1.2",
+            "timer-mode missed deadlines over 60 s, pinned": "0",
+        },
+    });
+    write_json(&o.out.join("results.json"), &results).map_err(|e| e.to_string())?;
+    if let Err(e) = crate::plot::percentile_plot(&o.out, &results, &o.out.join("latency.png")) {
+        eprintln!("margbus-bench latency: no plot: {e}");
+    }
+    Ok(results)
+}

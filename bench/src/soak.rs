@@ -1,0 +1,97 @@
+//! `margbus-bench soak`: the whole pipeline (`margbus demo`) at 2 kHz for a long time, then
+//! the sequence accounting end to end: samples published = attitudes published = logger
+//! rows, every gap counted with its cause. Optionally with injected crashes (`--kill`,
+//! which turns on `--restart`), whose gaps are then expected and attributed to them.
+
+use serde_json::{json, Value};
+use std::path::Path;
+use std::process::Command;
+
+fn u(v: &Value) -> u64 {
+    v.as_u64().unwrap_or(0)
+}
+
+/// Runs the soak; returns the report and whether the accounting closed.
+pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), String> {
+    let margbus = std::env::current_exe()
+        .map_err(|e| e.to_string())?
+        .with_file_name("margbus");
+    if !margbus.exists() {
+        return Err(format!(
+            "{} not found: build it first (`cargo build --release --workspace`)",
+            margbus.display()
+        ));
+    }
+    let mut c = Command::new(&margbus);
+    c.args(["demo", "--seconds", &seconds.to_string()])
+        .args(["--domain", &format!("soak{}", std::process::id())])
+        .arg("--out")
+        .arg(out);
+    if !kills.is_empty() {
+        c.arg("--restart").args(["--kill", &kills.join(",")]);
+    }
+    let t = std::time::Instant::now();
+    let o = c
+        .output()
+        .map_err(|e| format!("cannot start {}: {e}", margbus.display()))?;
+    if !o.status.success() {
+        return Err(format!(
+            "margbus demo failed ({}): {}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr)
+        ));
+    }
+    let s: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("summary.json")).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    let est = &s["estimators"]["afcf"];
+    let published = u(&s["samples_published"]);
+    let attitudes = u(&est["attitudes_published"]);
+    let stale = u(&est["stale_published"]);
+    let logger_samples = u(&s["logger_sample_rows"]);
+    let logger_rows = u(&s["logger_rows"]);
+    let logger: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("logger.json")).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    let crashes = s["restarts"].as_object().map_or(0, |r| r.len());
+    let gaps = json!({
+        "estimator_input": u(&est["sequence_gaps"]),
+        "logger_samples": u(&logger["marg_sequence_gaps"]),
+        "total": u(&s["sequence_gaps"]),
+        "cause": if crashes > 0 {
+            "crash (injected kills: the dead process's samples are missing)"
+        } else if u(&s["sequence_gaps"]) > 0 {
+            "overflow (a reader fell more than the subscriber buffer behind)"
+        } else {
+            "none"
+        },
+    });
+    let closed = crashes > 0
+        || (published == attitudes
+            && published == logger_samples
+            && logger_rows == attitudes + stale
+            && u(&s["sequence_gaps"]) == 0);
+    let report = json!({
+        "seconds": seconds,
+        "wall_s": t.elapsed().as_secs_f64(),
+        "samples_published": published,
+        "attitudes_published": attitudes,
+        "stale_republished_at_shutdown": stale,
+        "logger_sample_rows": logger_samples,
+        "logger_attitude_rows": logger_rows,
+        "sequence_gaps": gaps,
+        "restarts": s["restarts"],
+        "kills": kills,
+        "ingest_deadline_misses": s["ingest_deadline_misses"],
+        "controller_failsafe_ms": s["failsafe_ms"],
+        "accounting_closed": closed,
+    });
+    std::fs::write(
+        out.join("soak.json"),
+        serde_json::to_string_pretty(&report).expect("json") + "\n",
+    )
+    .map_err(|e| e.to_string())?;
+    Ok((report, closed))
+}

@@ -1,0 +1,50 @@
+//! Real-time set-up shared by the processes on the hot path (ingest, estimator): pin to a
+//! core, SCHED_FIFO, mlockall. Each request is tried once; a refusal is printed and reported
+//! in the returned JSON (`granted: false`), never fatal, so the same command runs on a
+//! developer laptop and on the flight computer.
+
+use serde_json::{json, Value};
+
+/// What a process asks for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Request {
+    pub cpu: Option<usize>,
+    pub rt_priority: Option<i32>,
+    pub mlockall: bool,
+}
+
+/// Applies `req` to the calling thread / process; `who` prefixes the refusal messages.
+pub fn setup(who: &str, req: Request) -> Value {
+    let mut granted = json!({});
+    if let Some(cpu) = req.cpu {
+        let ok = core_affinity::set_for_current(core_affinity::CoreId { id: cpu });
+        if !ok {
+            eprintln!("{who}: could not pin to CPU {cpu}; running unpinned");
+        }
+        granted["cpu"] = json!({ "requested": cpu, "granted": ok });
+    }
+    if let Some(p) = req.rt_priority {
+        let param = libc::sched_param { sched_priority: p };
+        // SAFETY: sched_setscheduler on the calling thread (pid 0) with a valid param.
+        let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        if r != 0 {
+            eprintln!(
+                "{who}: SCHED_FIFO {p} refused ({}); running SCHED_OTHER",
+                std::io::Error::last_os_error()
+            );
+        }
+        granted["rt_priority"] = json!({ "requested": p, "granted": r == 0 });
+    }
+    if req.mlockall {
+        // SAFETY: plain syscall with valid flags.
+        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if r != 0 {
+            eprintln!(
+                "{who}: mlockall refused ({}); memory may page",
+                std::io::Error::last_os_error()
+            );
+        }
+        granted["mlockall"] = json!(r == 0);
+    }
+    granted
+}
