@@ -3,5 +3,6 @@
 //! * [`logger`]: CSV in the `../shared/data` layout plus MCAP, sequence gaps counted.
 //! * [`controller`]: PD attitude hold with a declared staleness failsafe.
 
+pub mod compare;
 pub mod controller;
 pub mod logger;

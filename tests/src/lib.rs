@@ -50,8 +50,33 @@ pub struct Proc {
 
 /// Starts `name args…` and waits for its `READY` line (15 s at most).
 pub fn start(name: &str, args: &[&str]) -> Proc {
-    let mut child = Command::new(bin(name))
-        .args(args)
+    let mut c = Command::new(bin(name));
+    c.args(args);
+    start_cmd(name, c)
+}
+
+/// The plug-ins' Python: runs plugins/python/setup.sh, which creates the pinned venv on first
+/// use (this is how `cargo test` sets up what the plug-in test needs).
+pub fn plugin_python() -> PathBuf {
+    let setup = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../plugins/python/setup.sh");
+    let out = Command::new(&setup)
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", setup.display()));
+    assert!(out.status.success(), "{} failed", setup.display());
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+}
+
+/// plugins/python/<script>.
+pub fn plugin_script(script: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../plugins/python")
+        .join(script)
+}
+
+/// Starts a prepared command and waits for its `READY` line (15 s at most).
+pub fn start_cmd(name: &str, mut c: Command) -> Proc {
+    let mut child = c
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

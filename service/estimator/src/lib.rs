@@ -332,13 +332,23 @@ impl Processor {
 
 /// Runs the estimator until SIGINT/SIGTERM or `--seconds`.
 pub fn run(cli: Cli) -> Result<(), String> {
+    let filter = build_filter(cli.filter, cli.filter_params.as_deref())?;
+    run_with(cli, filter, None)
+}
+
+/// The estimator runtime around any [`AttitudeFilter`]: what a third-party filter reuses to
+/// become a margbus estimator (see `examples/vqf_estimator.rs`). `filter_label` names it in
+/// the summary (default: `--filter`'s name); `--name` picks the service.
+pub fn run_with(
+    cli: Cli,
+    filter: Box<dyn AttitudeFilter + Send>,
+    filter_label: Option<&str>,
+) -> Result<(), String> {
+    let label = filter_label.unwrap_or(cli.filter.name()).to_string();
     if !(cli.rate_hz > 0.0 && cli.rate_hz <= 100_000.0) {
         return Err(format!("--rate-hz {}: must be in (0, 100000]", cli.rate_hz));
     }
-    let name = cli
-        .name
-        .clone()
-        .unwrap_or_else(|| cli.filter.name().to_string());
+    let name = cli.name.clone().unwrap_or_else(|| label.clone());
     if name.is_empty()
         || name.len() > 16
         || !name
@@ -353,7 +363,6 @@ pub fn run(cli: Cli) -> Result<(), String> {
             cli.input_timeout_ms
         ));
     }
-    let filter = build_filter(cli.filter, cli.filter_params.as_deref())?;
     let rt = setup_rt(&cli);
     let node = margbus_msg::node(&cli.domain, &format!("margbus-estimator-{name}"))
         .map_err(|e| e.to_string())?;
@@ -502,7 +511,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let summary = json!({
         "process": "estimator",
         "name": name,
-        "filter": cli.filter.name(),
+        "filter": label,
         "mode": format!("{:?}", cli.mode).to_lowercase(),
         "samples_received": v.received,
         "attitudes_published": published,

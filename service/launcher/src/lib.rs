@@ -31,6 +31,8 @@ pub enum Cmd {
     Logger,
     /// Run the controller process (`margbus controller --help`).
     Controller,
+    /// Run the live comparison of several estimators (`margbus compare --help`).
+    Compare,
 }
 
 #[derive(Parser, Debug)]
@@ -39,7 +41,9 @@ pub struct Demo {
     pub seconds: f64,
     #[arg(long, default_value = "margbus-out")]
     pub out: PathBuf,
-    /// Estimators to run side by side (the controller follows the first).
+    /// Estimators to run side by side (the controller follows the first): afcf, fcf, ekf, or
+    /// a Python plug-in, `vqf-py` (plugins/python, set up on first use). With more than one,
+    /// `margbus compare` reports them side by side.
     #[arg(long, value_delimiter = ',', default_value = "afcf")]
     pub filters: Vec<String>,
     /// iceoryx2 domain (default: one of this process's own, so demos never collide).
@@ -119,8 +123,38 @@ struct Proc {
     backoff: Duration,
 }
 
-/// `margbus <process>`: this executable runs every process (see main.rs).
+/// The Python plug-ins `margbus demo` can start, by estimator name: (script in
+/// plugins/python, estimator name it publishes as).
+const PYTHON_PLUGINS: [(&str, &str); 1] = [("vqf-py", "vqf_plugin.py")];
+
+/// plugins/python: `MARGBUS_PLUGINS` or the source tree's.
+fn plugins_dir() -> PathBuf {
+    std::env::var("MARGBUS_PLUGINS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../plugins/python"))
+}
+
+/// The plug-ins' Python (plugins/python/setup.sh creates the pinned venv once).
+pub fn plugin_python() -> Result<PathBuf, String> {
+    let setup = plugins_dir().join("setup.sh");
+    let out = Command::new(&setup)
+        .stderr(Stdio::inherit())
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", setup.display()))?;
+    if !out.status.success() {
+        return Err(format!("{} failed ({})", setup.display(), out.status));
+    }
+    Ok(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
+}
+
+/// `margbus <process>`: this executable runs every process (see main.rs); a Python plug-in
+/// name runs its script with the plug-ins' venv.
 fn command(name: &str) -> Result<Command, String> {
+    if let Some((_, script)) = PYTHON_PLUGINS.iter().find(|p| p.0 == name) {
+        let mut c = Command::new(plugin_python()?);
+        c.arg(plugins_dir().join(script));
+        return Ok(c);
+    }
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable: {e}"))?;
     let mut c = Command::new(exe);
     c.arg(name.trim_start_matches("margbus-"));
@@ -240,7 +274,41 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 out.clone(),
             ],
         )?);
-        for f in &d.filters {
+        if d.filters.len() > 1 {
+            procs.push(spawn(
+                "margbus-compare",
+                &[
+                    s("--domain"),
+                    domain.clone(),
+                    s("--estimators"),
+                    d.filters.join(","),
+                    s("--out"),
+                    out.clone(),
+                ],
+            )?);
+        }
+        for f in d
+            .filters
+            .iter()
+            .filter(|f| PYTHON_PLUGINS.iter().any(|p| p.0 == f.as_str()))
+        {
+            procs.push(spawn(
+                f,
+                &[
+                    s("--domain"),
+                    domain.clone(),
+                    s("--name"),
+                    f.clone(),
+                    s("--out"),
+                    out.clone(),
+                ],
+            )?);
+        }
+        for f in d
+            .filters
+            .iter()
+            .filter(|f| !PYTHON_PLUGINS.iter().any(|p| p.0 == f.as_str()))
+        {
             procs.push(spawn(
                 "margbus-estimator",
                 &[
@@ -269,7 +337,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                     s("--domain"),
                     domain.clone(),
                     s("--wait-subscribers"),
-                    (d.filters.len() + 1).to_string(),
+                    (d.filters.len() + 1 + usize::from(d.filters.len() > 1)).to_string(),
                     s("--summary"),
                     format!("{out}/ingest.json"),
                     s("sim"),
@@ -342,9 +410,14 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "margbus-controller",
         "margbus-ingest",
         "margbus-estimator",
+        "margbus-compare",
         "margbus-logger",
     ] {
-        for p in procs.iter_mut().filter(|p| p.name == name) {
+        let python = |p: &Proc| PYTHON_PLUGINS.iter().any(|q| q.0 == p.name);
+        for p in procs
+            .iter_mut()
+            .filter(|p| p.name == name || (name == "margbus-estimator" && python(p)))
+        {
             if p.respawn_at.is_some() {
                 continue; // dead and not yet respawned
             }
@@ -379,7 +452,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
     let logger = read_json(&dir.join("logger.json"))?;
     let controller = read_json(&dir.join("controller.json"))?;
     let mut latency = serde_json::Map::new();
-    let pick = |v: &Value| json!({"p50": v["p50"], "p99": v["p99"], "p999": v["p999"], "max": v["max"], "count": v["count"]});
+    let pick = |v: &Value| json!({"p50": v["p50"], "p90": v["p90"], "p99": v["p99"], "p999": v["p999"], "max": v["max"], "count": v["count"]});
     for (k, v) in ingest["latency_ns"].as_object().into_iter().flatten() {
         latency.insert(k.clone(), pick(v));
     }
@@ -401,6 +474,11 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         estimators.insert(f.clone(), e);
     }
     gaps += controller["sequence_gaps"].as_u64().unwrap_or(0);
+    let compare = if d.filters.len() > 1 {
+        read_json(&dir.join("compare.json"))?
+    } else {
+        Value::Null
+    };
     for (k, v) in controller["latency_ns"].as_object().into_iter().flatten() {
         latency.insert(k.clone(), pick(v));
     }
@@ -420,6 +498,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "ingest_deadline_misses": ingest["deadline_misses"],
         "ingest_realtime": ingest["realtime"],
         "restarts": restarts,
+        "compare": compare,
         "kills": d.kill,
         "filters": d.filters,
         "mode": d.mode,

@@ -15,6 +15,7 @@ fn process(name: &str, argv: Vec<OsString>) -> Option<Result<(), String>> {
         "estimator" => margbus_estimator::run(parse_from(argv)),
         "logger" => margbus_consumers::logger::run(parse_from(argv)),
         "controller" => margbus_consumers::controller::run(parse_from(argv)),
+        "compare" => margbus_consumers::compare::run(parse_from(argv)),
         _ => return None,
     })
 }
@@ -50,6 +51,8 @@ fn main() -> ExitCode {
             }
         }
         // handled above, before clap; listed so `margbus --help` shows them
-        Cmd::Ingest | Cmd::Estimator | Cmd::Logger | Cmd::Controller => ExitCode::from(2),
+        Cmd::Ingest | Cmd::Estimator | Cmd::Logger | Cmd::Controller | Cmd::Compare => {
+            ExitCode::from(2)
+        }
     }
 }

@@ -1,0 +1,228 @@
+//! `margbus-compare`: subscribes to several estimators' attitude services at once (and to the
+//! samples, for ground truth) and reports, per estimator: how many samples it answered (by
+//! `source_seq`), the angle between it and a reference estimator on the same samples
+//! (p50/p99/max), its latency from ingest publish to attitude publish, and, where the samples
+//! carry truth (simulator, replayed recording), its error against it with BROAD's metrics
+//! (total / heading / inclination RMSE over every sample with truth, sensor → ENU).
+
+use clap::Parser;
+use margbus_filters::metrics::{broad_errors, Rms};
+use margbus_filters::quat::Q_NED_TO_ENU;
+use margbus_filters::Quat;
+use margbus_msg::stats::{write_json, Stage};
+use margbus_msg::{attitude_flags, now_ns, termination_requested, validity, Validator};
+use serde_json::{json, Value};
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "margbus-compare",
+    about = "Compare several estimators live, on the same samples"
+)]
+pub struct Cli {
+    #[arg(long, default_value = "margbus")]
+    pub domain: String,
+    /// Estimators to compare (their attitude service names).
+    #[arg(long, value_delimiter = ',', default_value = "afcf,ekf")]
+    pub estimators: Vec<String>,
+    /// The estimator the others are compared with (default: the first).
+    #[arg(long)]
+    pub reference: Option<String>,
+    /// Stop after this many seconds (default: until SIGTERM).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Write compare.json here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Default)]
+struct Answers {
+    /// source_seq → (q body→NED, ingest publish → attitude publish, ns)
+    by_seq: HashMap<u64, (Quat, u64)>,
+    duplicates: u64,
+    stale: u64,
+    rejected: u64,
+}
+
+fn pct(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn num(x: f64) -> Value {
+    if x.is_finite() {
+        json!((x * 1e4).round() / 1e4)
+    } else {
+        Value::Null
+    }
+}
+
+/// Runs until SIGINT/SIGTERM or `--seconds`; prints the table and writes compare.json.
+pub fn run(cli: Cli) -> Result<(), String> {
+    if cli.estimators.is_empty() {
+        return Err("--estimators: name at least one".into());
+    }
+    let reference = cli
+        .reference
+        .clone()
+        .unwrap_or_else(|| cli.estimators[0].clone());
+    if !cli.estimators.contains(&reference) {
+        return Err(format!(
+            "--reference {reference}: not one of --estimators {:?}",
+            cli.estimators
+        ));
+    }
+    let node = margbus_msg::node(&cli.domain, "margbus-compare").map_err(|e| e.to_string())?;
+    let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
+    let marg_sub = marg.subscriber().map_err(|e| e.to_string())?;
+    let listener = marg.listener().map_err(|e| e.to_string())?;
+    let mut subs = Vec::new();
+    for e in &cli.estimators {
+        let t = margbus_msg::open_attitude(&node, e).map_err(|e| e.to_string())?;
+        let s = t.subscriber().map_err(|e| e.to_string())?;
+        subs.push((e.clone(), t, s, Validator::default(), Answers::default()));
+    }
+    println!("READY");
+    let end = cli.seconds.map(|s| now_ns() + (s * 1e9) as u64);
+    // truth (sensor → ENU) by sample seq, and every seq seen
+    let mut truth: HashMap<u64, Quat> = HashMap::new();
+    let mut samples = 0u64;
+    let mut marg_v = Validator::default();
+    let drain = |subs: &mut Vec<_>| {
+        for (_, _, sub, v, ans) in subs.iter_mut() {
+            let (sub, v, ans): (
+                &iceoryx2::port::subscriber::Subscriber<_, margbus_msg::Attitude, ()>,
+                &mut Validator,
+                &mut Answers,
+            ) = (sub, v, ans);
+            while let Ok(Some(a)) = sub.receive() {
+                let a = *a.payload();
+                if v.attitude(&a).is_err() {
+                    ans.rejected += 1;
+                    continue;
+                }
+                if a.flags & attitude_flags::INPUT_STALE != 0 {
+                    ans.stale += 1;
+                    continue;
+                }
+                let lat = a.t_publish_ns.saturating_sub(a.t_sample_publish_ns);
+                let q = Quat::from_array(a.q_body_to_ned);
+                if ans.by_seq.insert(a.source_seq, (q, lat)).is_some() {
+                    ans.duplicates += 1;
+                }
+            }
+        }
+    };
+    loop {
+        let stop = termination_requested() || end.is_some_and(|e| now_ns() >= e);
+        let _ = listener.timed_wait(|_| {}, Duration::from_millis(5));
+        while let Ok(Some(s)) = marg_sub.receive() {
+            let s = *s.payload();
+            if marg_v.marg(&s).is_err() {
+                continue;
+            }
+            samples += 1;
+            if s.validity & validity::TRUTH != 0 {
+                truth.insert(
+                    s.seq,
+                    Q_NED_TO_ENU.mul(&Quat::from_array(s.truth_q_body_to_ned)),
+                );
+            }
+        }
+        drain(&mut subs);
+        if stop {
+            // the last answers are at most one estimator hop behind the last sample
+            std::thread::sleep(Duration::from_millis(100));
+            drain(&mut subs);
+            break;
+        }
+    }
+
+    let ref_answers: HashMap<u64, Quat> = subs
+        .iter()
+        .find(|s| s.0 == reference)
+        .map(|s| s.4.by_seq.iter().map(|(k, v)| (*k, v.0)).collect())
+        .unwrap_or_default();
+    let mut per = serde_json::Map::new();
+    println!(
+        "\n{:<12} {:>8} {:>8} | {:>8} {:>8} {:>8} (° vs {reference}) | {:>8} {:>8} {:>8} (latency µs) | {:>7} {:>7} {:>7} (RMSE ° vs truth)",
+        "estimator", "answers", "missing", "p50", "p99", "max", "p50", "p99", "max", "total", "head", "incl"
+    );
+    for (name, _, _, _, ans) in &subs {
+        let mut lat = Stage::new("ingest publish -> attitude publish");
+        let mut angles = Vec::new();
+        let (mut tot, mut head, mut incl) = (Rms::default(), Rms::default(), Rms::default());
+        for (seq, (q, l)) in &ans.by_seq {
+            lat.record(*l);
+            if let Some(r) = ref_answers.get(seq) {
+                angles.push(q.angle_to(r).to_degrees());
+            }
+            if let Some(t) = truth.get(seq) {
+                let (a, b, c) = broad_errors(&Q_NED_TO_ENU.mul(q), t);
+                tot.push(a.to_degrees());
+                head.push(b.to_degrees());
+                incl.push(c.to_degrees());
+            }
+        }
+        let missing = samples.saturating_sub(ans.by_seq.len() as u64);
+        let (p50, p99, mx) = (
+            pct(&mut angles, 0.5),
+            pct(&mut angles, 0.99),
+            pct(&mut angles, 1.0),
+        );
+        let us = |q: f64| lat.quantile(q) as f64 / 1000.0;
+        println!(
+            "{:<12} {:>8} {:>8} | {:>8.3} {:>8.3} {:>8.3}           | {:>8.1} {:>8.1} {:>8.1}              | {:>7.3} {:>7.3} {:>7.3}",
+            name,
+            ans.by_seq.len(),
+            missing,
+            p50,
+            p99,
+            mx,
+            us(0.5),
+            us(0.99),
+            us(1.0),
+            tot.value(),
+            head.value(),
+            incl.value()
+        );
+        per.insert(
+            name.clone(),
+            json!({
+                "answers": ans.by_seq.len(),
+                "missing": missing,
+                "duplicates": ans.duplicates,
+                "stale": ans.stale,
+                "rejected": ans.rejected,
+                "angle_to_reference_deg": { "p50": num(p50), "p99": num(p99), "max": num(mx), "count": angles.len() },
+                "latency_ns": lat.summary(),
+                "truth": {
+                    "samples": tot.count(),
+                    "total_rmse_deg": num(tot.value()),
+                    "heading_rmse_deg": num(head.value()),
+                    "inclination_rmse_deg": num(incl.value()),
+                },
+            }),
+        );
+    }
+    let report = json!({
+        "process": "compare",
+        "reference": reference,
+        "samples": samples,
+        "samples_with_truth": truth.len(),
+        "estimators": per,
+    });
+    if let Some(dir) = &cli.out {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let p = dir.join("compare.json");
+        write_json(&p, &report).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
+    Ok(())
+}
