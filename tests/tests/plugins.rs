@@ -64,7 +64,14 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
     // the Rust plug-in template: vqf-rs behind AttitudeFilter, run by the estimator runtime
     let example = bin("examples/vqf_estimator");
     let mut c = Command::new(example);
-    c.args(["--domain", &dom, "--name", "vqf-rs", "--report-every-s", "0"]);
+    c.args([
+        "--domain",
+        &dom,
+        "--name",
+        "vqf-rs",
+        "--report-every-s",
+        "0",
+    ]);
     let vqf_rs = start_cmd("vqf_estimator", c);
     let mut c = Command::new(&python);
     c.arg(plugin_script("vqf_plugin.py"))
