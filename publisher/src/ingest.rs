@@ -4,8 +4,18 @@
 //! Pacing: an absolute `clock_nanosleep` deadline per sample (`next += period`), so the rate
 //! does not drift; lateness of each publish against its deadline is recorded.
 
+use crate::calsim::{CalibrationSession, SensorErrors, SessionPlan};
 use crate::csv;
 use crate::sim::{Scenario, SimConfig, Simulator};
+use margbus_filters::calib::Face;
+
+/// `+X` … `-Z`.
+fn parse_face(s: &str) -> Result<Face, String> {
+    Face::ALL
+        .into_iter()
+        .find(|f| f.name().eq_ignore_ascii_case(s))
+        .ok_or_else(|| format!("face `{s}`: one of +X, -X, +Y, -Y, +Z, -Z"))
+}
 use clap::{Parser, Subcommand};
 use margbus_filters::quat::Q_NED_TO_ENU;
 use margbus_msg::stats::{write_json, Stage};
@@ -40,6 +50,10 @@ pub struct Cli {
     /// Lock all memory (mlockall) so the loop never page-faults.
     #[arg(long)]
     pub mlockall: bool,
+    /// Apply this calibration file (from `margbus calibrate`) to every sample before
+    /// publishing, and mark the samples `CALIBRATED`.
+    #[arg(long)]
+    pub calibration: Option<PathBuf>,
     #[command(subcommand)]
     pub source: Source,
 }
@@ -58,6 +72,26 @@ pub enum Source {
         /// Hold still at the initial attitude instead of swinging.
         #[arg(long)]
         rest: bool,
+        /// Play a calibration session instead (six faces held, each turned once about the
+        /// vertical) through a sensor with known errors, then end.
+        #[arg(long)]
+        calibration_session: bool,
+        /// Calibration session: play it this many times faster than real time (the sample
+        /// timestamps keep the session's own clock).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Calibration session: degrees turned on each face.
+        #[arg(long, default_value_t = 370.0)]
+        turn_deg: f64,
+        /// Calibration session: leave this face out (+X, -X, +Y, -Y, +Z, -Z).
+        #[arg(long)]
+        skip_face: Option<String>,
+        /// Calibration session: wobble while holding this face.
+        #[arg(long)]
+        shake_face: Option<String>,
+        /// Calibration session: a perfect sensor instead of the injected errors.
+        #[arg(long)]
+        no_sensor_errors: bool,
     },
     /// Replay a recording in the ../shared/data layout.
     Replay {
@@ -70,6 +104,7 @@ pub enum Source {
 
 enum Feed {
     Sim(Simulator, u64),
+    Cal(Box<CalibrationSession>, u64),
     Replay(Vec<csv::Row>, usize),
 }
 
@@ -97,8 +132,48 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Source::Sim {
             rate_hz,
             seed,
+            calibration_session: true,
+            speed,
+            turn_deg,
+            skip_face,
+            shake_face,
+            no_sensor_errors,
+            ..
+        } => {
+            if !(*rate_hz > 0.0 && *rate_hz <= 100_000.0) {
+                return Err(format!("--rate-hz {rate_hz}: must be in (0, 100000]"));
+            }
+            if !(*speed > 0.0 && speed.is_finite()) {
+                return Err(format!("--speed {speed}: must be > 0"));
+            }
+            if !(*turn_deg >= 0.0 && *turn_deg <= 3600.0) {
+                return Err(format!("--turn-deg {turn_deg}: must be in [0, 3600]"));
+            }
+            let plan = SessionPlan {
+                rate_hz: *rate_hz,
+                seed: *seed,
+                turn_deg: *turn_deg,
+                skip: skip_face.as_deref().map(parse_face).transpose()?,
+                shake: shake_face.as_deref().map(parse_face).transpose()?,
+                errors: if *no_sensor_errors {
+                    SensorErrors::none()
+                } else {
+                    SensorErrors::injected()
+                },
+                ..SessionPlan::default()
+            };
+            (
+                Feed::Cal(Box::new(CalibrationSession::new(plan)), 0),
+                (1e9 / rate_hz).round() as u64,
+                *speed,
+            )
+        }
+        Source::Sim {
+            rate_hz,
+            seed,
             disturbances,
             rest,
+            ..
         } => {
             if !(*rate_hz > 0.0 && *rate_hz <= 100_000.0) {
                 return Err(format!("--rate-hz {rate_hz}: must be in (0, 100000]"));
@@ -133,6 +208,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
             (Feed::Replay(rec.rows, 0), (p * 1e9).round() as u64, *speed)
         }
     };
+    let calibration = cli
+        .calibration
+        .as_deref()
+        .map(margbus_msg::calfile::CalibrationFile::load)
+        .transpose()?;
     let rt = margbus_msg::rt::setup(
         "margbus-ingest",
         margbus_msg::rt::Request {
@@ -166,7 +246,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let mut deadline_misses = 0u64;
     let first_t = match &feed {
         Feed::Replay(rows, _) => rows.first().map_or(0.0, |r| r.t_s),
-        Feed::Sim(..) => 0.0,
+        Feed::Sim(..) | Feed::Cal(..) => 0.0,
     };
     loop {
         if termination_requested() {
@@ -178,6 +258,31 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 let d = t0 + *k * period_ns;
                 *k += 1;
                 (d, sim_sample(sim, seq, d, period_ns))
+            }
+            Feed::Cal(session, k) => {
+                let Some(r) = session.next() else { break };
+                // paced at `speed`, stamped with the session's own clock
+                let d = t0 + ((*k * period_ns) as f64 / speed) as u64;
+                let t = t0 + *k * period_ns;
+                *k += 1;
+                (
+                    d,
+                    MargSample {
+                        seq,
+                        t_sample_ns: t,
+                        t_publish_ns: 0,
+                        period_ns,
+                        gyro_rad_s: r.gyro_rad_s.into(),
+                        specific_force_m_s2: r.accel_m_s2.into(),
+                        mag_ut: r.mag_ut.into(),
+                        truth_q_body_to_ned: r.q_true.to_array(),
+                        validity: validity::GYRO
+                            | validity::ACCEL
+                            | validity::MAG
+                            | validity::TRUTH,
+                        reserved: 0,
+                    },
+                )
             }
             Feed::Replay(rows, i) => {
                 let Some(r) = rows.get(*i) else { break };
@@ -224,6 +329,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
         if seq == 0 {
             sample.validity |= validity::STREAM_START;
         }
+        if let Some(c) = &calibration {
+            let [g, a, m] = c.apply(sample.gyro_rad_s, sample.specific_force_m_s2, sample.mag_ut);
+            (sample.gyro_rad_s, sample.specific_force_m_s2, sample.mag_ut) = (g, a, m);
+            sample.validity |= validity::CALIBRATED;
+        }
         let now = now_ns();
         if now < deadline {
             sleep_until_ns(deadline);
@@ -251,6 +361,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "deadline_misses": deadline_misses,
         "period_ns": period_ns,
         "realtime": rt,
+        "calibrated": calibration.is_some(),
         "latency_ns": { "ingest_deadline_to_publish": lateness.summary() },
     });
     eprintln!("margbus-ingest: published {published} samples, {deadline_misses} deadlines missed by more than a period");

@@ -3,6 +3,7 @@
 //! * [`csv`]: recordings in the `../shared/data` layout (replay, offline evaluation).
 //! * [`sim`]: the SPEC §10 simulator, with ground truth.
 
+pub mod calsim;
 pub mod csv;
 pub mod ingest;
 pub mod sim;

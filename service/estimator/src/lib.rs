@@ -62,6 +62,10 @@ pub struct Cli {
     /// deadline, until samples return. 0 disables it.
     #[arg(long, default_value_t = 20.0)]
     pub input_timeout_ms: f64,
+    /// Refuse samples that the ingest did not calibrate (`CALIBRATED` bit unset): counted as
+    /// rejected, never used.
+    #[arg(long)]
+    pub require_calibrated: bool,
     /// Stop after this many seconds (default: until SIGTERM).
     #[arg(long)]
     pub seconds: Option<f64>,
@@ -397,6 +401,7 @@ pub fn run_with(
     let (mut last_input_ns, mut last_stale_ns) = (now_ns(), 0u64);
     let mut last_att: Option<Attitude> = None;
     let mut stale_published = 0u64;
+    let mut uncalibrated = 0u64;
 
     loop {
         if termination_requested() || end.is_some_and(|e| now_ns() >= e) {
@@ -436,6 +441,10 @@ pub fn run_with(
             last_input_ns = t_recv;
             let s = *sample.payload();
             drop(sample);
+            if cli.require_calibrated && s.validity & margbus_msg::validity::CALIBRATED == 0 {
+                uncalibrated += 1;
+                continue;
+            }
             let Some((mut a, compute)) = proc.process(&s, t_recv) else {
                 continue;
             };
@@ -517,6 +526,7 @@ pub fn run_with(
         "attitudes_published": published,
         "stale_published": stale_published,
         "history_used": proc.history_used,
+        "rejected_uncalibrated": uncalibrated,
         "sequence_gaps": v.gaps,
         "stream_restarts": v.restarts,
         "rejected_samples": v.rejected(),

@@ -214,10 +214,14 @@ pub fn classify_face(mean: &Vec3, th: &Thresholds) -> Option<Face> {
     found
 }
 
-/// `true` when a window's accelerometer and gyro spreads are below the stillness limits.
+/// `true` when a window's accelerometer and gyro spreads are below the stillness limits and
+/// the mean rate is no more than a gyro bias can be. (The spreads alone pass a steady turn
+/// about the vertical: constant rate, constant specific force. Measured on the simulated
+/// session: a 90 °/s turn was accepted as a still face.)
 pub fn is_still(acc: &Stats3, gyro: &Stats3, th: &Thresholds) -> bool {
     acc.std().iter().all(|&s| s < th.sigma_still)
         && gyro.std().iter().all(|&s| s < th.sigma_g_still)
+        && gyro.mean().iter().all(|m| m.abs() < th.gyro_bias_max)
 }
 
 // ---- accelerometer -------------------------------------------------------------------------

@@ -33,6 +33,8 @@ pub enum Cmd {
     Controller,
     /// Run the live comparison of several estimators (`margbus compare --help`).
     Compare,
+    /// Calibrate the sensor from the live stream (`margbus calibrate --help`).
+    Calibrate,
 }
 
 #[derive(Parser, Debug)]

@@ -16,6 +16,7 @@ fn process(name: &str, argv: Vec<OsString>) -> Option<Result<(), String>> {
         "logger" => margbus_consumers::logger::run(parse_from(argv)),
         "controller" => margbus_consumers::controller::run(parse_from(argv)),
         "compare" => margbus_consumers::compare::run(parse_from(argv)),
+        "calibrate" => margbus_consumers::calibrate::run(parse_from(argv)),
         _ => return None,
     })
 }
@@ -51,8 +52,11 @@ fn main() -> ExitCode {
             }
         }
         // handled above, before clap; listed so `margbus --help` shows them
-        Cmd::Ingest | Cmd::Estimator | Cmd::Logger | Cmd::Controller | Cmd::Compare => {
-            ExitCode::from(2)
-        }
+        Cmd::Ingest
+        | Cmd::Estimator
+        | Cmd::Logger
+        | Cmd::Controller
+        | Cmd::Compare
+        | Cmd::Calibrate => ExitCode::from(2),
     }
 }

@@ -10,6 +10,7 @@
 //!
 //! Every process opens its services through this crate, so they all agree on the settings.
 
+pub mod calfile;
 pub mod cli_config;
 pub mod rt;
 
