@@ -124,8 +124,13 @@ fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f
         e <= limit_deg,
         "first attitude after the restart is {e:.2}° off (limit {limit_deg}°)"
     );
-    // and the ones before the kill answered the samples one to one
-    assert!(rows[..restart]
+    // and the ones before the kill answered the samples one to one (an ingest stall longer
+    // than the 20 ms input deadline adds INPUT_STALE republishes between them: not answers)
+    let fresh: Vec<&Row> = rows[..restart]
+        .iter()
+        .filter(|r| r.flags & INPUT_STALE == 0)
+        .collect();
+    assert!(fresh
         .windows(2)
         .all(|w| w[1].source_seq == w[0].source_seq + 1));
 }
