@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 cargo build --release -q -p margbus-bench --bin margbus-bench
 bin=target/release/margbus-bench
 filters=("$@")
-[ ${#filters[@]} -gt 0 ] || filters=(afcf fcf ekf madgwick mahony fusion vqf)
+[ ${#filters[@]} -gt 0 ] || filters=(afcf fcf ekf afcf-plus madgwick mahony fusion vqf)
 n=20000
 ir() {
   valgrind --tool=callgrind --callgrind-out-file=/dev/null "$bin" loop --filter "$1" --updates "$2" 2>&1 \

@@ -62,6 +62,13 @@ fn per_update(c: &mut Criterion) {
         rows,
         dt,
     );
+    bench_one(
+        &mut g,
+        "afcf-plus",
+        margbus_filters::plus::AfcfPlus::new(margbus_filters::plus::Params::default()).unwrap(),
+        rows,
+        dt,
+    );
     bench_one(&mut g, "madgwick", peers::Madgwick::new(dt), rows, dt);
     bench_one(&mut g, "mahony", peers::Mahony::new(dt), rows, dt);
     bench_one(&mut g, "fusion", peers::Fusion::new(dt), rows, dt);
@@ -69,7 +76,8 @@ fn per_update(c: &mut Criterion) {
     g.finish();
 }
 
-/// criterion's estimate for `update/<name>`: (median, lower, upper) ns.
+/// criterion's latest estimate for `update/<name>` on disk: (median, lower, upper) ns. A
+/// filtered run (`-- "update/afcf"`) leaves the others' earlier estimates in the table.
 fn median(name: &str) -> Option<(f64, f64, f64)> {
     let dir = std::env::var("CARGO_TARGET_DIR")
         .unwrap_or_else(|_| format!("{}/../target", env!("CARGO_MANIFEST_DIR")));
@@ -84,7 +92,16 @@ fn median(name: &str) -> Option<(f64, f64, f64)> {
 }
 
 fn table() {
-    let names = ["afcf", "fcf", "ekf", "madgwick", "mahony", "fusion", "vqf"];
+    let names = [
+        "afcf",
+        "fcf",
+        "ekf",
+        "afcf-plus",
+        "madgwick",
+        "mahony",
+        "fusion",
+        "vqf",
+    ];
     let Some((afcf, ..)) = median("afcf") else {
         return;
     };

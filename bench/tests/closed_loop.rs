@@ -211,3 +211,44 @@ fn ekf_tracks_the_swing_below_one_degree() {
         );
     }
 }
+
+// ---- afcf-plus (issue 7): the same checks where they apply -------------------------------
+
+fn plus() -> margbus_filters::plus::AfcfPlus {
+    margbus_filters::plus::AfcfPlus::new(margbus_filters::plus::Params::default()).unwrap()
+}
+
+#[test]
+fn afcf_plus_first_sample_is_afcf_s() {
+    // the start is AFCF's switching step: the same first-sample error, at rest and swinging
+    for seed in SEEDS {
+        for scenario in [Scenario::Rest, Scenario::Swing] {
+            let c = SimConfig {
+                scenario,
+                ..cfg(100.0, seed)
+            };
+            let e_plus = sim(&mut plus(), c).total_error_deg(0);
+            let e_afcf = sim(&mut Afcf::new(Params::default()).unwrap(), c).total_error_deg(0);
+            assert!((e_plus - e_afcf).abs() < 1e-9, "{scenario:?} seed {seed}");
+            if scenario == Scenario::Rest {
+                assert!(e_plus < 3.0, "seed {seed}: {e_plus} deg at rest");
+            }
+        }
+    }
+}
+
+#[test]
+fn afcf_plus_converges_and_stays_accurate_while_swinging() {
+    for rate in [100.0, 2000.0] {
+        for seed in SEEDS {
+            let swing = sim(&mut plus(), cfg(rate, seed));
+            let tc = swing.convergence_s(8.0).expect("converges");
+            assert!(tc < 5.0, "{rate} Hz seed {seed}: t_c {tc} s");
+            let rmse = swing.rmse_rpy_deg(4.0);
+            assert!(
+                rmse.iter().all(|&e| e < 3.0),
+                "{rate} Hz seed {seed}: RMSE r/p/y {rmse:?}"
+            );
+        }
+    }
+}

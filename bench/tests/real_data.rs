@@ -103,3 +103,19 @@ fn xio_recording_with_uneven_dt_runs_without_a_bad_output() {
         );
     }
 }
+
+#[test]
+fn afcf_plus_reaches_its_measured_accuracy_on_broad() {
+    // regression guard at the measured figures (README "afcf-plus"): mean 1.73 deg, every
+    // trial within 2x VQF's published result; the 1.68 deg mean is not yet reached
+    let vqf = [1.99, 1.75, 0.74, 1.55, 2.38];
+    let mut total = Vec::new();
+    for (t, v) in BROAD_TRIALS.iter().zip(vqf) {
+        let rec = load(&format!("broad/{t}.csv"));
+        let (r, _) = eval::evaluate(FilterKind::AfcfPlus.build().as_mut(), &rec);
+        assert!(r.total_rmse_deg <= 2.0 * v, "{t}: {} deg", r.total_rmse_deg);
+        total.push(r.total_rmse_deg);
+    }
+    let mean = total.iter().sum::<f64>() / total.len() as f64;
+    assert!(mean < 1.75, "mean {mean} deg ({total:?})");
+}

@@ -13,16 +13,25 @@ pub enum FilterKind {
     Fcf,
     /// The comparison EKF (SPEC §9), gated, two-vector init.
     Ekf,
+    /// AFCF's first-sample start with non-starving tilt, tracked-field heading and online
+    /// gyro bias (issue 7, in progress).
+    AfcfPlus,
 }
 
 impl FilterKind {
-    pub const ALL: [FilterKind; 3] = [FilterKind::Afcf, FilterKind::Fcf, FilterKind::Ekf];
+    pub const ALL: [FilterKind; 4] = [
+        FilterKind::Afcf,
+        FilterKind::Fcf,
+        FilterKind::Ekf,
+        FilterKind::AfcfPlus,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             FilterKind::Afcf => "afcf",
             FilterKind::Fcf => "fcf",
             FilterKind::Ekf => "ekf",
+            FilterKind::AfcfPlus => "afcf-plus",
         }
     }
 
@@ -42,6 +51,9 @@ impl FilterKind {
             FilterKind::Afcf => Box::new(Afcf::new(ap)?),
             FilterKind::Fcf => Box::new(Afcf::new(ap.fcf())?),
             FilterKind::Ekf => Box::new(Ekf::new(ep)?),
+            FilterKind::AfcfPlus => Box::new(margbus_filters::plus::AfcfPlus::new(
+                margbus_filters::plus::Params::default(),
+            )?),
         })
     }
 }

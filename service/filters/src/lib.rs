@@ -21,6 +21,7 @@ pub mod flags;
 pub mod markley;
 pub mod math;
 pub mod metrics;
+pub mod plus;
 pub mod quat;
 
 pub use afcf::{Afcf, Params as AfcfParams};

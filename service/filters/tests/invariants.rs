@@ -235,6 +235,9 @@ fn garbage_input_never_yields_a_bad_quaternion() {
     };
     let mut filters: Vec<Box<dyn AttitudeFilter>> = vec![
         Box::new(Afcf::new(Params::default()).unwrap()),
+        Box::new(
+            margbus_filters::plus::AfcfPlus::new(margbus_filters::plus::Params::default()).unwrap(),
+        ),
         Box::new(Afcf::new(Params::spec().fcf()).unwrap()),
         Box::new(
             Afcf::new(Params {
