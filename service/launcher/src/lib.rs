@@ -520,8 +520,14 @@ pub fn demo(d: Demo) -> Result<Value, String> {
 pub fn print_summary(s: &Value, out: &Path) {
     println!("samples published    {}", s["samples_published"]);
     println!("attitudes published  {}", s["attitudes_published"]);
+    let stale: u64 = s["estimators"]
+        .as_object()
+        .into_iter()
+        .flatten()
+        .map(|(_, e)| e["stale_published"].as_u64().unwrap_or(0))
+        .sum();
     println!(
-        "logger rows          {} attitude, {} sample",
+        "logger rows          {} attitude ({stale} of them INPUT_STALE republishes while the pipeline shut down), {} sample",
         s["logger_rows"], s["logger_sample_rows"]
     );
     println!("sequence gaps        {}", s["sequence_gaps"]);
