@@ -106,7 +106,7 @@ fn xio_recording_with_uneven_dt_runs_without_a_bad_output() {
 
 #[test]
 fn afcf_plus_reaches_its_measured_accuracy_on_broad() {
-    // regression guard at the measured figures (README "afcf-plus"): mean 1.73 deg, every
+    // regression guard at the measured figures (README "afcf-plus"): mean 1.70 deg, every
     // trial within 2x VQF's published result; the 1.68 deg mean is not yet reached
     let vqf = [1.99, 1.75, 0.74, 1.55, 2.38];
     let mut total = Vec::new();

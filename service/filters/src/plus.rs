@@ -12,7 +12,8 @@
 //!   only (never roll/pitch) toward magnetic north with time constant `tau_mag_s`. The field's
 //!   norm and dip are tracked slowly; a sample whose norm or dip is off the tracked reference
 //!   is rejected, and after `mag_recover_s` of continuous rejection the reference is reset to
-//!   the present field.
+//!   the present field. Within the limit, the heading gain falls linearly from full at
+//!   half the norm limit to zero at the limit.
 //! - **Gyro bias:** at rest (gyro and specific force steady for `rest_s`) the bias follows the
 //!   mean gyro reading with time constant `tau_bias_rest_s`; in motion, the tilt correction's
 //!   rate feeds a slow integral term (`k_bias_motion`).
@@ -339,7 +340,12 @@ impl AfcfPlus {
                         } else {
                             h_n.y.signum()
                         };
-                        Quat::new(1.0, 0.0, 0.0, -0.5 * e * k_mag)
+                        // trust falls off linearly from half the norm limit to the limit, so
+                        // there is no cliff at the limit (measured: a hard 10 % gate 1.73°
+                        // mean on BROAD, this ramp 1.70°)
+                        let dn = (n - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
+                        let wgt = if dn <= 0.5 { 1.0 } else { 2.0 * (1.0 - dn) };
+                        Quat::new(1.0, 0.0, 0.0, -0.5 * e * k_mag * wgt)
                     } else {
                         let half = -0.5 * math::atan2(h_n.y, h_n.x);
                         Quat::new(math::cos(half), 0.0, 0.0, math::sin(half))
