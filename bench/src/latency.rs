@@ -102,7 +102,8 @@ fn cpu_busy(a: &[(u64, u64)], b: &[(u64, u64)]) -> Vec<f64> {
 
 // ---------------------------------------------------------------- child processes
 
-fn sibling(name: &str) -> Result<PathBuf, String> {
+/// The workspace binary `name` beside this executable (`target/<profile>/`).
+pub(crate) fn sibling(name: &str) -> Result<PathBuf, String> {
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable: {e}"))?;
     let p = exe.with_file_name(name);
     if p.exists() {
@@ -160,18 +161,14 @@ fn read_json(p: &Path) -> Result<Value, String> {
     serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
 }
 
-fn rt_args(cpu: Option<usize>, prio: Option<i32>, mlock: bool) -> Vec<String> {
-    let mut v = Vec::new();
-    if let Some(c) = cpu {
-        v.extend(["--cpu".into(), c.to_string()]);
+/// The ingest's or estimator's RT flags for a child process.
+fn rt_args(cpu: Option<usize>, rt_priority: Option<i32>, mlockall: bool) -> Vec<String> {
+    margbus_msg::rt::Request {
+        cpu,
+        rt_priority,
+        mlockall,
     }
-    if let Some(p) = prio {
-        v.extend(["--rt-priority".into(), p.to_string()]);
-    }
-    if mlock {
-        v.push("--mlockall".into());
-    }
-    v
+    .to_args()
 }
 
 // ---------------------------------------------------------------- the floor probe
@@ -349,7 +346,7 @@ pub fn sock_estimator(
     std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
     let mut lat = Map::new();
     for st in [&hop, &compute, &to_pub, &sample_to_pub] {
-        let key = stage_key(st.name);
+        let key = st.key();
         st.write_hgrm(&out.join(format!("afcf_{key}.hgrm")))
             .map_err(|e| e.to_string())?;
         lat.insert(key, st.summary());
@@ -408,7 +405,7 @@ pub fn sock_consumer(listen: &Path, out: &Path) -> Result<(), String> {
     std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
     let mut lat = Map::new();
     for st in [&hop, &e2e] {
-        let key = stage_key(st.name);
+        let key = st.key();
         st.write_hgrm(&out.join(format!("{key}.hgrm")))
             .map_err(|e| e.to_string())?;
         lat.insert(key, st.summary());
@@ -424,12 +421,6 @@ pub fn sock_consumer(listen: &Path, out: &Path) -> Result<(), String> {
         }),
     )
     .map_err(|e| e.to_string())
-}
-
-fn stage_key(name: &str) -> String {
-    name.replace(" -> ", "_to_")
-        .replace([' ', '-'], "_")
-        .to_lowercase()
 }
 
 // ---------------------------------------------------------------- the harness

@@ -13,15 +13,7 @@ fn u(v: &Value) -> u64 {
 
 /// Runs the soak; returns the report and whether the accounting closed.
 pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), String> {
-    let margbus = std::env::current_exe()
-        .map_err(|e| e.to_string())?
-        .with_file_name("margbus");
-    if !margbus.exists() {
-        return Err(format!(
-            "{} not found: build it first (`cargo build --release --workspace`)",
-            margbus.display()
-        ));
-    }
+    let margbus = crate::latency::sibling("margbus")?;
     let mut c = Command::new(&margbus);
     c.args(["demo", "--seconds", &seconds.to_string()])
         .args(["--domain", &format!("soak{}", std::process::id())])

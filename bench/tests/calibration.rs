@@ -8,44 +8,24 @@ use margbus_filters::calib::{
 };
 use margbus_filters::math::DEG;
 use margbus_filters::{Quat, Vec3};
+use margbus_publisher::calsim::{face_attitude, SensorErrors};
 use margbus_publisher::sim::{Rng, G};
-use nalgebra::Matrix3;
 
 const RATE: f64 = 100.0;
 const B0: f64 = 50.0; // µT
 
-/// The injected errors.
+/// The injected errors (the simulated calibration session's, `calsim::SensorErrors`), read
+/// with or without noise.
 struct Sensor {
-    s: Matrix3<f64>,
-    b: Vec3,
-    gyro_bias: Vec3,
-    a_soft: Matrix3<f64>,
-    c_hard: Vec3,
+    e: SensorErrors,
     rng: Rng,
     noise: bool,
 }
 
 impl Sensor {
     fn new(noise: bool) -> Self {
-        let cross = 1.0 * DEG;
-        let s = Matrix3::new(
-            1.02,
-            cross,
-            -0.5 * cross,
-            0.3 * cross,
-            0.985,
-            cross,
-            -cross,
-            0.6 * cross,
-            1.03,
-        );
-        let rot = Quat::from_axis_angle(&Vec3::new(0.3, -0.5, 0.8).normalize(), 2.0 * DEG).c_gb();
         Sensor {
-            s,
-            b: Vec3::new(0.3, -0.25, 0.49), // up to 50 mg
-            gyro_bias: Vec3::new(0.5, -0.3, 0.2) * DEG,
-            a_soft: rot * Matrix3::from_diagonal(&Vec3::new(1.05, 0.97, 1.02)),
-            c_hard: Vec3::new(20.0, -15.0, 10.0),
+            e: SensorErrors::injected(),
             rng: Rng::new(11),
             noise,
         }
@@ -69,25 +49,12 @@ impl Sensor {
         } else {
             (Vec3::zeros(), Vec3::zeros(), Vec3::zeros())
         };
+        let e = &self.e;
         (
-            w + self.gyro_bias + ng,
-            self.s * f + self.b + na,
-            self.a_soft * m + self.c_hard + nm,
+            w + e.gyro_bias + ng,
+            e.accel_s * f + e.accel_b + na,
+            e.mag_soft * m + e.mag_hard + nm,
         )
-    }
-}
-
-/// Attitude with body axis `face` pointing up (nav −z).
-fn face_attitude(face: Face) -> Quat {
-    let v = face.up_body();
-    let t = Vec3::new(0.0, 0.0, -1.0);
-    let c = v.dot(&t);
-    if c > 0.999 {
-        Quat::IDENTITY
-    } else if c < -0.999 {
-        Quat::from_axis_angle(&Vec3::x(), std::f64::consts::PI)
-    } else {
-        Quat::from_axis_angle(&v.cross(&t).normalize(), c.acos())
     }
 }
 
@@ -186,7 +153,7 @@ fn six_face_session_recovers_the_injected_errors() {
     );
     assert!(worst_mg <= 2.0, "accelerometer residual {worst_mg} mg");
 
-    let gyro_err = (cal.gyro_bias - sensor.gyro_bias).amax() / DEG;
+    let gyro_err = (cal.gyro_bias - sensor.e.gyro_bias).amax() / DEG;
     eprintln!("gyro bias error {gyro_err:.4} deg/s");
     assert!(gyro_err <= 0.02, "gyro bias off by {gyro_err} deg/s");
 

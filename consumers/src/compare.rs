@@ -40,11 +40,44 @@ pub struct Cli {
 
 #[derive(Default)]
 struct Answers {
+    validator: Validator,
     /// source_seq → (q body→NED, ingest publish → attitude publish, ns)
     by_seq: HashMap<u64, (Quat, u64)>,
     duplicates: u64,
     stale: u64,
     rejected: u64,
+}
+
+impl Answers {
+    /// Files one received attitude: refused, stale, a duplicate, or an answer.
+    fn add(&mut self, a: &margbus_msg::Attitude) {
+        if self.validator.attitude(a).is_err() {
+            self.rejected += 1;
+        } else if a.flags & attitude_flags::INPUT_STALE != 0 {
+            self.stale += 1;
+        } else {
+            let lat = a.t_publish_ns.saturating_sub(a.t_sample_publish_ns);
+            let q = Quat::from_array(a.q_body_to_ned);
+            if self.by_seq.insert(a.source_seq, (q, lat)).is_some() {
+                self.duplicates += 1;
+            }
+        }
+    }
+}
+
+type AttitudeSub = iceoryx2::port::subscriber::Subscriber<
+    iceoryx2::prelude::ipc::Service,
+    margbus_msg::Attitude,
+    (),
+>;
+
+/// Takes every attitude waiting on each estimator's subscriber.
+fn drain(subs: &mut [(String, AttitudeSub, Answers)]) {
+    for (_, sub, ans) in subs.iter_mut() {
+        while let Ok(Some(a)) = sub.receive() {
+            ans.add(a.payload());
+        }
+    }
 }
 
 fn pct(v: &mut [f64], q: f64) -> f64 {
@@ -83,10 +116,12 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let marg_sub = marg.subscriber().map_err(|e| e.to_string())?;
     let listener = marg.listener().map_err(|e| e.to_string())?;
     let mut subs = Vec::new();
+    let mut topics = Vec::new(); // the services stay open while their subscribers live
     for e in &cli.estimators {
         let t = margbus_msg::open_attitude(&node, e).map_err(|e| e.to_string())?;
         let s = t.subscriber().map_err(|e| e.to_string())?;
-        subs.push((e.clone(), t, s, Validator::default(), Answers::default()));
+        topics.push(t);
+        subs.push((e.clone(), s, Answers::default()));
     }
     println!("READY");
     let end = cli.seconds.map(|s| now_ns() + (s * 1e9) as u64);
@@ -94,31 +129,6 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let mut truth: HashMap<u64, Quat> = HashMap::new();
     let mut samples = 0u64;
     let mut marg_v = Validator::default();
-    let drain = |subs: &mut Vec<_>| {
-        for (_, _, sub, v, ans) in subs.iter_mut() {
-            let (sub, v, ans): (
-                &iceoryx2::port::subscriber::Subscriber<_, margbus_msg::Attitude, ()>,
-                &mut Validator,
-                &mut Answers,
-            ) = (sub, v, ans);
-            while let Ok(Some(a)) = sub.receive() {
-                let a = *a.payload();
-                if v.attitude(&a).is_err() {
-                    ans.rejected += 1;
-                    continue;
-                }
-                if a.flags & attitude_flags::INPUT_STALE != 0 {
-                    ans.stale += 1;
-                    continue;
-                }
-                let lat = a.t_publish_ns.saturating_sub(a.t_sample_publish_ns);
-                let q = Quat::from_array(a.q_body_to_ned);
-                if ans.by_seq.insert(a.source_seq, (q, lat)).is_some() {
-                    ans.duplicates += 1;
-                }
-            }
-        }
-    };
     loop {
         let stop = termination_requested() || end.is_some_and(|e| now_ns() >= e);
         let _ = listener.timed_wait(|_| {}, Duration::from_millis(5));
@@ -147,14 +157,14 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let ref_answers: HashMap<u64, Quat> = subs
         .iter()
         .find(|s| s.0 == reference)
-        .map(|s| s.4.by_seq.iter().map(|(k, v)| (*k, v.0)).collect())
+        .map(|s| s.2.by_seq.iter().map(|(k, v)| (*k, v.0)).collect())
         .unwrap_or_default();
     let mut per = serde_json::Map::new();
     println!(
         "\n{:<12} {:>8} {:>8} | {:>8} {:>8} {:>8} (° vs {reference}) | {:>8} {:>8} {:>8} (latency µs) | {:>7} {:>7} {:>7} (RMSE ° vs truth)",
         "estimator", "answers", "missing", "p50", "p99", "max", "p50", "p99", "max", "total", "head", "incl"
     );
-    for (name, _, _, _, ans) in &subs {
+    for (name, _, ans) in &subs {
         let mut lat = Stage::new("ingest publish -> attitude publish");
         let mut angles = Vec::new();
         let (mut tot, mut head, mut incl) = (Rms::default(), Rms::default(), Rms::default());

@@ -41,15 +41,8 @@ pub struct Cli {
     /// Write a JSON summary here on exit.
     #[arg(long)]
     pub summary: Option<PathBuf>,
-    /// Pin to this CPU id.
-    #[arg(long)]
-    pub cpu: Option<usize>,
-    /// SCHED_FIFO priority (1-99) for the publishing loop; needs CAP_SYS_NICE or RLIMIT_RTPRIO.
-    #[arg(long)]
-    pub rt_priority: Option<i32>,
-    /// Lock all memory (mlockall) so the loop never page-faults.
-    #[arg(long)]
-    pub mlockall: bool,
+    #[command(flatten)]
+    pub rt: margbus_msg::rt::Request,
     /// Apply this calibration file (from `margbus calibrate`) to every sample before
     /// publishing, and mark the samples `CALIBRATED`.
     #[arg(long)]
@@ -112,15 +105,32 @@ enum Feed {
 /// as its sensor time; `t_publish_ns` is left for the publisher to fill in.
 pub fn sim_sample(sim: &mut Simulator, seq: u64, deadline: u64, period_ns: u64) -> MargSample {
     let s = sim.next().expect("the simulator never ends");
+    with_truth(
+        seq,
+        deadline,
+        period_ns,
+        [s.gyro_rad_s, s.accel_m_s2, s.mag_ut],
+        &s.q_true,
+    )
+}
+
+/// A simulated sample: all three sensors and ground truth present.
+fn with_truth(
+    seq: u64,
+    t_sample_ns: u64,
+    period_ns: u64,
+    [gyro, accel, mag]: [margbus_filters::Vec3; 3],
+    q_true: &margbus_filters::Quat,
+) -> MargSample {
     MargSample {
         seq,
-        t_sample_ns: deadline,
+        t_sample_ns,
         t_publish_ns: 0,
         period_ns,
-        gyro_rad_s: s.gyro_rad_s.into(),
-        specific_force_m_s2: s.accel_m_s2.into(),
-        mag_ut: s.mag_ut.into(),
-        truth_q_body_to_ned: s.q_true.to_array(),
+        gyro_rad_s: gyro.into(),
+        specific_force_m_s2: accel.into(),
+        mag_ut: mag.into(),
+        truth_q_body_to_ned: q_true.to_array(),
         validity: validity::GYRO | validity::ACCEL | validity::MAG | validity::TRUTH,
         reserved: 0,
     }
@@ -213,14 +223,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         .as_deref()
         .map(margbus_msg::calfile::CalibrationFile::load)
         .transpose()?;
-    let rt = margbus_msg::rt::setup(
-        "margbus-ingest",
-        margbus_msg::rt::Request {
-            cpu: cli.cpu,
-            rt_priority: cli.rt_priority,
-            mlockall: cli.mlockall,
-        },
-    );
+    let rt = margbus_msg::rt::setup("margbus-ingest", cli.rt);
     let node = margbus_msg::node(&cli.domain, "margbus-ingest").map_err(|e| e.to_string())?;
     let topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
     let publisher = topic.publisher().map_err(|e| e.to_string())?;
@@ -265,24 +268,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 let d = t0 + ((*k * period_ns) as f64 / speed) as u64;
                 let t = t0 + *k * period_ns;
                 *k += 1;
-                (
-                    d,
-                    MargSample {
-                        seq,
-                        t_sample_ns: t,
-                        t_publish_ns: 0,
-                        period_ns,
-                        gyro_rad_s: r.gyro_rad_s.into(),
-                        specific_force_m_s2: r.accel_m_s2.into(),
-                        mag_ut: r.mag_ut.into(),
-                        truth_q_body_to_ned: r.q_true.to_array(),
-                        validity: validity::GYRO
-                            | validity::ACCEL
-                            | validity::MAG
-                            | validity::TRUTH,
-                        reserved: 0,
-                    },
-                )
+                let v = [r.gyro_rad_s, r.accel_m_s2, r.mag_ut];
+                (d, with_truth(seq, t, period_ns, v, &r.q_true))
             }
             Feed::Replay(rows, i) => {
                 let Some(r) = rows.get(*i) else { break };

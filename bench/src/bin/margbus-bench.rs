@@ -18,29 +18,6 @@ struct Cli {
     cmd: Cmd,
 }
 
-#[derive(clap::Args, Clone)]
-struct Rt {
-    /// Pin to this CPU id.
-    #[arg(long)]
-    cpu: Option<usize>,
-    /// SCHED_FIFO priority.
-    #[arg(long)]
-    rt_priority: Option<i32>,
-    /// mlockall.
-    #[arg(long)]
-    mlockall: bool,
-}
-
-impl Rt {
-    fn request(&self) -> Request {
-        Request {
-            cpu: self.cpu,
-            rt_priority: self.rt_priority,
-            mlockall: self.mlockall,
-        }
-    }
-}
-
 #[derive(Subcommand)]
 enum Cmd {
     /// Pipeline latency per stage: iceoryx2 in each estimator mode, the machine's wake-up
@@ -111,7 +88,7 @@ enum Cmd {
         #[arg(long)]
         rate_hz: f64,
         #[command(flatten)]
-        rt: Rt,
+        rt: Request,
         #[arg(long)]
         out: PathBuf,
     },
@@ -124,7 +101,7 @@ enum Cmd {
         #[arg(long)]
         rate_hz: f64,
         #[command(flatten)]
-        rt: Rt,
+        rt: Request,
         #[arg(long)]
         out: PathBuf,
     },
@@ -135,7 +112,7 @@ enum Cmd {
         #[arg(long)]
         forward: PathBuf,
         #[command(flatten)]
-        rt: Rt,
+        rt: Request,
         #[arg(long)]
         out: PathBuf,
     },
@@ -234,20 +211,20 @@ fn main() -> ExitCode {
             rate_hz,
             rt,
             out,
-        } => latency::floor(seconds, rate_hz, rt.request(), &out),
+        } => latency::floor(seconds, rate_hz, rt, &out),
         Cmd::SockIngest {
             socket,
             seconds,
             rate_hz,
             rt,
             out,
-        } => latency::sock_ingest(&socket, seconds, rate_hz, rt.request(), &out),
+        } => latency::sock_ingest(&socket, seconds, rate_hz, rt, &out),
         Cmd::SockEstimator {
             listen,
             forward,
             rt,
             out,
-        } => latency::sock_estimator(&listen, &forward, rt.request(), &out),
+        } => latency::sock_estimator(&listen, &forward, rt, &out),
         Cmd::SockConsumer { listen, out } => latency::sock_consumer(&listen, &out),
     };
     match r {

@@ -48,15 +48,8 @@ pub struct Cli {
     /// Loop rate of `timer` mode.
     #[arg(long, default_value_t = 2000.0)]
     pub rate_hz: f64,
-    /// Pin to this CPU id.
-    #[arg(long)]
-    pub cpu: Option<usize>,
-    /// SCHED_FIFO priority (1-99); needs CAP_SYS_NICE or an RLIMIT_RTPRIO.
-    #[arg(long)]
-    pub rt_priority: Option<i32>,
-    /// Lock all memory (mlockall) so the loop never page-faults.
-    #[arg(long)]
-    pub mlockall: bool,
+    #[command(flatten)]
+    pub rt: margbus_msg::rt::Request,
     /// Input deadline, ms: when no sample has arrived for this long (the ingest died or
     /// stalled), the last attitude is republished flagged `INPUT_STALE` (not valid), once per
     /// deadline, until samples return. 0 disables it.
@@ -141,24 +134,6 @@ impl Stages {
             &self.wake_late,
         ]
     }
-}
-
-fn stage_key(s: &Stage) -> String {
-    s.name
-        .replace(" -> ", "_to_")
-        .replace([' ', '-'], "_")
-        .to_lowercase()
-}
-
-fn setup_rt(cli: &Cli) -> serde_json::Value {
-    margbus_msg::rt::setup(
-        "margbus-estimator",
-        margbus_msg::rt::Request {
-            cpu: cli.cpu,
-            rt_priority: cli.rt_priority,
-            mlockall: cli.mlockall,
-        },
-    )
 }
 
 /// How far back a restarted estimator's warm start reaches into the history, s.
@@ -367,7 +342,7 @@ pub fn run_with(
             cli.input_timeout_ms
         ));
     }
-    let rt = setup_rt(&cli);
+    let rt = margbus_msg::rt::setup("margbus-estimator", cli.rt);
     let node = margbus_msg::node(&cli.domain, &format!("margbus-estimator-{name}"))
         .map_err(|e| e.to_string())?;
     let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
@@ -514,7 +489,7 @@ pub fn run_with(
     let mut lat = serde_json::Map::new();
     for s in st.all() {
         if s.count() > 0 {
-            lat.insert(stage_key(s), s.summary());
+            lat.insert(s.key(), s.summary());
         }
     }
     let summary = json!({
@@ -545,7 +520,7 @@ pub fn run_with(
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         for s in st.all() {
             if s.count() > 0 {
-                let p = dir.join(format!("{name}_{}.hgrm", stage_key(s)));
+                let p = dir.join(format!("{name}_{}.hgrm", s.key()));
                 s.write_hgrm(&p)
                     .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
             }

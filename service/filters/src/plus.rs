@@ -136,6 +136,24 @@ pub struct State {
     t_init: f64,
 }
 
+impl State {
+    /// Before the first sample: identity, not initialised, no bias estimate.
+    pub const POWER_ON: State = State {
+        q: Quat::IDENTITY,
+        bias: Vec3::new(0.0, 0.0, 0.0),
+        acc_lp: Vec3::new(0.0, 0.0, 0.0),
+        init: false,
+        heading_init: false,
+        rest_w: Vec3::new(0.0, 0.0, 0.0),
+        rest_f: Vec3::new(0.0, 0.0, 0.0),
+        rest_t: 0.0,
+        mag_norm: 0.0,
+        mag_dip: 0.0,
+        mag_rejected_t: 0.0,
+        t_init: 0.0,
+    };
+}
+
 /// The filter.
 #[derive(Clone, Debug)]
 pub struct AfcfPlus {
@@ -153,27 +171,12 @@ fn gain(dt: f64, tau: f64) -> f64 {
 impl AfcfPlus {
     pub fn new(p: Params) -> Result<Self, ParamError> {
         p.validate()?;
-        let mut f = AfcfPlus {
+        Ok(AfcfPlus {
             p,
-            s: State {
-                q: Quat::IDENTITY,
-                bias: Vec3::zeros(),
-                acc_lp: Vec3::zeros(),
-                init: false,
-                heading_init: false,
-                rest_w: Vec3::zeros(),
-                rest_f: Vec3::zeros(),
-                rest_t: 0.0,
-                mag_norm: 0.0,
-                mag_dip: 0.0,
-                mag_rejected_t: 0.0,
-                t_init: 0.0,
-            },
+            s: State::POWER_ON,
             gain_dt: f64::NAN,
             k: [0.0; 5],
-        };
-        f.reset();
-        Ok(f)
+        })
     }
 
     pub fn state(&self) -> &State {
@@ -225,10 +228,11 @@ impl AfcfPlus {
         let p = self.p;
         let mut s = self.s;
         if dt > p.dt_max_s && s.init {
-            let bias = s.bias;
-            self.reset();
-            s = self.s;
-            s.bias = bias;
+            // power-on semantics, but the bias estimate stays: it is the sensor's, not the run's
+            s = State {
+                bias: s.bias,
+                ..State::POWER_ON
+            };
             fl.insert(Flags::REINIT);
         }
         let w_ok = fin(w);
@@ -394,21 +398,7 @@ impl AttitudeFilter for AfcfPlus {
     }
 
     fn reset(&mut self) {
-        let bias = Vec3::zeros();
-        self.s = State {
-            q: Quat::IDENTITY,
-            bias,
-            acc_lp: Vec3::zeros(),
-            init: false,
-            heading_init: false,
-            rest_w: Vec3::zeros(),
-            rest_f: Vec3::zeros(),
-            rest_t: 0.0,
-            mag_norm: 0.0,
-            mag_dip: 0.0,
-            mag_rejected_t: 0.0,
-            t_init: 0.0,
-        };
+        self.s = State::POWER_ON;
     }
 
     fn attitude(&self) -> Quat {

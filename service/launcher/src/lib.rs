@@ -101,17 +101,12 @@ fn parse_kill(s: &str) -> Result<(String, f64), String> {
 
 /// `--cpu N --rt-priority P --mlockall` for a hot-path process.
 fn rt_args(cpu: Option<usize>, d: &Demo) -> Vec<String> {
-    let mut v = Vec::new();
-    if let Some(c) = cpu {
-        v.extend(["--cpu".to_string(), c.to_string()]);
+    margbus_msg::rt::Request {
+        cpu,
+        rt_priority: d.rt_priority,
+        mlockall: d.mlockall,
     }
-    if let Some(p) = d.rt_priority {
-        v.extend(["--rt-priority".to_string(), p.to_string()]);
-    }
-    if d.mlockall {
-        v.push("--mlockall".to_string());
-    }
-    v
+    .to_args()
 }
 
 struct Proc {
@@ -128,6 +123,11 @@ struct Proc {
 /// The Python plug-ins `margbus demo` can start, by estimator name: (script in
 /// plugins/python, estimator name it publishes as).
 const PYTHON_PLUGINS: [(&str, &str); 1] = [("vqf-py", "vqf_plugin.py")];
+
+/// The script of a Python plug-in estimator, if `name` is one.
+fn python_plugin(name: &str) -> Option<&'static str> {
+    PYTHON_PLUGINS.iter().find(|p| p.0 == name).map(|p| p.1)
+}
 
 /// plugins/python: `MARGBUS_PLUGINS` or the source tree's.
 fn plugins_dir() -> PathBuf {
@@ -152,7 +152,7 @@ pub fn plugin_python() -> Result<PathBuf, String> {
 /// `margbus <process>`: this executable runs every process (see main.rs); a Python plug-in
 /// name runs its script with the plug-ins' venv.
 fn command(name: &str) -> Result<Command, String> {
-    if let Some((_, script)) = PYTHON_PLUGINS.iter().find(|p| p.0 == name) {
+    if let Some(script) = python_plugin(name) {
         let mut c = Command::new(plugin_python()?);
         c.arg(plugins_dir().join(script));
         return Ok(c);
@@ -289,11 +289,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 ],
             )?);
         }
-        for f in d
-            .filters
-            .iter()
-            .filter(|f| PYTHON_PLUGINS.iter().any(|p| p.0 == f.as_str()))
-        {
+        for f in d.filters.iter().filter(|f| python_plugin(f).is_some()) {
             procs.push(spawn(
                 f,
                 &[
@@ -306,11 +302,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 ],
             )?);
         }
-        for f in d
-            .filters
-            .iter()
-            .filter(|f| !PYTHON_PLUGINS.iter().any(|p| p.0 == f.as_str()))
-        {
+        for f in d.filters.iter().filter(|f| python_plugin(f).is_none()) {
             procs.push(spawn(
                 "margbus-estimator",
                 &[
@@ -415,7 +407,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "margbus-compare",
         "margbus-logger",
     ] {
-        let python = |p: &Proc| PYTHON_PLUGINS.iter().any(|q| q.0 == p.name);
+        let python = |p: &Proc| python_plugin(&p.name).is_some();
         for p in procs
             .iter_mut()
             .filter(|p| p.name == name || (name == "margbus-estimator" && python(p)))

@@ -5,12 +5,36 @@
 
 use serde_json::{json, Value};
 
-/// What a process asks for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// What a process asks for: the same three flags on every hot-path process
+/// (`#[command(flatten)]`), so their command lines and TOML keys agree.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::Args)]
 pub struct Request {
+    /// Pin to this CPU id.
+    #[arg(long)]
     pub cpu: Option<usize>,
+    /// SCHED_FIFO priority (1-99); needs CAP_SYS_NICE or an RLIMIT_RTPRIO.
+    #[arg(long)]
     pub rt_priority: Option<i32>,
+    /// Lock all memory (mlockall) so the loop never page-faults.
+    #[arg(long)]
     pub mlockall: bool,
+}
+
+impl Request {
+    /// The same request as command-line flags, for a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if let Some(c) = self.cpu {
+            v.extend(["--cpu".to_string(), c.to_string()]);
+        }
+        if let Some(p) = self.rt_priority {
+            v.extend(["--rt-priority".to_string(), p.to_string()]);
+        }
+        if self.mlockall {
+            v.push("--mlockall".to_string());
+        }
+        v
+    }
 }
 
 /// Applies `req` to the calling thread / process; `who` prefixes the refusal messages.

@@ -32,6 +32,15 @@ impl Stage {
         }
     }
 
+    /// The stage's key in JSON summaries and `.hgrm` file names:
+    /// `"publish -> estimator receive"` → `publish_to_estimator_receive`.
+    pub fn key(&self) -> String {
+        self.name
+            .replace(" -> ", "_to_")
+            .replace([' ', '-'], "_")
+            .to_lowercase()
+    }
+
     pub fn count(&self) -> u64 {
         self.hist.len()
     }
