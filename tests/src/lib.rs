@@ -132,8 +132,11 @@ impl Proc {
         let t = Instant::now();
         loop {
             if let Some(st) = self.child.try_wait().unwrap() {
-                let out = self.child.wait_with_output().unwrap();
-                let err = String::from_utf8_lossy(&out.stderr).to_string();
+                let mut err = String::new();
+                if let Some(mut e) = self.child.stderr.take() {
+                    use std::io::Read;
+                    let _ = e.read_to_string(&mut err);
+                }
                 assert!(st.success(), "{} exited with {st}: {err}", self.name);
                 return err;
             }
@@ -142,6 +145,17 @@ impl Proc {
                 panic!("{} did not exit within {limit:?}", self.name);
             }
             std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+/// A test that fails (panics) before stopping its processes must not leave them running on
+/// the machine: whatever is still alive when its `Proc` goes out of scope is killed.
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
         }
     }
 }

@@ -39,12 +39,16 @@ fn session(
         out.to_str().unwrap(),
     ]);
     // its stdout is the guidance a person reads: keep every line
-    let mut child = cal
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let stdout = child.stdout.take().unwrap();
+    // (held as a Proc, so a failing test does not leave it running)
+    let mut cal = Proc {
+        name: "margbus-calibrate".into(),
+        child: cal
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    };
+    let stdout = cal.child.stdout.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
     let reader = std::thread::spawn(move || {
         use std::io::BufRead;
@@ -86,20 +90,20 @@ fn session(
     ingest.wait_clean(Duration::from_secs(60));
     let t = std::time::Instant::now();
     let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
+        if let Some(st) = cal.child.try_wait().unwrap() {
             break st;
         }
         assert!(t.elapsed() < Duration::from_secs(60), "calibrate hangs");
         std::thread::sleep(Duration::from_millis(20));
     };
-    let o = child.wait_with_output().unwrap();
+    let mut stderr = String::new();
+    if let Some(mut e) = cal.child.stderr.take() {
+        use std::io::Read;
+        e.read_to_string(&mut stderr).unwrap();
+    }
     let stdout = reader.join().unwrap();
     assert_domain_clean(&dom);
-    (
-        status.success(),
-        stdout,
-        String::from_utf8_lossy(&o.stderr).to_string(),
-    )
+    (status.success(), stdout, stderr)
 }
 
 /// The injected sensor read at attitude q (no noise).
