@@ -1,5 +1,5 @@
 //! `afcf-plus`: AFCF's first-sample switching, then corrections that do not starve on real
-//! data (issue 7). Work in progress: see the README for what it reaches.
+//! data (issue 7). The README has its accuracy on BROAD, its ablation and its cost.
 //!
 //! - **Start:** the first valid sample goes through AFCF's switching step (the two-vector
 //!   solution), so the attitude is valid at the first sample exactly as with `afcf`.
@@ -15,10 +15,17 @@
 //!   the present field. Within the limit, the heading gain falls linearly from full at
 //!   half the norm limit to zero at the limit.
 //! - **Gyro bias:** at rest (gyro and specific force steady for `rest_s`) the bias follows the
-//!   mean gyro reading with time constant `tau_bias_rest_s`; in motion, the tilt correction's
-//!   rate feeds a slow integral term (`k_bias_motion`).
+//!   mean gyro reading with time constant `tau_bias_rest_s`. An integral term on the tilt
+//!   correction in motion (`k_bias_motion`) exists but is off: it did not help on BROAD.
 //!
 //! All gains come from time constants in seconds, so one parameter set serves any rate.
+//!
+//! **Cost.** Per sample: one quaternion product for the gyro, two vector rotations, and one
+//! product for the corrections. No sqrt, division or trigonometry sits on the attitude's
+//! chain from one step to the next. Unit quaternions come from series that are exact to
+//! 1e-15 at these angles, and `|q|` gets a Newton step only when rounding has moved it by
+//! 1e-12. The magnetometer stage and the rest detector run once per `slow_period_s` (20 ms),
+//! because the field and the bias change over seconds, not milliseconds.
 
 use crate::afcf::{self, Afcf};
 use crate::flags::Flags;
@@ -61,6 +68,12 @@ pub struct Params {
     /// seconds from the first sample's error and then settles to the slow, robust gains.
     pub tau_start_s: f64,
     pub ramp_s: f64,
+    /// The magnetometer stage and the rest detector run once per this interval, s, on the
+    /// sample that ends it (with that interval's gains); the gyro and the tilt correction run
+    /// on every sample. 0 runs them on every sample. The field and the bias change over
+    /// seconds, so 20 ms (50 Hz) loses nothing measurable (README) and saves most of their
+    /// cost at 2 kHz; an update that runs them costs what every update would.
+    pub slow_period_s: f64,
 }
 
 impl Default for Params {
@@ -81,6 +94,7 @@ impl Default for Params {
             dt_max_s: 1.0,
             tau_start_s: 0.5,
             ramp_s: 10.0,
+            slow_period_s: 0.02,
         }
     }
 }
@@ -108,6 +122,12 @@ impl Params {
                 return Err(ParamError::new(key, "must be finite and > 0"));
             }
         }
+        if !(self.slow_period_s >= 0.0 && self.slow_period_s <= 0.1) {
+            return Err(ParamError::new(
+                "slow_period_s",
+                "must be within [0, 0.1] s",
+            ));
+        }
         if !(self.k_bias_motion.is_finite() && self.k_bias_motion >= 0.0) {
             return Err(ParamError::new("k_bias_motion", "must be finite and >= 0"));
         }
@@ -120,20 +140,27 @@ impl Params {
 pub struct State {
     pub q: Quat,
     pub bias: Vec3,
-    /// Low-passed specific force, navigation frame.
-    pub acc_lp: Vec3,
+    /// Magnitude of the low-passed navigation-frame specific force, m/s². After every
+    /// step the filtered vector points straight up (the attitude was turned to make it so),
+    /// so its magnitude is all that is left to carry.
+    pub acc_lp: f64,
+    /// `1 / acc_lp` (0 when it is below 1e-3 m/s²).
+    inv_acc_lp: f64,
     pub init: bool,
     pub heading_init: bool,
     /// Rest detection: low-passed gyro and specific force (body), time at rest.
     rest_w: Vec3,
     rest_f: Vec3,
     rest_t: f64,
-    /// Tracked field norm and dip (rad); time rejected.
+    /// Tracked field norm (µT) and sine of its dip; time rejected.
     mag_norm: f64,
     mag_dip: f64,
     mag_rejected_t: f64,
     /// Time since the (re)start, s (saturates at the ramp's end).
     t_init: f64,
+    /// Time since the slow stage (magnetometer, rest) last ran, s; its last field verdict.
+    slow_t: f64,
+    mag_disturbed: bool,
 }
 
 impl State {
@@ -141,7 +168,8 @@ impl State {
     pub const POWER_ON: State = State {
         q: Quat::IDENTITY,
         bias: Vec3::new(0.0, 0.0, 0.0),
-        acc_lp: Vec3::new(0.0, 0.0, 0.0),
+        acc_lp: 0.0,
+        inv_acc_lp: 0.0,
         init: false,
         heading_init: false,
         rest_w: Vec3::new(0.0, 0.0, 0.0),
@@ -151,48 +179,184 @@ impl State {
         mag_dip: 0.0,
         mag_rejected_t: 0.0,
         t_init: 0.0,
+        slow_t: 0.0,
+        mag_disturbed: false,
     };
 }
+
+/// Coefficients derived once from the parameters: inverse time constants, 1/s.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Coefficients {
+    /// (acc, mag, bias at rest, rest low-pass, field reference)
+    inv_tau: [f64; 5],
+    /// Slopes of the start-up ramp of the tilt and heading time constants (s per s).
+    ramp_acc: f64,
+    ramp_mag: f64,
+}
+
+/// Time constant of the rest detector's low-pass, s.
+const TAU_REST_LP_S: f64 = 0.5;
 
 /// The filter.
 #[derive(Clone, Debug)]
 pub struct AfcfPlus {
     p: Params,
+    c: Coefficients,
     s: State,
-    /// Gains for the last dt: (acc, mag, bias at rest, rest lp, field reference).
+    /// The tilt gain for `gain_dt` (at a fixed rate: worked out once).
     gain_dt: f64,
-    k: [f64; 5],
+    k_acc: f64,
 }
 
-fn gain(dt: f64, tau: f64) -> f64 {
-    -math::exp_m1(-dt / tau)
+/// The discrete gain `1 − exp(−x)` of a first-order low-pass, `x = dt/τ`. The hot path
+/// meets `x` ≪ 1 (0.5 ms against seconds), where five terms of the series are exact to
+/// 3e-10 relative at the 0.05 limit and need no transcendental call.
+#[inline(always)]
+fn gain(x: f64) -> f64 {
+    const C3: f64 = 1.0 / 6.0;
+    const C4: f64 = 1.0 / 24.0;
+    const C5: f64 = 1.0 / 120.0;
+    // for larger x, halve it until it is small: 1 − e^(−x) = 2g − g², g = 1 − e^(−x/2)
+    let mut x = x;
+    let mut n = 0;
+    while x >= 0.05 && n < 64 {
+        x *= 0.5;
+        n += 1;
+    }
+    let mut g = x * (1.0 - x * (0.5 - x * (C3 - x * (C4 - x * C5))));
+    for _ in 0..n {
+        g = g * (2.0 - g);
+    }
+    g
+}
+
+/// `(cos(a/2), sin(a/2)/a)` from `a²`, with no sqrt or trigonometry: up to `a` = 0.1 rad the
+/// series to the sixth power, exact to 1e-15 (|ω| dt is 0.01 at 20 rad/s and 2 kHz); beyond,
+/// the angle is halved until it is below and the result doubled back.
+#[inline(always)]
+fn half_angle(a2: f64) -> (f64, f64) {
+    const C2: f64 = 1.0 / 8.0;
+    const C4: f64 = 1.0 / 384.0;
+    const C6: f64 = 1.0 / 46080.0;
+    const S2: f64 = 1.0 / 48.0;
+    const S4: f64 = 1.0 / 3840.0;
+    const S6: f64 = 1.0 / 645120.0;
+    // beyond 1 rad, halve the angle until it is below, then double back:
+    // cos(a/2) = 2 cos²(a/4) − 1 and sin(a/2)/a = (sin(a/4)/(a/2)) cos(a/4)
+    let mut a2 = a2;
+    let mut n = 0;
+    while a2 > 0.01 && n < 1100 {
+        a2 *= 0.25;
+        n += 1;
+    }
+    let mut c = 1.0 - a2 * (C2 - a2 * (C4 - a2 * C6));
+    let mut s = 0.5 - a2 * (S2 - a2 * (S4 - a2 * S6));
+    for _ in 0..n {
+        s *= c;
+        c = 2.0 * c * c - 1.0;
+    }
+    (c, s)
+}
+
+/// `q v q*` for a unit `q`: 15 multiplications (`t = 2 r × v`, `v + w t + r × t`).
+#[inline(always)]
+fn rotate(q: &Quat, v: &Vec3) -> Vec3 {
+    let (w, x, y, z) = (q.w, q.x, q.y, q.z);
+    let tx = 2.0 * (y * v.z - z * v.y);
+    let ty = 2.0 * (z * v.x - x * v.z);
+    let tz = 2.0 * (x * v.y - y * v.x);
+    Vec3::new(
+        v.x + w * tx + (y * tz - z * ty),
+        v.y + w * ty + (z * tx - x * tz),
+        v.z + w * tz + (x * ty - y * tx),
+    )
+}
+
+/// `q ⊗ [c, s t]`: the body-frame rotation by the rotation vector `t`.
+#[inline(always)]
+fn mul_body(q: &Quat, c: f64, s: f64, t: &Vec3) -> Quat {
+    let (x, y, z) = (s * t.x, s * t.y, s * t.z);
+    Quat::new(
+        q.w * c - q.x * x - q.y * y - q.z * z,
+        q.w * x + q.x * c + q.y * z - q.z * y,
+        q.w * y - q.x * z + q.y * c + q.z * x,
+        q.w * z + q.x * y - q.y * x + q.z * c,
+    )
+}
+
+/// `exp(t/2) ⊗ q`: the navigation-frame rotation by the rotation vector `t`.
+#[inline(always)]
+fn mul_nav(t: &Vec3, q: &Quat) -> Quat {
+    let (c, s) = half_angle(t.x * t.x + t.y * t.y + t.z * t.z);
+    let (x, y, z) = (s * t.x, s * t.y, s * t.z);
+    Quat::new(
+        c * q.w - x * q.x - y * q.y - z * q.z,
+        c * q.x + x * q.w + y * q.z - z * q.y,
+        c * q.y - x * q.z + y * q.w + z * q.x,
+        c * q.z + x * q.y - y * q.x + z * q.w,
+    )
+}
+
+/// `[cw, 0, 0, sz] ⊗ q` (a rotation about the navigation vertical).
+#[inline(always)]
+fn mul_vertical(cw: f64, sz: f64, q: &Quat) -> Quat {
+    Quat::new(
+        cw * q.w - sz * q.z,
+        cw * q.x - sz * q.y,
+        cw * q.y + sz * q.x,
+        cw * q.z + sz * q.w,
+    )
+}
+
+/// Every component of `a − b` is within `tol` (false if any is NaN). Written with `&` and
+/// comparisons: `f64::max` compiles to five instructions on baseline x86-64, for its NaN rule.
+#[inline(always)]
+fn within(a: &Vec3, b: &Vec3, tol: f64) -> bool {
+    ((a.x - b.x).abs() < tol) & ((a.y - b.y).abs() < tol) & ((a.z - b.z).abs() < tol)
+}
+
+/// `v` limited to `[-m, m]` (NaN passes through; the callers' inputs are finite).
+#[inline(always)]
+fn limit(v: f64, m: f64) -> f64 {
+    if v > m {
+        m
+    } else if v < -m {
+        -m
+    } else {
+        v
+    }
 }
 
 impl AfcfPlus {
     pub fn new(p: Params) -> Result<Self, ParamError> {
         p.validate()?;
+        let c = Coefficients {
+            inv_tau: [
+                1.0 / p.tau_acc_s,
+                1.0 / p.tau_mag_s,
+                1.0 / p.tau_bias_rest_s,
+                1.0 / TAU_REST_LP_S,
+                1.0 / p.tau_mag_ref_s,
+            ],
+            ramp_acc: (p.tau_acc_s - p.tau_start_s).max(0.0) / p.ramp_s,
+            ramp_mag: (p.tau_mag_s - p.tau_start_s).max(0.0) / p.ramp_s,
+        };
         Ok(AfcfPlus {
             p,
+            c,
             s: State::POWER_ON,
             gain_dt: f64::NAN,
-            k: [0.0; 5],
+            k_acc: 0.0,
         })
+    }
+
+    fn set_gains(&mut self, dt: f64) {
+        self.gain_dt = dt;
+        self.k_acc = gain(dt * self.c.inv_tau[0]);
     }
 
     pub fn state(&self) -> &State {
         &self.s
-    }
-
-    fn set_gains(&mut self, dt: f64) {
-        let p = &self.p;
-        self.gain_dt = dt;
-        self.k = [
-            gain(dt, p.tau_acc_s),
-            gain(dt, p.tau_mag_s),
-            gain(dt, p.tau_bias_rest_s),
-            gain(dt, 0.5),
-            gain(dt, p.tau_mag_ref_s),
-        ];
     }
 
     fn estimate(&self, flags: Flags) -> Estimate {
@@ -209,13 +373,49 @@ impl AfcfPlus {
         }
     }
 
-    /// Field norm and sine of its dip (positive down) of a navigation-frame field.
-    fn norm_dip(h_n: &Vec3) -> (f64, f64) {
-        let n = h_n.norm();
-        (n, h_n.z / n)
+    /// The first sample with a valid accelerometer: AFCF's switching step.
+    #[cold]
+    fn start(s: &mut State, w: Option<&Vec3>, f: &Vec3, h: &Vec3, dt: f64) {
+        let mut a = Afcf::new(afcf::Params::default()).expect("default params");
+        let e = a.step(&Vec3::zeros(), f, h, dt);
+        s.q = e.q;
+        s.init = true;
+        s.heading_init = e.flags.contains(Flags::HEADING_VALID);
+        s.acc_lp = f.norm();
+        s.inv_acc_lp = 1.0 / s.acc_lp;
+        s.rest_w = w.copied().unwrap_or_else(Vec3::zeros);
+        s.rest_f = *f;
+        if s.heading_init {
+            let h_n = s.q.rotate(h);
+            s.mag_norm = h_n.norm();
+            s.mag_dip = h_n.z / s.mag_norm;
+        }
     }
 
-    /// One step: gyro `w` (rad/s), specific force `f`, field `h`, interval `dt` (s).
+    /// The tilt correction for a large angle (after a start at a low rate, or a filtered
+    /// vector far from up): the exact rotation taking `lp` to up. Returns the new attitude,
+    /// the filtered magnitude, and the rotation vector applied (rad, navigation frame).
+    #[cold]
+    fn tilt_exact(q: &Quat, lp: &Vec3) -> (Quat, f64, Vec3) {
+        let n = lp.norm();
+        if !(n > 1e-6) {
+            return (*q, n, Vec3::zeros());
+        }
+        let u = lp / n;
+        // specific force at rest points up: −z in NED; d is the half-angle quaternion of
+        // the rotation taking u to up, from the two unit vectors
+        let axis = Vec3::new(-u.y, u.x, 0.0); // u × up, |axis| = sin(angle)
+        let d = Quat::new(1.0 - u.z, axis.x, axis.y, 0.0);
+        let dn = d.norm();
+        if !(dn > 1e-9) {
+            return (*q, n, Vec3::zeros());
+        }
+        (d.scale(1.0 / dn).mul(q).normalize(), n, axis)
+    }
+
+    /// One step: gyro `w` (rad/s), specific force `f`, field `h`, interval `dt` (s). No
+    /// allocation, no panic, no lock; the transcendental functions run only on the rare paths
+    /// (first heading, a gap longer than `dt_max_s`, angles beyond the series' range).
     pub fn step(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
         let mut fl = Flags::EMPTY;
         if !(dt.is_finite() && dt > 0.0) {
@@ -224,171 +424,232 @@ impl AfcfPlus {
         if dt != self.gain_dt {
             self.set_gains(dt);
         }
-        let fin = |v: &Vec3| v.x.is_finite() && v.y.is_finite() && v.z.is_finite();
-        let p = self.p;
-        let mut s = self.s;
+        let p = &self.p;
+        let c = &self.c;
+        let s = &mut self.s;
         if dt > p.dt_max_s && s.init {
             // power-on semantics, but the bias estimate stays: it is the sensor's, not the run's
-            s = State {
+            *s = State {
                 bias: s.bias,
                 ..State::POWER_ON
             };
             fl.insert(Flags::REINIT);
         }
-        let w_ok = fin(w);
-        let nf = f.norm();
-        let acc_ok = fin(f) && nf.is_finite() && nf > 1e-3;
-        let nh = h.norm();
-        let mag_ok = fin(h) && nh.is_finite() && nh > 1e-6;
-        if !w_ok {
-            fl.insert(Flags::GYRO_INVALID);
-        }
-        if !acc_ok {
-            fl.insert(Flags::ACC_INVALID);
-        }
-        if !mag_ok {
-            fl.insert(Flags::MAG_INVALID);
+        let w_ok = w.x.is_finite() && w.y.is_finite() && w.z.is_finite();
+        let nf2 = f.x * f.x + f.y * f.y + f.z * f.z;
+        let acc_ok = nf2 > 1e-6 && nf2 < f64::INFINITY;
+        let nh2 = h.x * h.x + h.y * h.y + h.z * h.z;
+        let mag_ok = nh2 > 1e-12 && nh2 < f64::INFINITY;
+        if !(w_ok && acc_ok && mag_ok) {
+            fl.insert(Self::invalid_flags(w_ok, acc_ok, mag_ok));
         }
         // start: AFCF's switching step on the first sample with a valid accelerometer
         if !s.init {
-            if !acc_ok {
-                self.s = s;
-                return self.estimate(fl);
+            if acc_ok {
+                Self::start(s, w_ok.then_some(w), f, h, dt);
+                fl.insert(Flags::ACC_INIT);
             }
-            let mut a = Afcf::new(afcf::Params::default()).expect("default params");
-            let e = a.step(&Vec3::zeros(), f, h, dt);
-            s.q = e.q;
-            s.init = true;
-            s.heading_init = e.flags.contains(Flags::HEADING_VALID);
-            s.acc_lp = s.q.rotate(f);
-            s.rest_w = if w_ok { *w } else { Vec3::zeros() };
-            s.rest_f = *f;
-            if s.heading_init {
-                let (n, d) = Self::norm_dip(&s.q.rotate(h));
-                s.mag_norm = n;
-                s.mag_dip = d;
-            }
-            fl.insert(Flags::ACC_INIT);
-            self.s = s;
             return self.estimate(fl);
         }
-        let [mut k_acc, mut k_mag, k_bias, k_rest, k_ref] = self.k;
-        if s.t_init < p.ramp_s {
+        let mut k_acc = self.k_acc;
+        let ramp = s.t_init < p.ramp_s;
+        if ramp {
             // start-up ramp of the time constants
-            let r = s.t_init / p.ramp_s;
-            k_acc = gain(
-                dt,
-                p.tau_start_s + (p.tau_acc_s - p.tau_start_s).max(0.0) * r,
-            );
-            k_mag = gain(
-                dt,
-                p.tau_start_s + (p.tau_mag_s - p.tau_start_s).max(0.0) * r,
-            );
+            k_acc = gain(dt / (p.tau_start_s + c.ramp_acc * s.t_init));
             s.t_init += dt;
         }
-        // gyro
-        let wc = if w_ok { w - s.bias } else { Vec3::zeros() };
-        let mut q = s.q.add(&s.q.omega_mul(&wc).scale(0.5 * dt)).normalize();
-        // tilt: low-pass the navigation-frame specific force, turn it up
-        let mut tilt_rate = Vec3::zeros();
+        // the slow stage runs on this sample, over the interval `dts` since it last ran
+        s.slow_t += dt;
+        let slow = s.slow_t >= p.slow_period_s;
+        let dts = s.slow_t;
+        if slow {
+            s.slow_t = 0.0;
+        }
+        // gyro: the exact rotation of the bias-corrected rate over dt, q1 = q ⊗ exp(θ/2)
+        let th = if w_ok {
+            Vec3::new(
+                (w.x - s.bias.x) * dt,
+                (w.y - s.bias.y) * dt,
+                (w.z - s.bias.z) * dt,
+            )
+        } else {
+            Vec3::zeros()
+        };
+        let (gc, gs) = half_angle(th.x * th.x + th.y * th.y + th.z * th.z);
+        let q1 = mul_body(&s.q, gc, gs, &th);
+        let mut q = q1;
+        // the small corrections of this step, as one navigation-frame rotation vector applied
+        // to q at the end (tilt about x and y, heading about z; the two are ~1e-4 rad, so
+        // applying them together rather than one after the other differs by ~1e-8 rad)
+        let mut corr = Vec3::zeros();
+        let mut exact_tilt = false;
+        let mut tilt = Vec3::zeros();
         if acc_ok {
-            let f_n = q.rotate(f);
-            s.acc_lp += (f_n - s.acc_lp) * k_acc;
-            let n = s.acc_lp.norm();
-            if n > 1e-6 {
-                // specific force at rest points up: −z in NED
-                let u = s.acc_lp / n;
-                let up = Vec3::new(0.0, 0.0, -1.0);
-                let axis = u.cross(&up); // |axis| = sin(angle)
-                let c = u.dot(&up);
-                // rotation taking u to up: half-angle quaternion from the two unit vectors
-                let d = Quat::new(1.0 + c, axis.x, axis.y, axis.z);
-                let dn = d.norm();
-                if dn > 1e-9 {
-                    let d = d.scale(1.0 / dn);
-                    q = d.mul(&q).normalize();
-                    s.acc_lp = d.rotate(&s.acc_lp);
-                    tilt_rate = axis / dt;
-                }
+            // tilt: low-pass the navigation-frame specific force and turn the attitude so that
+            // the filtered vector points up (−z, NED). It pointed up, (0, 0, −acc_lp), after the
+            // last step, so the new vector is (k f_x, k f_y, −((1 − k) acc_lp − k f_z)).
+            let f_n = rotate(&q1, f);
+            let lx = k_acc * f_n.x;
+            let ly = k_acc * f_n.y;
+            let nz = (1.0 - k_acc) * s.acc_lp - k_acc * f_n.z;
+            let xy2 = lx * lx + ly * ly;
+            if s.acc_lp > 1e-3 && nz > 0.0 && xy2 < 1e-4 * nz * nz {
+                // small angle (< 0.01 rad; it is k times the tilt of f, k ≈ dt/τ): the rotation
+                // vector taking the vector up is (−ly, lx, 0) / nz. 1/nz is taken as
+                // 1/acc_lp, known before this step; they differ by a factor 1 + O(k), a
+                // change of this step's gain by 0.1 % at most.
+                let inv = s.inv_acc_lp;
+                tilt = Vec3::new(-ly * inv, lx * inv, 0.0);
+                corr = tilt;
+                // |(lx, ly, −nz)| = nz √(1 + (xy/nz)²)
+                let r2 = xy2 * inv * inv;
+                s.acc_lp = nz * (1.0 + r2 * (0.5 - r2 * 0.125));
+            } else {
+                let (qe, n, axis) = Self::tilt_exact(&q1, &Vec3::new(lx, ly, -nz));
+                q = qe;
+                s.acc_lp = n;
+                tilt = axis;
+                exact_tilt = true;
             }
+            s.inv_acc_lp = if s.acc_lp > 1e-3 { 1.0 / s.acc_lp } else { 0.0 };
         }
         // heading: about the navigation vertical only
-        if mag_ok {
-            let h_n = q.rotate(h);
-            let (n, dip) = Self::norm_dip(&h_n);
+        if mag_ok && !slow && s.mag_disturbed {
+            fl.insert(Flags::MAG_REJECTED);
+        }
+        if mag_ok && slow {
+            let [_, im, _, _, iref] = c.inv_tau;
+            let k_mag = if ramp {
+                gain(dts / (p.tau_start_s + c.ramp_mag * s.t_init))
+            } else {
+                gain(dts * im)
+            };
+            // the field after this step's tilt turn, to first order in the turn (its second
+            // order is below 1e-8 rad)
+            let h_n = if exact_tilt {
+                rotate(&q, h)
+            } else {
+                let h1 = rotate(&q1, h);
+                Vec3::new(
+                    h1.x + corr.y * h1.z,
+                    h1.y - corr.x * h1.z,
+                    h1.z + corr.x * h1.y - corr.y * h1.x,
+                )
+            };
+            let n = math::sqrt(nh2);
+            let dip = h_n.z / n;
             if !s.heading_init {
                 s.mag_norm = n;
                 s.mag_dip = dip;
             }
-            let disturbed = (n - s.mag_norm).abs() > p.mag_norm_tol * s.mag_norm
-                || (dip - s.mag_dip).abs() > p.mag_dip_tol_rad;
+            // how far the norm is off the reference, in units of the limit
+            let dn = (n - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
+            let disturbed = dn > 1.0 || (dip - s.mag_dip).abs() > p.mag_dip_tol_rad;
+            s.mag_disturbed = disturbed;
             if disturbed {
                 fl.insert(Flags::MAG_REJECTED);
-                s.mag_rejected_t += dt;
+                s.mag_rejected_t += dts;
                 if s.mag_rejected_t > p.mag_recover_s {
                     s.mag_norm = n;
                     s.mag_dip = dip;
                     s.mag_rejected_t = 0.0;
                 }
             } else {
-                s.mag_rejected_t = 0.0;
-                s.mag_norm += (n - s.mag_norm) * k_ref;
-                s.mag_dip += (dip - s.mag_dip) * k_ref;
-                let hxy2 = h_n.x * h_n.x + h_n.y * h_n.y;
-                if hxy2 > 1e-18 {
-                    // heading error: the field's horizontal part should point north (+x)
-                    let rz = if s.heading_init {
-                        // small correction: sin of the error (saturated beyond 90°)
-                        let e = if h_n.x > 0.0 {
-                            h_n.y / math::sqrt(hxy2)
-                        } else {
-                            h_n.y.signum()
-                        };
-                        // trust falls off linearly from half the norm limit to the limit, so
-                        // there is no cliff at the limit (measured: a hard 10 % gate 1.73°
-                        // mean on BROAD, this ramp 1.70°)
-                        let dn = (n - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
-                        let wgt = if dn <= 0.5 { 1.0 } else { 2.0 * (1.0 - dn) };
-                        Quat::new(1.0, 0.0, 0.0, -0.5 * e * k_mag * wgt)
+                if s.heading_init {
+                    // heading error: the field's horizontal part should point north (+x).
+                    // e = sin(error) = h_n.y / |h_xy|, saturated beyond 90°. 1/|h_xy| is taken
+                    // from the field's norm and the tracked dip, worked out beside the
+                    // attitude's chain; the two dips differ by the 0.15 limit at most.
+                    let c2 = 1.0 - s.mag_dip * s.mag_dip;
+                    let y0 = 1.0 / (n * math::sqrt(if c2 > 1e-6 { c2 } else { 1e-6 }));
+                    let hxy2 = h_n.x * h_n.x + h_n.y * h_n.y;
+                    let inv_xy = y0 * (1.5 - 0.5 * hxy2 * y0 * y0);
+                    let e = if h_n.x > 0.0 {
+                        limit(h_n.y * inv_xy, 1.0)
                     } else {
-                        let half = -0.5 * math::atan2(h_n.y, h_n.x);
-                        Quat::new(math::cos(half), 0.0, 0.0, math::sin(half))
+                        h_n.y.signum()
                     };
-                    // rz is only approximately unit: the product is normalised
-                    q = rz.mul(&q).normalize();
+                    // trust falls off linearly from half the norm limit to the limit, so
+                    // there is no cliff at the limit (measured: a hard 10 % gate 1.73°
+                    // mean on BROAD, this ramp 1.70°)
+                    let wgt = if dn <= 0.5 { 1.0 } else { 2.0 * (1.0 - dn) };
+                    // a turn of −e k about the vertical
+                    corr.z = -e * k_mag * wgt;
+                } else if h_n.x * h_n.x + h_n.y * h_n.y > 1e-18 {
+                    q = mul_nav(&corr, &q);
+                    corr = Vec3::zeros();
+                    let half = -0.5 * math::atan2(h_n.y, h_n.x);
+                    q = mul_vertical(math::cos(half), math::sin(half), &q);
                     s.heading_init = true;
                 }
+                s.mag_rejected_t = 0.0;
+                let k_ref = gain(dts * iref);
+                s.mag_norm += (n - s.mag_norm) * k_ref;
+                s.mag_dip += (dip - s.mag_dip) * k_ref;
             }
         }
-        // gyro bias
-        if w_ok && acc_ok {
-            s.rest_w += (w - s.rest_w) * k_rest;
-            s.rest_f += (f - s.rest_f) * k_rest;
-            let still = (w - s.rest_w).amax() < p.rest_gyro_rad_s
-                && (f - s.rest_f).amax() < p.rest_acc_m_s2
-                && (w - s.bias).amax() < p.rest_gyro_rad_s;
-            s.rest_t = if still { s.rest_t + dt } else { 0.0 };
+        let q = mul_nav(&corr, &q);
+        // gyro bias: at rest the estimate follows the mean gyro reading
+        if w_ok && acc_ok && slow {
+            let [_, _, ib, ir, _] = c.inv_tau;
+            let (k_bias, k_rest) = (gain(dts * ib), gain(dts * ir));
+            let lp = |m: &mut Vec3, v: &Vec3| {
+                m.x += (v.x - m.x) * k_rest;
+                m.y += (v.y - m.y) * k_rest;
+                m.z += (v.z - m.z) * k_rest;
+            };
+            lp(&mut s.rest_w, w);
+            lp(&mut s.rest_f, f);
+            let still = within(w, &s.rest_w, p.rest_gyro_rad_s)
+                & within(f, &s.rest_f, p.rest_acc_m_s2)
+                & within(w, &s.bias, p.rest_gyro_rad_s);
+            s.rest_t = if still { s.rest_t + dts } else { 0.0 };
             if s.rest_t >= p.rest_s {
-                s.bias += (w - s.bias) * k_bias;
-            } else if p.k_bias_motion > 0.0 {
-                // the tilt correction's rate, in body axes, is the part of the bias it sees
-                let e_b = q.rotate_inv(&tilt_rate);
-                s.bias -= e_b * (p.k_bias_motion * dt);
+                let m = p.bias_max_rad_s;
+                let b = |b: f64, w: f64| limit(b + (w - b) * k_bias, m);
+                s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
             }
-            let m = p.bias_max_rad_s;
-            s.bias = Vec3::new(
-                s.bias.x.clamp(-m, m),
-                s.bias.y.clamp(-m, m),
-                s.bias.z.clamp(-m, m),
-            );
         }
-        if q.is_finite() && (q.norm_squared() - 1.0).abs() < 1e-9 {
+        if p.k_bias_motion > 0.0 && w_ok && acc_ok && s.rest_t < p.rest_s {
+            Self::bias_in_motion(s, p, &q, &tilt);
+        }
+        let n2 = q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z;
+        if (n2 - 1.0).abs() < 1e-12 {
             s.q = q;
-            self.s = s;
+            return self.estimate(fl);
+        }
+        self.finish_renormalised(q, n2, fl)
+    }
+
+    /// `|q|` drifted by more than 1e-12 (rounding over many steps, a large correction): one
+    /// Newton step back to unit length, and the guard against non-finite arithmetic.
+    #[cold]
+    fn finish_renormalised(&mut self, q: Quat, n2: f64, mut fl: Flags) -> Estimate {
+        let q = q.scale(1.5 - 0.5 * n2);
+        if q.is_finite() && (q.norm_squared() - 1.0).abs() < 1e-9 {
+            self.s.q = q;
         } else {
             fl.insert(Flags::NUMERIC_GUARD);
         }
         self.estimate(fl)
+    }
+
+    /// The tilt correction's rate, in body axes, is the part of the bias it sees.
+    #[cold]
+    fn bias_in_motion(s: &mut State, p: &Params, q: &Quat, tilt: &Vec3) {
+        let m = p.bias_max_rad_s;
+        let e_b = q.rotate_inv(tilt);
+        let b = |b: f64, e: f64| limit(b - e * p.k_bias_motion, m);
+        s.bias = Vec3::new(b(s.bias.x, e_b.x), b(s.bias.y, e_b.y), b(s.bias.z, e_b.z));
+    }
+
+    #[cold]
+    fn invalid_flags(w_ok: bool, acc_ok: bool, mag_ok: bool) -> Flags {
+        let mut fl = Flags::EMPTY;
+        fl.set(Flags::GYRO_INVALID, !w_ok);
+        fl.set(Flags::ACC_INVALID, !acc_ok);
+        fl.set(Flags::MAG_INVALID, !mag_ok);
+        fl
     }
 }
 
@@ -403,5 +664,98 @@ impl AttitudeFilter for AfcfPlus {
 
     fn attitude(&self) -> Quat {
         self.s.q
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gain_series_matches_exp_m1_at_every_step_size() {
+        for x in [1e-7, 1e-4, 3e-3, 0.049, 0.05, 0.2, 1.0, 7.0, 40.0] {
+            let exact = -math::exp_m1(-x);
+            assert!(
+                ((gain(x) - exact) / exact).abs() < 1e-9,
+                "x {x}: {}",
+                gain(x)
+            );
+        }
+        assert!(gain(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn half_angle_series_is_unit_and_exact_up_to_large_angles() {
+        for a in [0.0, 1e-6, 0.01, 0.1, 0.5, 1.0, 1.5, 3.0, 10.0, 100.0] {
+            let (c, s) = half_angle(a * a);
+            // each doubling multiplies the error by about 4
+            let tol = if a <= 3.0 { 1e-12 } else { 1e-9 };
+            assert!((c - math::cos(0.5 * a)).abs() < tol, "a {a}: cos {c}");
+            if a > 0.0 {
+                assert!((s * a - math::sin(0.5 * a)).abs() < tol, "a {a}: sin");
+            }
+            assert!((c * c + s * s * a * a - 1.0).abs() < tol, "a {a}: not unit");
+        }
+    }
+
+    #[test]
+    fn the_gyro_step_is_the_exact_rotation() {
+        // a constant rate for one second in 2000 steps: the attitude is exp(w t / 2)
+        let mut q = Quat::IDENTITY;
+        let w = Vec3::new(0.3, -1.2, 2.0);
+        let dt = 5e-4;
+        for _ in 0..2000 {
+            let t = w * dt;
+            let (c, s) = half_angle(t.norm_squared());
+            q = mul_body(&q, c, s, &t);
+        }
+        let exact = Quat::from_axis_angle(&w.normalize(), w.norm());
+        assert!(q.angle_to(&exact) < 1e-12, "{}", q.angle_to(&exact));
+        // rounding only (2000 products); the filter renormalises beyond 1e-12
+        assert!(
+            (q.norm_squared() - 1.0).abs() < 1e-12,
+            "{}",
+            q.norm_squared() - 1.0
+        );
+    }
+
+    #[test]
+    fn rotate_agrees_with_the_rotation_matrix() {
+        let q = Quat::from_euler(0.3, -0.7, 2.1);
+        let v = Vec3::new(1.0, -2.0, 0.5);
+        assert!((rotate(&q, &v) - q.rotate(&v)).norm() < 1e-14);
+    }
+
+    #[test]
+    fn a_bad_slow_period_is_refused() {
+        for v in [-0.01, 0.2, f64::NAN] {
+            let p = Params {
+                slow_period_s: v,
+                ..Params::default()
+            };
+            assert_eq!(AfcfPlus::new(p).unwrap_err().key, "slow_period_s");
+        }
+    }
+
+    #[test]
+    fn the_magnetometer_verdict_holds_between_slow_steps() {
+        // at rest, level, north; then the field doubles: every later update says rejected,
+        // also those on which the slow stage does not run
+        let mut a = AfcfPlus::new(Params::default()).unwrap();
+        let f = Vec3::new(0.0, 0.0, -9.81);
+        let h = Vec3::new(20.0, 0.0, 40.0);
+        let dt = 1.0 / 500.0;
+        for _ in 0..500 {
+            a.step(&Vec3::zeros(), &f, &h, dt);
+        }
+        let mut rejected = 0;
+        for k in 0..100 {
+            let e = a.step(&Vec3::zeros(), &f, &(h * 2.0), dt);
+            if k >= 10 {
+                assert!(e.flags.contains(Flags::MAG_REJECTED), "update {k}");
+            }
+            rejected += e.flags.contains(Flags::MAG_REJECTED) as usize;
+        }
+        assert!(rejected >= 90);
     }
 }
