@@ -1,7 +1,8 @@
 //! Per-update cost of margbus's filters and the peer crates a user would pick instead
 //! (ahrs Madgwick and Mahony, imu-fusion, vqf-rs), on the same recorded samples (BROAD trial
 //! 07, fast rotation, 20 000 samples looped) in one run, concrete types (no dynamic dispatch).
-//! Prints a table of the medians and their ratio to AFCF after criterion's own output.
+//! Prints a table of the medians and their ratios to AFCF and to VQF after criterion's own
+//! output.
 //! `cargo bench -p margbus-bench --bench filters`
 
 use criterion::{criterion_group, Criterion, Throughput};
@@ -69,6 +70,19 @@ fn per_update(c: &mut Criterion) {
         rows,
         dt,
     );
+    // its worst update: the slow stage (magnetometer, rest detector), which runs every 20 ms,
+    // here on every sample
+    bench_one(
+        &mut g,
+        "afcf-plus-every-sample",
+        margbus_filters::plus::AfcfPlus::new(margbus_filters::plus::Params {
+            slow_period_s: 0.0,
+            ..Default::default()
+        })
+        .unwrap(),
+        rows,
+        dt,
+    );
     bench_one(&mut g, "madgwick", peers::Madgwick::new(dt), rows, dt);
     bench_one(&mut g, "mahony", peers::Mahony::new(dt), rows, dt);
     bench_one(&mut g, "fusion", peers::Fusion::new(dt), rows, dt);
@@ -97,6 +111,7 @@ fn table() {
         "fcf",
         "ekf",
         "afcf-plus",
+        "afcf-plus-every-sample",
         "madgwick",
         "mahony",
         "fusion",
@@ -105,11 +120,16 @@ fn table() {
     let Some((afcf, ..)) = median("afcf") else {
         return;
     };
-    println!("\n| filter | ns/update (median) | 95% interval | ratio to AFCF |");
-    println!("|---|---:|---:|---:|");
+    let vqf = median("vqf").map_or(f64::NAN, |v| v.0);
+    println!("\n| filter | ns/update (median) | 95% interval | ratio to AFCF | ratio to VQF |");
+    println!("|---|---:|---:|---:|---:|");
     for n in names {
         if let Some((m, lo, hi)) = median(n) {
-            println!("| {n} | {m:.1} | {lo:.1}–{hi:.1} | {:.2} |", m / afcf);
+            println!(
+                "| {n} | {m:.1} | {lo:.1}–{hi:.1} | {:.2} | {:.2} |",
+                m / afcf,
+                m / vqf
+            );
         }
     }
 }

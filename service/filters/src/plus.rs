@@ -84,7 +84,7 @@ impl Default for Params {
             rest_gyro_rad_s: 2.0 * math::DEG,
             rest_acc_m_s2: 0.5,
             rest_s: 1.5,
-            tau_bias_rest_s: 3.0,
+            tau_bias_rest_s: 6.0,
             k_bias_motion: 0.0,
             bias_max_rad_s: 2.0 * math::DEG,
             mag_norm_tol: 0.1,
@@ -459,8 +459,11 @@ impl AfcfPlus {
             s.t_init += dt;
         }
         // the slow stage runs on this sample, over the interval `dts` since it last ran
+        // (a quarter sample early: at 2 kHz the 40th sample ends 20 ms whichever way the
+        // sum of the 40 intervals rounds, so a replay of logged timestamps takes the same
+        // samples)
         s.slow_t += dt;
-        let slow = s.slow_t >= p.slow_period_s;
+        let slow = s.slow_t + 0.25 * dt >= p.slow_period_s;
         let dts = s.slow_t;
         if slow {
             s.slow_t = 0.0;
