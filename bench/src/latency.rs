@@ -305,7 +305,9 @@ pub fn sock_estimator(
     let tx = UnixDatagram::unbound().map_err(|e| e.to_string())?;
     tx.connect(forward)
         .map_err(|e| format!("cannot connect to {}: {e}", forward.display()))?;
-    let mut proc = Processor::new(margbus_estimator::FilterKind::Afcf.build(), "afcf-sock");
+    // the estimator's default filter, as in the iceoryx2 runs
+    let kind = margbus_estimator::FilterKind::default();
+    let mut proc = Processor::new(kind.build(), &format!("{}-sock", kind.name()));
     let mut hop = Stage::new("publish -> estimator receive");
     let mut compute = Stage::new("filter compute");
     let mut to_pub = Stage::new("ingest publish -> attitude");

@@ -37,7 +37,7 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
         &std::fs::read_to_string(out.join("summary.json")).map_err(|e| e.to_string())?,
     )
     .map_err(|e| e.to_string())?;
-    let est = &s["estimators"]["afcf"];
+    let est = &s["estimators"][margbus_estimator::FilterKind::default().name()];
     let published = u(&s["samples_published"]);
     let attitudes = u(&est["attitudes_published"]);
     let stale = u(&est["stale_published"]);

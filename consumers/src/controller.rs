@@ -24,7 +24,7 @@ pub struct Cli {
     #[arg(long, default_value = "margbus")]
     pub domain: String,
     /// The attitude service to follow (estimator name).
-    #[arg(long, default_value = "afcf")]
+    #[arg(long, default_value = "afcf-plus")]
     pub attitude: String,
     /// Attitude older than this (ms) puts the controller in failsafe.
     #[arg(long, default_value_t = 20.0)]

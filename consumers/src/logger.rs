@@ -32,7 +32,7 @@ pub struct Cli {
     #[arg(long, default_value = "margbus")]
     pub domain: String,
     /// Attitude services to record (estimator names, comma separated).
-    #[arg(long, value_delimiter = ',', default_value = "afcf")]
+    #[arg(long, value_delimiter = ',', default_value = "afcf-plus")]
     pub attitude: Vec<String>,
     /// Output directory.
     #[arg(long, default_value = "margbus-out")]

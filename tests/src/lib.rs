@@ -160,6 +160,9 @@ impl Drop for Proc {
     }
 }
 
+/// The name of the estimator's default filter (its service, log and summary names).
+pub const DEFAULT_FILTER: &str = "afcf-plus";
+
 pub fn read_json(p: &Path) -> serde_json::Value {
     serde_json::from_str(
         &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),

@@ -100,7 +100,7 @@ fn garbage_samples_never_produce_a_bad_attitude_and_the_estimator_recovers() {
     let marg = margbus_msg::open_marg(&node).unwrap();
     let publisher = marg.publisher().unwrap();
     let notifier = marg.notifier().unwrap();
-    let att = margbus_msg::open_attitude(&node, "afcf").unwrap();
+    let att = margbus_msg::open_attitude(&node, DEFAULT_FILTER).unwrap();
     let sub = att.subscriber().unwrap();
 
     let mut stream: Vec<MargSample> = Vec::new();
@@ -144,7 +144,7 @@ fn garbage_samples_never_produce_a_bad_attitude_and_the_estimator_recovers() {
     assert_domain_clean(&dom);
 
     // the estimator answered every sample it accepted; the duplicates are the refused ones
-    let e = read_json(&out.join("estimator_afcf.json"));
+    let e = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
     let dup = 3 * 2;
     assert_eq!(
         e["samples_received"].as_u64().unwrap() as usize,

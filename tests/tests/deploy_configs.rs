@@ -8,7 +8,7 @@ fn every_example_config_is_accepted() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/config");
     for (file, process) in [
         ("ingest.toml", "margbus-ingest"),
-        ("estimator-afcf.toml", "margbus-estimator"),
+        ("estimator.toml", "margbus-estimator"),
         ("logger.toml", "margbus-logger"),
         ("controller.toml", "margbus-controller"),
     ] {

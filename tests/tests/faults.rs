@@ -100,7 +100,7 @@ fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f
     assert_eq!(i["samples_published"], l["marg_rows"], "{i}\n{l}");
     assert_eq!(l["sequence_gaps"].as_u64(), Some(0), "{l}");
     // the second estimator's first attitude (seq 0 again) is valid and accurate
-    let rows = attitudes(&out.join("attitude_afcf.csv"));
+    let rows = attitudes(&out.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     let restart = rows
         .iter()
         .skip(1)
@@ -171,7 +171,7 @@ fn a_dead_ingest_is_flagged_stale_and_a_new_ingest_restarts_the_filter() {
     log.stop();
     assert_domain_clean(&dom);
 
-    let rows = attitudes(&out.join("attitude_afcf.csv"));
+    let rows = attitudes(&out.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     let stale: Vec<&Row> = rows.iter().filter(|r| r.flags & INPUT_STALE != 0).collect();
     // 300 ms without input at a 20 ms deadline: about 15 stale republishes
     assert!(stale.len() >= 8, "{} stale attitudes", stale.len());
@@ -198,7 +198,7 @@ fn a_dead_ingest_is_flagged_stale_and_a_new_ingest_restarts_the_filter() {
     assert_eq!(next.source_seq, 0, "the new ingest's first sample");
     assert!(next.flags & STREAM_RESTART != 0, "flags {:#x}", next.flags);
     assert!(next.flags & ATTITUDE_VALID != 0, "flags {:#x}", next.flags);
-    let e = read_json(&out.join("estimator_afcf.json"));
+    let e = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
     assert!(e["stream_restarts"].as_u64().unwrap() >= 1, "{e}");
     assert_eq!(e["stale_published"].as_u64().unwrap() as usize, stale.len());
     // the controller treated stale as no attitude, and came back with the new stream
@@ -251,7 +251,7 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
 
     // the producers noticed nothing: no send error, every sample answered
     let i = read_json(&summary);
-    let e = read_json(&out1.join("estimator_afcf.json"));
+    let e = read_json(&out1.join(format!("estimator_{DEFAULT_FILTER}.json")));
     assert_eq!(i["samples_published"], e["samples_received"], "{i}\n{e}");
     assert_eq!(e["samples_received"], e["attitudes_published"], "{e}");
     assert_eq!(e["send_errors"].as_u64(), Some(0), "{e}");
@@ -263,7 +263,7 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
         "{} rows before the kill at 600 ms",
         rows1.len()
     );
-    read_csv_strict(&out1.join("attitude_afcf.csv"));
+    read_csv_strict(&out1.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     // the restarted ones resumed: a gap-free stream of their own, the controller active
     let l2 = read_json(&out2.join("logger.json"));
     assert!(l2["marg_rows"].as_u64().unwrap() > 600, "{l2}");
@@ -305,7 +305,7 @@ fn a_logger_killed_at_random_moments_leaves_whole_lines() {
             "{} rows after {ms} ms",
             rows.len()
         );
-        read_csv_strict(&d.join("attitude_afcf.csv"));
+        read_csv_strict(&d.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     }
     ingest.stop();
     est.stop();

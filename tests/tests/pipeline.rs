@@ -1,7 +1,7 @@
 //! The live pipeline as real processes over real iceoryx2 shared memory, each test on its own
 //! domain. Latency is recorded by the processes, never asserted here.
 
-use margbus_filters::{afcf, Afcf, AttitudeFilter, Quat};
+use margbus_filters::Quat;
 use margbus_tests::*;
 use std::time::Duration;
 
@@ -33,7 +33,7 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     let o = out.to_str().unwrap();
     let logger = start(
         "margbus-logger",
-        &["--domain", &dom, "--attitude", "afcf", "--out", o],
+        &["--domain", &dom, "--attitude", DEFAULT_FILTER, "--out", o],
     );
     let est = start(
         "margbus-estimator",
@@ -63,17 +63,20 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
         .as_u64()
         .unwrap();
     assert_eq!(n, 4000, "2 s at 2 kHz");
-    let e = read_json(&out.join("estimator_afcf.json"));
+    let e = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
     assert_eq!(e["attitudes_published"].as_u64(), Some(n));
     assert_eq!(e["sequence_gaps"].as_u64(), Some(0));
     let l = read_json(&out.join("logger.json"));
     assert_eq!(l["marg_rows"].as_u64(), Some(n));
     let stale = e["stale_published"].as_u64().unwrap();
-    assert_eq!(l["attitude"]["afcf"]["rows"].as_u64(), Some(n + stale));
+    assert_eq!(
+        l["attitude"][DEFAULT_FILTER]["rows"].as_u64(),
+        Some(n + stale)
+    );
     assert_eq!(l["sequence_gaps"].as_u64(), Some(0));
 
     // one attitude per sample, in order
-    let att = attitudes(&out.join("attitude_afcf.csv"));
+    let att = attitudes(&out.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     assert_eq!(att.len() as u64, n);
     for (k, (seq, src, q)) in att.iter().enumerate() {
         assert_eq!((*seq, *src), (k as u64, k as u64));
@@ -83,7 +86,8 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     // the logged samples, replayed offline, give the logged estimates
     let rec = margbus_publisher::read_recording(&out.join("marg.csv")).unwrap();
     assert_eq!(rec.rows.len() as u64, n);
-    let mut f = Afcf::new(afcf::Params::default()).unwrap();
+    // the estimator's default filter
+    let mut f = margbus_estimator::FilterKind::default().build();
     let dt0 = rec.rows[1].t_s - rec.rows[0].t_s;
     let mut worst: f64 = 0.0;
     for (k, r) in rec.rows.iter().enumerate() {
@@ -104,7 +108,7 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
         let m = m.unwrap();
         match m.channel.topic.as_str() {
             "margbus/marg" => marg += 1,
-            "margbus/attitude/afcf" => attn += 1,
+            s if s == format!("margbus/attitude/{DEFAULT_FILTER}") => attn += 1,
             t => panic!("unexpected channel {t}"),
         }
         serde_json::from_slice::<serde_json::Value>(&m.data).expect("JSON message");
@@ -295,4 +299,12 @@ fn the_controller_leaves_and_reenters_failsafe_with_the_attitude_stream() {
         "about 300 ms without attitude, measured {fs} ms"
     );
     assert_eq!(c["final_state"], "active", "{err}");
+}
+
+#[test]
+fn the_tests_know_the_estimators_default_filter() {
+    assert_eq!(
+        DEFAULT_FILTER,
+        margbus_estimator::FilterKind::default().name()
+    );
 }

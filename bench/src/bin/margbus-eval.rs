@@ -1,4 +1,4 @@
-//! `margbus-eval --filter afcf|fcf|ekf --input FILE.csv [--output EST.csv] [--json]`
+//! `margbus-eval --filter afcf-plus|afcf|fcf|ekf --input FILE.csv [--output EST.csv] [--json]`
 //!
 //! Runs a filter over a recording in the `../shared/data` layout and prints BROAD's metrics.
 
@@ -60,7 +60,11 @@ fn main() -> ExitCode {
     if let Some(v) = cli.mu_m0 {
         ap.mu_m0 = v;
     }
-    let mut filter = match cli.filter.build_with(ap, ekf::Params::default()) {
+    let mut filter = match cli.filter.build_with(
+        ap,
+        ekf::Params::default(),
+        margbus_filters::plus::Params::default(),
+    ) {
         Ok(f) => f,
         Err(e) => {
             eprintln!("margbus-eval: {e}");

@@ -1,6 +1,6 @@
 //! The filters a margbus estimator can run, by their command-line names.
 
-use margbus_filters::{afcf, ekf, Afcf, AttitudeFilter, Ekf, ParamError};
+use margbus_filters::{afcf, ekf, plus, Afcf, AttitudeFilter, Ekf, ParamError};
 
 #[derive(
     Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
@@ -13,9 +13,16 @@ pub enum FilterKind {
     Fcf,
     /// The comparison EKF (SPEC §9), gated, two-vector init.
     Ekf,
-    /// AFCF's first-sample start with non-starving tilt, tracked-field heading and online
-    /// gyro bias (issue 7, in progress).
+    /// The default: AFCF's first-sample start with a non-starving tilt correction,
+    /// tracked-field heading and online gyro bias (README "afcf-plus").
     AfcfPlus,
+}
+
+impl Default for FilterKind {
+    /// `afcf-plus`: on real data (BROAD) it is 4× more accurate than `afcf` (README).
+    fn default() -> Self {
+        FilterKind::AfcfPlus
+    }
 }
 
 impl FilterKind {
@@ -37,23 +44,27 @@ impl FilterKind {
 
     /// The filter with its default parameters.
     pub fn build(self) -> Box<dyn AttitudeFilter + Send> {
-        self.build_with(afcf::Params::default(), ekf::Params::default())
-            .expect("default parameters are valid")
+        self.build_with(
+            afcf::Params::default(),
+            ekf::Params::default(),
+            plus::Params::default(),
+        )
+        .expect("default parameters are valid")
     }
 
-    /// The filter with the given AFCF/FCF or EKF parameters (the other set is unused).
+    /// The filter with the given AFCF/FCF, EKF or afcf-plus parameters (the others are
+    /// unused).
     pub fn build_with(
         self,
         ap: afcf::Params,
         ep: ekf::Params,
+        pp: plus::Params,
     ) -> Result<Box<dyn AttitudeFilter + Send>, ParamError> {
         Ok(match self {
             FilterKind::Afcf => Box::new(Afcf::new(ap)?),
             FilterKind::Fcf => Box::new(Afcf::new(ap.fcf())?),
             FilterKind::Ekf => Box::new(Ekf::new(ep)?),
-            FilterKind::AfcfPlus => Box::new(margbus_filters::plus::AfcfPlus::new(
-                margbus_filters::plus::Params::default(),
-            )?),
+            FilterKind::AfcfPlus => Box::new(plus::AfcfPlus::new(pp)?),
         })
     }
 }

@@ -38,7 +38,7 @@ pub enum Mode {
 pub struct Cli {
     #[arg(long, default_value = "margbus")]
     pub domain: String,
-    #[arg(long, value_enum, default_value_t = FilterKind::Afcf)]
+    #[arg(long, value_enum, default_value_t = FilterKind::default())]
     pub filter: FilterKind,
     /// Service name suffix: publishes on margbus/attitude/<name> (default: the filter's name).
     #[arg(long)]
@@ -68,9 +68,9 @@ pub struct Cli {
     /// Print a latency table every this many seconds (0: only at exit).
     #[arg(long, default_value_t = 5.0)]
     pub report_every_s: f64,
-    /// Filter parameters: a TOML file with an `[afcf]` table (AFCF and FCF) and/or an `[ekf]`
-    /// table, keys as in `margbus_filters::afcf::Params` / `ekf::Params`; missing keys keep
-    /// their defaults.
+    /// Filter parameters: a TOML file with an `[afcf]` table (AFCF and FCF), an `[ekf]` and/or
+    /// an `[afcf-plus]` table, keys as in `margbus_filters::afcf::Params` / `ekf::Params` /
+    /// `plus::Params`; missing keys keep their defaults.
     #[arg(long)]
     pub filter_params: Option<PathBuf>,
 }
@@ -81,6 +81,8 @@ pub struct Cli {
 struct ParamsFile {
     afcf: Option<margbus_filters::afcf::Params>,
     ekf: Option<margbus_filters::ekf::Params>,
+    #[serde(rename = "afcf-plus")]
+    afcf_plus: Option<margbus_filters::plus::Params>,
 }
 
 /// Builds the chosen filter with the parameters of `file` (defaults without one).
@@ -99,8 +101,24 @@ pub fn build_filter(
     let where_ = file
         .map(|p| format!("{}: ", p.display()))
         .unwrap_or_default();
-    kind.build_with(pf.afcf.unwrap_or_default(), pf.ekf.unwrap_or_default())
-        .map_err(|e| format!("{where_}{e}"))
+    // every table in the file is checked, also those of the filters not chosen: a bad value
+    // is an error whichever filter runs today
+    let check = |r: Result<(), margbus_filters::ParamError>| r.map_err(|e| format!("{where_}{e}"));
+    if let Some(p) = &pf.afcf {
+        check(p.validate())?;
+    }
+    if let Some(p) = &pf.ekf {
+        check(p.validate())?;
+    }
+    if let Some(p) = &pf.afcf_plus {
+        check(p.validate())?;
+    }
+    kind.build_with(
+        pf.afcf.unwrap_or_default(),
+        pf.ekf.unwrap_or_default(),
+        pf.afcf_plus.unwrap_or_default(),
+    )
+    .map_err(|e| format!("{where_}{e}"))
 }
 
 /// The latency stages this process measures (ARCHITECTURE.md).

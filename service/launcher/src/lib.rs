@@ -43,10 +43,10 @@ pub struct Demo {
     pub seconds: f64,
     #[arg(long, default_value = "margbus-out")]
     pub out: PathBuf,
-    /// Estimators to run side by side (the controller follows the first): afcf, fcf, ekf, or
-    /// a Python plug-in, `vqf-py` (plugins/python, set up on first use). With more than one,
-    /// `margbus compare` reports them side by side.
-    #[arg(long, value_delimiter = ',', default_value = "afcf")]
+    /// Estimators to run side by side (the controller follows the first): afcf-plus (the
+    /// default), afcf, fcf, ekf, or a Python plug-in, `vqf-py` (plugins/python, set up on
+    /// first use). With more than one, `margbus compare` reports them side by side.
+    #[arg(long, value_delimiter = ',', default_value = "afcf-plus")]
     pub filters: Vec<String>,
     /// iceoryx2 domain (default: one of this process's own, so demos never collide).
     #[arg(long)]
