@@ -252,3 +252,78 @@ fn afcf_plus_converges_and_stays_accurate_while_swinging() {
         }
     }
 }
+
+#[test]
+fn afcf_plus_cuts_field_disturbances_to_a_third_and_acceleration_ones_by_half() {
+    // The same episodes and the same non-adaptive reference as AFCF's check above. M1 (a
+    // field disturbance) applies as it stands: the norm and dip limits reject it. A1 (0.4 g
+    // for 3 s) does not: afcf-plus has no norm gate by design (it must not starve under
+    // sustained motion), and its 6 s navigation-frame low-pass follows a 3 s disturbance part
+    // way: measured 0.385-0.397 of the non-adaptive filter's error (AFCF, gated, is below 1/3;
+    // M1 0.21). The bound of 1/2 guards that figure.
+    for rate in [100.0, 2000.0] {
+        for seed in SEEDS {
+            let c = SimConfig {
+                disturbances: true,
+                ..cfg(rate, seed)
+            };
+            let run = sim(&mut plus(), c);
+            let plain = sim(
+                &mut Afcf::new(Params {
+                    adapt: Adapt::None,
+                    ..Params::spec()
+                })
+                .unwrap(),
+                c,
+            );
+            for (ep, limit) in [(&EPISODES[0], 0.5), (&EPISODES[2], 1.0 / 3.0)] {
+                let (a, _) = run.episode_error_deg(ep);
+                let (p, _) = plain.episode_error_deg(ep);
+                assert!(
+                    a <= p * limit,
+                    "{rate} Hz seed {seed} {}: afcf-plus {a:.2} vs plain {p:.2} deg RMS",
+                    ep.name
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn afcf_plus_heading_follows_a_45_deg_per_s_spin() {
+    for rate in [100.0, 2000.0] {
+        for seed in SEEDS {
+            let c = SimConfig {
+                scenario: Scenario::Spin,
+                ..cfg(rate, seed)
+            };
+            let yaw = sim(&mut plus(), c).rmse_rpy_deg(4.0)[2];
+            assert!(yaw < 2.0, "{rate} Hz seed {seed}: heading RMSE {yaw} deg");
+        }
+    }
+}
+
+#[test]
+fn afcf_plus_restart_in_flight_is_valid_at_its_first_sample() {
+    // as restart_in_flight_is_valid_at_its_first_sample: a reset every 4 s while swinging
+    let rate = 100.0;
+    let mut f = plus();
+    let dt = 1.0 / rate;
+    let per_reset = (4.0 * rate) as usize;
+    let samples: Vec<_> = margbus_publisher::sim::Simulator::new(cfg(rate, 7))
+        .take(per_reset * 8)
+        .collect();
+    for (k, s) in samples.iter().enumerate() {
+        if k > 0 && k % per_reset == 0 {
+            f.reset();
+        }
+        let e = f.update(&s.gyro_rad_s, &s.accel_m_s2, &s.mag_ut, dt);
+        let err = e.q.angle_to(&s.q_true) / DEG;
+        if k > 0 && k % per_reset == 0 {
+            assert!(err < 6.0, "{err} deg right after the reset at k = {k}");
+        }
+        if k % per_reset >= (2.5 * rate) as usize {
+            assert!(err < 3.0, "{err} deg 2.5 s after a reset (k = {k})");
+        }
+    }
+}
