@@ -148,52 +148,53 @@ fn adaptive_weights_cut_acceleration_and_field_disturbances_to_a_third() {
     }
 }
 
-#[test]
-fn heading_follows_a_45_deg_per_s_spin() {
+/// SPEC §11.4: heading RMSE < 2° in a 45°/s spin, at 100 Hz and 2 kHz.
+fn check_spin(make: &dyn Fn() -> Box<dyn AttitudeFilter>) {
     for rate in [100.0, 2000.0] {
         for seed in SEEDS {
             let c = SimConfig {
                 scenario: Scenario::Spin,
                 ..cfg(rate, seed)
             };
-            let yaw = sim(&mut afcf(), c).rmse_rpy_deg(4.0)[2];
+            let yaw = sim(make().as_mut(), c).rmse_rpy_deg(4.0)[2];
             assert!(yaw < 2.0, "{rate} Hz seed {seed}: heading RMSE {yaw} deg");
         }
     }
 }
 
-#[test]
-fn restart_in_flight_is_valid_at_its_first_sample() {
-    // SPEC §10 restart test: reset every 4 s while swinging. At 2000 Hz the first sample
-    // after a reset is noise-limited like the power-on one (measured up to 7.3 deg here).
-    for rate in [100.0] {
-        let mut f = afcf();
-        let c = cfg(rate, 7);
-        let dt = 1.0 / rate;
-        let per_reset = (4.0 * rate) as usize;
-        let samples: Vec<_> = margbus_publisher::sim::Simulator::new(c)
-            .take(per_reset * 8)
-            .collect();
-        for (k, s) in samples.iter().enumerate() {
-            if k > 0 && k % per_reset == 0 {
-                f.reset();
-            }
-            let e = f.update(&s.gyro_rad_s, &s.accel_m_s2, &s.mag_ut, dt);
-            let err = e.q.angle_to(&s.q_true) / DEG;
-            if k > 0 && k % per_reset == 0 {
-                assert!(
-                    err < 6.0,
-                    "{rate} Hz: {err} deg right after the reset at k = {k}"
-                );
-            }
-            if k % per_reset >= (2.5 * rate) as usize {
-                assert!(
-                    err < 3.0,
-                    "{rate} Hz: {err} deg 2.5 s after a reset (k = {k})"
-                );
-            }
+/// SPEC §10 restart test: reset every 4 s while swinging, at 100 Hz. At 2000 Hz the first
+/// sample after a reset is noise-limited like the power-on one (measured up to 7.3 deg).
+fn check_restart(make: &dyn Fn() -> Box<dyn AttitudeFilter>) {
+    let rate = 100.0;
+    let mut f = make();
+    let dt = 1.0 / rate;
+    let per_reset = (4.0 * rate) as usize;
+    let samples: Vec<_> = margbus_publisher::sim::Simulator::new(cfg(rate, 7))
+        .take(per_reset * 8)
+        .collect();
+    for (k, s) in samples.iter().enumerate() {
+        if k > 0 && k % per_reset == 0 {
+            f.reset();
+        }
+        let e = f.update(&s.gyro_rad_s, &s.accel_m_s2, &s.mag_ut, dt);
+        let err = e.q.angle_to(&s.q_true) / DEG;
+        if k > 0 && k % per_reset == 0 {
+            assert!(err < 6.0, "{err} deg right after the reset at k = {k}");
+        }
+        if k % per_reset >= (2.5 * rate) as usize {
+            assert!(err < 3.0, "{err} deg 2.5 s after a reset (k = {k})");
         }
     }
+}
+
+#[test]
+fn heading_follows_a_45_deg_per_s_spin() {
+    check_spin(&|| Box::new(afcf()));
+}
+
+#[test]
+fn restart_in_flight_is_valid_at_its_first_sample() {
+    check_restart(&|| Box::new(afcf()));
 }
 
 #[test]
@@ -291,39 +292,10 @@ fn afcf_plus_cuts_field_disturbances_to_a_third_and_acceleration_ones_by_half() 
 
 #[test]
 fn afcf_plus_heading_follows_a_45_deg_per_s_spin() {
-    for rate in [100.0, 2000.0] {
-        for seed in SEEDS {
-            let c = SimConfig {
-                scenario: Scenario::Spin,
-                ..cfg(rate, seed)
-            };
-            let yaw = sim(&mut plus(), c).rmse_rpy_deg(4.0)[2];
-            assert!(yaw < 2.0, "{rate} Hz seed {seed}: heading RMSE {yaw} deg");
-        }
-    }
+    check_spin(&|| Box::new(plus()));
 }
 
 #[test]
 fn afcf_plus_restart_in_flight_is_valid_at_its_first_sample() {
-    // as restart_in_flight_is_valid_at_its_first_sample: a reset every 4 s while swinging
-    let rate = 100.0;
-    let mut f = plus();
-    let dt = 1.0 / rate;
-    let per_reset = (4.0 * rate) as usize;
-    let samples: Vec<_> = margbus_publisher::sim::Simulator::new(cfg(rate, 7))
-        .take(per_reset * 8)
-        .collect();
-    for (k, s) in samples.iter().enumerate() {
-        if k > 0 && k % per_reset == 0 {
-            f.reset();
-        }
-        let e = f.update(&s.gyro_rad_s, &s.accel_m_s2, &s.mag_ut, dt);
-        let err = e.q.angle_to(&s.q_true) / DEG;
-        if k > 0 && k % per_reset == 0 {
-            assert!(err < 6.0, "{err} deg right after the reset at k = {k}");
-        }
-        if k % per_reset >= (2.5 * rate) as usize {
-            assert!(err < 3.0, "{err} deg 2.5 s after a reset (k = {k})");
-        }
-    }
+    check_restart(&|| Box::new(plus()));
 }
