@@ -203,6 +203,9 @@ pub struct AfcfPlus {
     p: Params,
     c: Coefficients,
     s: State,
+    /// AFCF with its defaults, for the switching step of the first sample (built once, so
+    /// that a start neither allocates nor can fail).
+    first: Afcf,
     /// The tilt gain for `gain_dt` (at a fixed rate: worked out once).
     gain_dt: f64,
     k_acc: f64,
@@ -345,6 +348,7 @@ impl AfcfPlus {
             p,
             c,
             s: State::POWER_ON,
+            first: Afcf::new(afcf::Params::default())?,
             gain_dt: f64::NAN,
             k_acc: 0.0,
         })
@@ -375,8 +379,8 @@ impl AfcfPlus {
 
     /// The first sample with a valid accelerometer: AFCF's switching step.
     #[cold]
-    fn start(s: &mut State, w: Option<&Vec3>, f: &Vec3, h: &Vec3, dt: f64) {
-        let mut a = Afcf::new(afcf::Params::default()).expect("default params");
+    fn start(a: &mut Afcf, s: &mut State, w: Option<&Vec3>, f: &Vec3, h: &Vec3, dt: f64) {
+        a.reset();
         let e = a.step(&Vec3::zeros(), f, h, dt);
         s.q = e.q;
         s.init = true;
@@ -446,7 +450,7 @@ impl AfcfPlus {
         // start: AFCF's switching step on the first sample with a valid accelerometer
         if !s.init {
             if acc_ok {
-                Self::start(s, w_ok.then_some(w), f, h, dt);
+                Self::start(&mut self.first, s, w_ok.then_some(w), f, h, dt);
                 fl.insert(Flags::ACC_INIT);
             }
             return self.estimate(fl);
