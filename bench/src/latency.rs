@@ -349,13 +349,13 @@ pub fn sock_estimator(
     let mut lat = Map::new();
     for st in [&hop, &compute, &to_pub, &sample_to_pub] {
         let key = st.key();
-        st.write_hgrm(&out.join(format!("afcf_{key}.hgrm")))
+        st.write_hgrm(&out.join(format!("{}_{key}.hgrm", kind.name())))
             .map_err(|e| e.to_string())?;
         lat.insert(key, st.summary());
     }
     let v = proc.validator();
     write_json(
-        &out.join("estimator_afcf.json"),
+        &out.join(estimator_json()),
         &json!({
             "process": "sock-estimator",
             "samples_received": received,
@@ -470,6 +470,15 @@ fn run_floor(o: &Opts, exe: &Path) -> Result<Value, String> {
     }))
 }
 
+/// The summary the estimator writes (`estimator_<name>.json`), for the default filter that
+/// every run uses.
+fn estimator_json() -> String {
+    format!(
+        "estimator_{}.json",
+        margbus_estimator::FilterKind::default().name()
+    )
+}
+
 fn run_iceoryx2(o: &Opts, mode: &str) -> Result<Value, String> {
     let margbus = sibling("margbus")?;
     let dir = o.out.join(format!("iceoryx2-{mode}"));
@@ -512,7 +521,7 @@ fn run_iceoryx2(o: &Opts, mode: &str) -> Result<Value, String> {
     let busy = cpu_busy(&t0, &cpu_times());
     let summary = read_json(&dir.join("summary.json"))?;
     let ingest = read_json(&dir.join("ingest.json"))?;
-    let est = read_json(&dir.join("estimator_afcf.json"))?;
+    let est = read_json(&dir.join(estimator_json()))?;
     let ctl = read_json(&dir.join("controller.json"))?;
     Ok(json!({
         "transport": "iceoryx2",
@@ -603,7 +612,7 @@ fn run_socket(o: &Opts, exe: &Path) -> Result<Value, String> {
     r?;
     let busy = cpu_busy(&t0, &cpu_times());
     let ingest = read_json(&dir.join("ingest.json"))?;
-    let est = read_json(&dir.join("estimator_afcf.json"))?;
+    let est = read_json(&dir.join(estimator_json()))?;
     let ctl = read_json(&dir.join("controller.json"))?;
     let gaps =
         est["sequence_gaps"].as_u64().unwrap_or(0) + ctl["sequence_gaps"].as_u64().unwrap_or(0);

@@ -48,13 +48,21 @@ pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), St
             run["transport"].as_str().unwrap_or(""),
             run["mode"].as_str().unwrap_or("")
         );
+        // the estimator's files carry its filter's name (every run uses the default)
+        let est = margbus_estimator::FilterKind::default().name();
         for (file, what) in [
-            ("timer_wake_lateness.hgrm", "wake lateness (floor)"),
-            ("afcf_timer_wake_lateness.hgrm", "estimator wake lateness"),
-            ("afcf_publish_to_estimator_receive.hgrm", "hop"),
-            ("end_to_end.hgrm", "end to end"),
+            (
+                "timer_wake_lateness.hgrm".to_string(),
+                "wake lateness (floor)",
+            ),
+            (
+                format!("{est}_timer_wake_lateness.hgrm"),
+                "estimator wake lateness",
+            ),
+            (format!("{est}_publish_to_estimator_receive.hgrm"), "hop"),
+            ("end_to_end.hgrm".to_string(), "end to end"),
         ] {
-            if let Ok(pts) = read_hgrm(&d.join(file)) {
+            if let Ok(pts) = read_hgrm(&d.join(&file)) {
                 if !pts.is_empty() {
                     let name = if run["mode"] == "floor" {
                         "floor: clock_nanosleep wake lateness".to_string()
