@@ -244,7 +244,7 @@ fn half_angle(a2: f64) -> (f64, f64) {
     const S2: f64 = 1.0 / 48.0;
     const S4: f64 = 1.0 / 3840.0;
     const S6: f64 = 1.0 / 645120.0;
-    // beyond 1 rad, halve the angle until it is below, then double back:
+    // beyond 0.1 rad, halve the angle until it is below, then double back:
     // cos(a/2) = 2 cos²(a/4) − 1 and sin(a/2)/a = (sin(a/4)/(a/2)) cos(a/4)
     let mut a2 = a2;
     let mut n = 0;
@@ -261,54 +261,11 @@ fn half_angle(a2: f64) -> (f64, f64) {
     (c, s)
 }
 
-/// `q v q*` for a unit `q`: 15 multiplications (`t = 2 r × v`, `v + w t + r × t`).
+/// The unit quaternion `exp(t/2)` of the rotation vector `t` (rad), from [`half_angle`].
 #[inline(always)]
-fn rotate(q: &Quat, v: &Vec3) -> Vec3 {
-    let (w, x, y, z) = (q.w, q.x, q.y, q.z);
-    let tx = 2.0 * (y * v.z - z * v.y);
-    let ty = 2.0 * (z * v.x - x * v.z);
-    let tz = 2.0 * (x * v.y - y * v.x);
-    Vec3::new(
-        v.x + w * tx + (y * tz - z * ty),
-        v.y + w * ty + (z * tx - x * tz),
-        v.z + w * tz + (x * ty - y * tx),
-    )
-}
-
-/// `q ⊗ [c, s t]`: the body-frame rotation by the rotation vector `t`.
-#[inline(always)]
-fn mul_body(q: &Quat, c: f64, s: f64, t: &Vec3) -> Quat {
-    let (x, y, z) = (s * t.x, s * t.y, s * t.z);
-    Quat::new(
-        q.w * c - q.x * x - q.y * y - q.z * z,
-        q.w * x + q.x * c + q.y * z - q.z * y,
-        q.w * y - q.x * z + q.y * c + q.z * x,
-        q.w * z + q.x * y - q.y * x + q.z * c,
-    )
-}
-
-/// `exp(t/2) ⊗ q`: the navigation-frame rotation by the rotation vector `t`.
-#[inline(always)]
-fn mul_nav(t: &Vec3, q: &Quat) -> Quat {
-    let (c, s) = half_angle(t.x * t.x + t.y * t.y + t.z * t.z);
-    let (x, y, z) = (s * t.x, s * t.y, s * t.z);
-    Quat::new(
-        c * q.w - x * q.x - y * q.y - z * q.z,
-        c * q.x + x * q.w + y * q.z - z * q.y,
-        c * q.y - x * q.z + y * q.w + z * q.x,
-        c * q.z + x * q.y - y * q.x + z * q.w,
-    )
-}
-
-/// `[cw, 0, 0, sz] ⊗ q` (a rotation about the navigation vertical).
-#[inline(always)]
-fn mul_vertical(cw: f64, sz: f64, q: &Quat) -> Quat {
-    Quat::new(
-        cw * q.w - sz * q.z,
-        cw * q.x - sz * q.y,
-        cw * q.y + sz * q.x,
-        cw * q.z + sz * q.w,
-    )
+fn exp_half(t: &Vec3) -> Quat {
+    let (c, s) = half_angle(t.norm_squared());
+    Quat::new(c, s * t.x, s * t.y, s * t.z)
 }
 
 /// Every component of `a − b` is within `tol` (false if any is NaN). Written with `&` and
@@ -482,8 +439,7 @@ impl AfcfPlus {
         } else {
             Vec3::zeros()
         };
-        let (gc, gs) = half_angle(th.x * th.x + th.y * th.y + th.z * th.z);
-        let q1 = mul_body(&s.q, gc, gs, &th);
+        let q1 = s.q.mul(&exp_half(&th));
         let mut q = q1;
         // the small corrections of this step, as one navigation-frame rotation vector applied
         // to q at the end (tilt about x and y, heading about z; the two are ~1e-4 rad, so
@@ -495,7 +451,7 @@ impl AfcfPlus {
             // tilt: low-pass the navigation-frame specific force and turn the attitude so that
             // the filtered vector points up (−z, NED). It pointed up, (0, 0, −acc_lp), after the
             // last step, so the new vector is (k f_x, k f_y, −((1 − k) acc_lp − k f_z)).
-            let f_n = rotate(&q1, f);
+            let f_n = q1.rotate(f);
             let lx = k_acc * f_n.x;
             let ly = k_acc * f_n.y;
             let nz = (1.0 - k_acc) * s.acc_lp - k_acc * f_n.z;
@@ -534,9 +490,9 @@ impl AfcfPlus {
             // the field after this step's tilt turn, to first order in the turn (its second
             // order is below 1e-8 rad)
             let h_n = if exact_tilt {
-                rotate(&q, h)
+                q.rotate(h)
             } else {
-                let h1 = rotate(&q1, h);
+                let h1 = q1.rotate(h);
                 Vec3::new(
                     h1.x + corr.y * h1.z,
                     h1.y - corr.x * h1.z,
@@ -564,9 +520,10 @@ impl AfcfPlus {
             } else {
                 if s.heading_init {
                     // heading error: the field's horizontal part should point north (+x).
-                    // e = sin(error) = h_n.y / |h_xy|, saturated beyond 90°. 1/|h_xy| is taken
-                    // from the field's norm and the tracked dip, worked out beside the
-                    // attitude's chain; the two dips differ by the 0.15 limit at most.
+                    // e = sin(error) = h_n.y / |h_xy|, saturated beyond 90°. 1/|h_xy| starts
+                    // from the field's norm and the tracked dip (worked out beside the
+                    // attitude's chain; the two dips differ by the 0.15 limit at most), then
+                    // one Newton step toward the measured |h_xy|.
                     let c2 = 1.0 - s.mag_dip * s.mag_dip;
                     let y0 = 1.0 / (n * math::sqrt(if c2 > 1e-6 { c2 } else { 1e-6 }));
                     let hxy2 = h_n.x * h_n.x + h_n.y * h_n.y;
@@ -577,16 +534,16 @@ impl AfcfPlus {
                         h_n.y.signum()
                     };
                     // trust falls off linearly from half the norm limit to the limit, so
-                    // there is no cliff at the limit (measured: a hard 10 % gate 1.73°
-                    // mean on BROAD, this ramp 1.70°)
+                    // there is no cliff at the limit (measured in the first version of this
+                    // filter: a hard 10 % gate 1.73° mean on BROAD, this ramp 1.70°)
                     let wgt = if dn <= 0.5 { 1.0 } else { 2.0 * (1.0 - dn) };
                     // a turn of −e k about the vertical
                     corr.z = -e * k_mag * wgt;
                 } else if h_n.x * h_n.x + h_n.y * h_n.y > 1e-18 {
-                    q = mul_nav(&corr, &q);
+                    q = exp_half(&corr).mul(&q);
                     corr = Vec3::zeros();
                     let half = -0.5 * math::atan2(h_n.y, h_n.x);
-                    q = mul_vertical(math::cos(half), math::sin(half), &q);
+                    q = Quat::new(math::cos(half), 0.0, 0.0, math::sin(half)).mul(&q);
                     s.heading_init = true;
                 }
                 s.mag_rejected_t = 0.0;
@@ -595,7 +552,7 @@ impl AfcfPlus {
                 s.mag_dip += (dip - s.mag_dip) * k_ref;
             }
         }
-        let q = mul_nav(&corr, &q);
+        let q = exp_half(&corr).mul(&q);
         // gyro bias: at rest the estimate follows the mean gyro reading
         if w_ok && acc_ok && slow {
             let [_, _, ib, ir, _] = c.inv_tau;
@@ -620,7 +577,7 @@ impl AfcfPlus {
         if p.k_bias_motion > 0.0 && w_ok && acc_ok && s.rest_t < p.rest_s {
             Self::bias_in_motion(s, p, &q, &tilt);
         }
-        let n2 = q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z;
+        let n2 = q.norm_squared();
         if (n2 - 1.0).abs() < 1e-12 {
             s.q = q;
             return self.estimate(fl);
@@ -712,9 +669,7 @@ mod tests {
         let w = Vec3::new(0.3, -1.2, 2.0);
         let dt = 5e-4;
         for _ in 0..2000 {
-            let t = w * dt;
-            let (c, s) = half_angle(t.norm_squared());
-            q = mul_body(&q, c, s, &t);
+            q = q.mul(&exp_half(&(w * dt)));
         }
         let exact = Quat::from_axis_angle(&w.normalize(), w.norm());
         assert!(q.angle_to(&exact) < 1e-12, "{}", q.angle_to(&exact));
@@ -730,7 +685,8 @@ mod tests {
     fn rotate_agrees_with_the_rotation_matrix() {
         let q = Quat::from_euler(0.3, -0.7, 2.1);
         let v = Vec3::new(1.0, -2.0, 0.5);
-        assert!((rotate(&q, &v) - q.rotate(&v)).norm() < 1e-14);
+        assert!((q.rotate(&v) - q.c_gb().transpose() * v).norm() < 1e-14);
+        assert!((q.rotate_inv(&v) - q.c_gb() * v).norm() < 1e-14);
     }
 
     #[test]

@@ -161,14 +161,25 @@ impl Quat {
         )
     }
 
-    /// Rotate a body vector into the navigation frame: `R(q) v`.
+    /// Rotate a body vector into the navigation frame: `R(q) v`, for unit `q`. 15
+    /// multiplications (`t = 2 r × v`, `v + w t + r × t`) rather than building the matrix.
+    #[inline(always)]
     pub fn rotate(&self, v: &Vec3) -> Vec3 {
-        self.c_gb().transpose() * v
+        let (w, x, y, z) = (self.w, self.x, self.y, self.z);
+        let tx = 2.0 * (y * v.z - z * v.y);
+        let ty = 2.0 * (z * v.x - x * v.z);
+        let tz = 2.0 * (x * v.y - y * v.x);
+        Vec3::new(
+            v.x + w * tx + (y * tz - z * ty),
+            v.y + w * ty + (z * tx - x * tz),
+            v.z + w * tz + (x * ty - y * tx),
+        )
     }
 
-    /// Rotate a navigation vector into the body frame: `C_g^b(q) v`.
+    /// Rotate a navigation vector into the body frame: `C_g^b(q) v`, for unit `q`.
+    #[inline(always)]
     pub fn rotate_inv(&self, v: &Vec3) -> Vec3 {
-        self.c_gb() * v
+        self.conj().rotate(v)
     }
 
     /// Rotation by `angle` (rad) about the unit `axis`.
