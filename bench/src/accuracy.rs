@@ -61,7 +61,8 @@ pub fn build(
     }
 }
 
-fn period(rec: &margbus_publisher::Recording) -> f64 {
+/// The recording's sample period: its second row's interval (0.01 s with fewer rows).
+pub fn period(rec: &margbus_publisher::Recording) -> f64 {
     if rec.rows.len() > 1 {
         rec.rows[1].t_s - rec.rows[0].t_s
     } else {
@@ -71,8 +72,17 @@ fn period(rec: &margbus_publisher::Recording) -> f64 {
 
 /// Runs `filter` (a margbus filter or a peer name) over `rec`.
 pub fn run_one(filter: &str, rec: &margbus_publisher::Recording) -> Result<eval::Report, String> {
+    run_from(filter, rec, &eval::Start::default())
+}
+
+/// Runs `filter` over `rec` as `start` crops and restarts it. A peer's `reset` re-creates it.
+pub fn run_from(
+    filter: &str,
+    rec: &margbus_publisher::Recording,
+    start: &eval::Start,
+) -> Result<eval::Report, String> {
     let mut f = build(filter, period(rec))?;
-    Ok(eval::evaluate(f.as_mut(), rec).0)
+    Ok(eval::evaluate_from(f.as_mut(), rec, start)?.0)
 }
 
 /// `margbus-bench loop`: `updates` updates of `filter` over BROAD trial 07 (looped), the
@@ -113,6 +123,93 @@ fn cell(x: f64) -> String {
 
 /// The markdown table: one row per trial and filter, then the mean total RMSE per filter.
 pub fn markdown(rows: &[Row], filters: &[String], published: &Value) -> String {
+    markdown_for(rows, filters, published, &eval::Start::default())
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// The median of convergence times where a never-converged run counts as the longest (so a
+/// filter cannot look faster by never converging on half the trials); `None` if the median
+/// itself never converged.
+pub fn median_converged(v: &[Option<f64>]) -> Option<f64> {
+    let m = median(v.iter().map(|x| x.unwrap_or(f64::INFINITY)).collect());
+    m.is_finite().then_some(m)
+}
+
+/// The in-flight table: total RMSE per trial and filter, the mean and the worst trial, and
+/// the median convergence times after the filter's first sample.
+pub fn in_flight_markdown(rows: &[Row], filters: &[String], start: &eval::Start) -> String {
+    let mut trials: Vec<&str> = rows.iter().map(|r| r.trial.as_str()).collect();
+    trials.dedup();
+    let mut s = format!("In flight: {}\n\n| filter |", describe(start));
+    for t in &trials {
+        s += &format!(" {} |", &t[..t.len().min(2)]);
+    }
+    s += " mean ° | worst ° | median heading conv. s | median incl. conv. s |\n|---|";
+    s += &"---:|".repeat(trials.len() + 4);
+    s += "\n";
+    // with restarts the time to converge after the first sample says nothing of them
+    let restarts = start.restart_every_s.is_some();
+    let conv = |c: Option<f64>| match c {
+        _ if restarts => "–".to_string(),
+        Some(c) => format!("{c:.1}"),
+        None => "never".to_string(),
+    };
+    for f in filters {
+        let mine: Vec<&Row> = rows.iter().filter(|r| &r.filter == f).collect();
+        let tot: Vec<f64> = mine.iter().map(|r| r.report.total_rmse_deg).collect();
+        s += &format!("| {f} |");
+        for v in &tot {
+            s += &format!(" {} |", cell(*v));
+        }
+        let h: Vec<Option<f64>> = mine.iter().map(|r| r.report.heading_converged_s).collect();
+        let i: Vec<Option<f64>> = mine
+            .iter()
+            .map(|r| r.report.inclination_converged_s)
+            .collect();
+        s += &format!(
+            " {} | {} | {} | {} |\n",
+            cell(tot.iter().sum::<f64>() / tot.len() as f64),
+            cell(tot.iter().cloned().fold(f64::NAN, f64::max)),
+            conv(median_converged(&h)),
+            conv(median_converged(&i)),
+        );
+    }
+    s
+}
+
+/// How the runs started, in words.
+pub fn describe(start: &eval::Start) -> String {
+    let mut v = Vec::new();
+    if let Some(a) = start.at_s {
+        v.push(format!("start at {a} s"));
+    }
+    if let Some(a) = start.after_motion_s {
+        v.push(format!("start {a} s after the first moving sample"));
+    }
+    if let Some(r) = start.restart_every_s {
+        v.push(format!("reset every {r} s"));
+    }
+    if v.is_empty() {
+        "whole recording".into()
+    } else {
+        v.join(", ")
+    }
+}
+
+fn markdown_for(
+    rows: &[Row],
+    filters: &[String],
+    published: &Value,
+    start: &eval::Start,
+) -> String {
     let mut s = String::new();
     s += "| trial | filter | total ° | heading ° | inclination ° | first-sample ° | convergence s |\n";
     s += "|---|---|---:|---:|---:|---:|---:|\n";
@@ -135,7 +232,7 @@ pub fn markdown(rows: &[Row], filters: &[String], published: &Value) -> String {
             );
         }
         let p = &published[*t]["tagp_parameters"];
-        if p.is_object() {
+        if p.is_object() && !start.is_in_flight() {
             let g = |k: &str| cell(p[k].as_f64().unwrap_or(f64::NAN));
             s += &format!(
                 "| {t} | *Madgwick, published* | {} | {} | {} | | |\n",
@@ -160,12 +257,16 @@ pub fn markdown(rows: &[Row], filters: &[String], published: &Value) -> String {
         .iter()
         .filter_map(|t| published[*t]["tagp_parameters"]["total_rmse_deg"].as_f64())
         .collect();
-    if pubs.len() == trials.len() {
+    if pubs.len() == trials.len() && !start.is_in_flight() {
         s += &format!(
             "| *Madgwick, published* | {} | {} |\n",
             cell(pubs.iter().sum::<f64>() / pubs.len() as f64),
             cell(pubs.iter().cloned().fold(f64::NAN, f64::max))
         );
+    }
+    if start.is_in_flight() {
+        s += "\n";
+        s += &in_flight_markdown(rows, filters, start);
     }
     s
 }
@@ -177,7 +278,9 @@ pub fn run(
     select: &[String],
     filters: &[String],
     out: &Path,
+    start: &eval::Start,
 ) -> Result<String, String> {
+    start.validate()?;
     let files = recordings(data, select)?;
     let published = published_madgwick(data);
     let mut rows = Vec::new();
@@ -189,7 +292,7 @@ pub fn run(
             .to_string();
         let rec = margbus_publisher::read_recording(path).map_err(|e| e.to_string())?;
         for f in filters {
-            let report = run_one(f, &rec)?;
+            let report = run_from(f, &rec, start).map_err(|e| format!("{f} on {trial}: {e}"))?;
             if report.bad_outputs > 0 {
                 return Err(format!(
                     "{f} on {trial}: {} non-finite or non-unit estimates",
@@ -203,11 +306,12 @@ pub fn run(
             });
         }
     }
-    let md = markdown(&rows, filters, &published);
+    let md = markdown_for(&rows, filters, &published, start);
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let j = json!({
         "data": data.display().to_string(),
         "metrics": "BROAD: total / heading / inclination RMSE over movement == 1, sensor -> ENU",
+        "start": describe(start),
         "rows": rows,
         "published_madgwick": published,
     });

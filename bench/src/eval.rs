@@ -1,6 +1,12 @@
 //! Offline evaluation of a filter on a recording in the `../shared/data` layout, with the
 //! BROAD metrics (total / heading / inclination RMSE over `movement == 1`), the first-sample
 //! error and the convergence time of SPEC §10.
+//!
+//! In-flight starts (issue 13): [`Start`] crops a recording so the filter's first sample is
+//! taken in motion (`--start-at`, `--start-after-motion`), or resets the filter every few
+//! seconds over the whole recording (`--restart-every`, the seed paper's experiment). The
+//! report then says how long the heading and the inclination took to converge after the
+//! filter's first sample, and the error at 1, 2, 5 and 10 s.
 
 use margbus_filters::math::DEG;
 use margbus_filters::metrics::{broad_errors, convergence_time, ned_to_enu, Rms};
@@ -10,6 +16,105 @@ use serde::Serialize;
 
 /// Convergence threshold of SPEC §10, deg.
 pub const CONVERGENCE_THRESHOLD_DEG: f64 = 3.0;
+
+/// In-flight convergence: the heading within this (deg) ...
+pub const HEADING_CONVERGED_DEG: f64 = 5.0;
+/// ... and the inclination within this (deg) ...
+pub const INCLINATION_CONVERGED_DEG: f64 = 2.0;
+/// ... and staying there for at least this long, s.
+pub const CONVERGED_HOLD_S: f64 = 10.0;
+/// The times after the filter's first sample at which `error_at_s` reports the total error, s.
+pub const ERROR_AT_S: [f64; 4] = [1.0, 2.0, 5.0, 10.0];
+
+/// Where the filter starts on a recording, and whether it is restarted.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Start {
+    /// Drop the rows before this time (s), re-zero the time; the filter starts on the first
+    /// kept row. `Some(0.0)` and `None` are today's behaviour.
+    pub at_s: Option<f64>,
+    /// The same, relative to the first row with `movement == 1` and ground truth.
+    pub after_motion_s: Option<f64>,
+    /// Reset the filter every this many seconds of the recording's time (the first reset
+    /// `S` after the first row) and score the whole recording.
+    pub restart_every_s: Option<f64>,
+}
+
+impl Start {
+    /// A crop or restarts are asked for (the report then speaks of an in-flight start).
+    pub fn is_in_flight(&self) -> bool {
+        self.at_s.is_some_and(|s| s > 0.0)
+            || self.after_motion_s.is_some()
+            || self.restart_every_s.is_some()
+    }
+
+    /// Checks the values and that the two crops are not both given.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.at_s.is_some() && self.after_motion_s.is_some() {
+            return Err("--start-at and --start-after-motion exclude each other".into());
+        }
+        for (v, name) in [
+            (self.at_s, "--start-at"),
+            (self.after_motion_s, "--start-after-motion"),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(format!("{name} {v}: must be a finite time >= 0 s"));
+                }
+            }
+        }
+        if let Some(v) = self.restart_every_s {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("--restart-every {v}: must be a finite time > 0 s"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The recording as the filter sees it: cropped at the start time and re-zeroed. An
+    /// error if the crop leaves fewer than two rows or the recording never moves with truth.
+    pub fn apply(&self, rec: &Recording) -> Result<Recording, String> {
+        self.validate()?;
+        let t0 = rec.rows.first().map_or(0.0, |r| r.t_s);
+        let from = match (self.at_s, self.after_motion_s) {
+            (Some(s), _) => t0 + s,
+            (_, Some(s)) => {
+                let m = rec
+                    .rows
+                    .iter()
+                    .find(|r| r.movement && r.q_sensor_to_enu.is_some())
+                    .ok_or_else(|| {
+                        format!(
+                            "{}: no row with movement = 1 and ground truth",
+                            rec.path.display()
+                        )
+                    })?;
+                m.t_s + s
+            }
+            _ => return Ok(rec.clone()),
+        };
+        let k = rec.rows.partition_point(|r| r.t_s < from);
+        if rec.rows.len() - k < 2 {
+            return Err(format!(
+                "{}: the start at {:.3} s leaves fewer than two rows (the recording ends at {:.3} s)",
+                rec.path.display(),
+                from - t0,
+                rec.rows.last().map_or(0.0, |r| r.t_s - t0)
+            ));
+        }
+        let z = rec.rows[k].t_s;
+        let rows = rec.rows[k..]
+            .iter()
+            .map(|r| margbus_publisher::csv::Row {
+                t_s: r.t_s - z,
+                ..*r
+            })
+            .collect();
+        Ok(Recording {
+            path: rec.path.clone(),
+            rows,
+        })
+    }
+}
 
 /// What one run over a recording measured. Angles in degrees.
 #[derive(Clone, Debug, Serialize)]
@@ -27,6 +132,17 @@ pub struct Report {
     /// ends at the first `movement == 1` sample; `None` if not converged or no truth. It
     /// cannot be earlier than `first_truth_s`.
     pub convergence_s: Option<f64>,
+    /// Time after the filter's first sample (s) until the heading error enters and then
+    /// stays within [`HEADING_CONVERGED_DEG`] for at least [`CONVERGED_HOLD_S`] (over the
+    /// samples with ground truth); `None` if never (also when the recording ends first).
+    pub heading_converged_s: Option<f64>,
+    /// The same for the inclination and [`INCLINATION_CONVERGED_DEG`].
+    pub inclination_converged_s: Option<f64>,
+    /// Total error (deg) at [`ERROR_AT_S`] after the filter's first sample, keyed by the
+    /// time (`"1"`, `"2"`, `"5"`, `"10"`): the first sample with ground truth at or after it.
+    pub error_at_s: std::collections::BTreeMap<String, Option<f64>>,
+    /// Filter resets of `--restart-every` (0 without it).
+    pub restarts: usize,
     /// Rows processed (one estimate each).
     pub samples: usize,
     /// Rows that entered the RMSE.
@@ -39,7 +155,48 @@ pub struct Report {
 /// second row's interval. Returns the report and one estimate per row, body → ENU, with the
 /// sign aligned to the ground truth where there is one and to the previous estimate elsewhere.
 pub fn evaluate(filter: &mut dyn AttitudeFilter, rec: &Recording) -> (Report, Vec<Quat>) {
+    evaluate_restarting(filter, rec, None)
+}
+
+/// [`evaluate`] over `rec` as [`Start`] crops it, with its restarts.
+pub fn evaluate_from(
+    filter: &mut dyn AttitudeFilter,
+    rec: &Recording,
+    start: &Start,
+) -> Result<(Report, Vec<Quat>, Recording), String> {
+    let cropped = start.apply(rec)?;
+    let (r, q) = evaluate_restarting(filter, &cropped, start.restart_every_s);
+    Ok((r, q, cropped))
+}
+
+/// The first time `t` (relative to `t0`) such that every `(t, e)` sample in `[t, t + hold]` is
+/// within `limit` and the samples reach `t + hold`; `None` if there is none.
+pub fn converged_after(samples: &[(f64, f64)], limit: f64, hold: f64) -> Option<f64> {
+    let mut since: Option<f64> = None;
+    for &(t, e) in samples {
+        if e <= limit {
+            let t_in = *since.get_or_insert(t);
+            if t - t_in >= hold {
+                return Some(t_in);
+            }
+        } else {
+            since = None;
+        }
+    }
+    None
+}
+
+fn evaluate_restarting(
+    filter: &mut dyn AttitudeFilter,
+    rec: &Recording,
+    restart_every_s: Option<f64>,
+) -> (Report, Vec<Quat>) {
     let rows = &rec.rows;
+    let t_start = rows.first().map_or(0.0, |r| r.t_s);
+    let mut next_restart = restart_every_s.map_or(f64::INFINITY, |s| t_start + s);
+    let mut restarts = 0;
+    // (t since the first sample, heading error, inclination error, total error), deg
+    let mut errors: Vec<(f64, f64, f64, f64)> = Vec::new();
     let dt0 = if rows.len() > 1 {
         rows[1].t_s - rows[0].t_s
     } else {
@@ -58,6 +215,11 @@ pub fn evaluate(filter: &mut dyn AttitudeFilter, rec: &Recording) -> (Report, Ve
     let mut prev = Quat::IDENTITY;
     for (k, r) in rows.iter().enumerate() {
         let dt = if k == 0 { dt0 } else { r.t_s - rows[k - 1].t_s };
+        if r.t_s >= next_restart {
+            filter.reset();
+            restarts += 1;
+            next_restart += restart_every_s.unwrap_or(f64::INFINITY);
+        }
         let est = filter.update(&r.gyro_rad_s, &r.accel_m_s2, &r.mag_ut, dt);
         if !(est.q.is_finite() && (est.q.norm() - 1.0).abs() < 1e-6) {
             bad += 1;
@@ -71,6 +233,7 @@ pub fn evaluate(filter: &mut dyn AttitudeFilter, rec: &Recording) -> (Report, Ve
         out.push(q);
         if let Some(q_ref) = r.q_sensor_to_enu {
             let (e_tot, e_head, e_incl) = broad_errors(&q, &q_ref);
+            errors.push((r.t_s - t_start, e_head / DEG, e_incl / DEG, e_tot / DEG));
             if first_error.is_nan() {
                 first_error = e_tot / DEG;
                 first_truth = r.t_s;
@@ -85,6 +248,16 @@ pub fn evaluate(filter: &mut dyn AttitudeFilter, rec: &Recording) -> (Report, Ve
             }
         }
     }
+    let series = |f: fn(&(f64, f64, f64, f64)) -> f64| -> Vec<(f64, f64)> {
+        errors.iter().map(|e| (e.0, f(e))).collect()
+    };
+    let error_at_s = ERROR_AT_S
+        .iter()
+        .map(|&at| {
+            let v = errors.iter().find(|e| e.0 >= at - 1e-9).map(|e| e.3);
+            (format!("{at}"), v)
+        })
+        .collect();
     let report = Report {
         total_rmse_deg: tot.value(),
         heading_rmse_deg: head.value(),
@@ -92,6 +265,18 @@ pub fn evaluate(filter: &mut dyn AttitudeFilter, rec: &Recording) -> (Report, Ve
         first_error_deg: first_error,
         first_truth_s: first_truth,
         convergence_s: convergence_time(errors_until_tq, CONVERGENCE_THRESHOLD_DEG, t_q),
+        heading_converged_s: converged_after(
+            &series(|e| e.1),
+            HEADING_CONVERGED_DEG,
+            CONVERGED_HOLD_S,
+        ),
+        inclination_converged_s: converged_after(
+            &series(|e| e.2),
+            INCLINATION_CONVERGED_DEG,
+            CONVERGED_HOLD_S,
+        ),
+        error_at_s,
+        restarts,
         samples: rows.len(),
         rmse_samples: tot.count(),
         bad_outputs: bad,

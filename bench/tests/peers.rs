@@ -83,6 +83,7 @@ fn the_accuracy_harness_reproduces_vqf_on_broad_trial_01() {
         &["01_".to_string()],
         &["afcf".to_string(), "vqf".to_string()],
         &out,
+        &Default::default(),
     )
     .unwrap();
     let j: serde_json::Value =

@@ -57,6 +57,15 @@ enum Cmd {
         /// Filters to run (default: all).
         #[arg(long, value_delimiter = ',')]
         filters: Vec<String>,
+        /// Start every filter S seconds into each recording (a power-up in flight).
+        #[arg(long, value_name = "S")]
+        start_at: Option<f64>,
+        /// Start every filter S seconds after the first moving sample with ground truth.
+        #[arg(long, value_name = "S", conflicts_with = "start_at")]
+        start_after_motion: Option<f64>,
+        /// Reset every filter every S seconds and score the whole recording.
+        #[arg(long, value_name = "S")]
+        restart_every: Option<f64>,
         #[arg(long, default_value = "target/bench-accuracy")]
         out: PathBuf,
     },
@@ -181,15 +190,23 @@ fn main() -> ExitCode {
             data,
             trials,
             filters,
+            start_at,
+            start_after_motion,
+            restart_every,
             out,
         } => {
+            let start = margbus_bench::eval::Start {
+                at_s: start_at,
+                after_motion_s: start_after_motion,
+                restart_every_s: restart_every,
+            };
             let data = data.unwrap_or_else(|| data_dir().join("broad"));
             let filters = if filters.is_empty() {
                 accuracy::all_filters()
             } else {
                 filters
             };
-            accuracy::run(&data, &trials, &filters, &out).map(|md| {
+            accuracy::run(&data, &trials, &filters, &out, &start).map(|md| {
                 println!("{md}");
                 println!("accuracy.json in {}", out.display());
             })

@@ -1,9 +1,11 @@
-//! `margbus-eval --filter afcf-plus|afcf|fcf|ekf --input FILE.csv [--output EST.csv] [--json]`
+//! `margbus-eval --filter afcf-plus|afcf|fcf|ekf|vqf|… --input FILE.csv [--output EST.csv] [--json]
+//! [--start-at S | --start-after-motion S] [--restart-every S]`
 //!
-//! Runs a filter over a recording in the `../shared/data` layout and prints BROAD's metrics.
+//! Runs a filter over a recording in the `../shared/data` layout and prints BROAD's metrics;
+//! with a crop or restarts, how fast it converged after a start in motion.
 
 use clap::Parser;
-use margbus_bench::{eval, FilterKind};
+use margbus_bench::{accuracy, eval, FilterKind};
 use margbus_filters::{afcf, ekf};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -14,9 +16,10 @@ use std::process::ExitCode;
     about = "Evaluate an attitude filter on a MARG recording"
 )]
 struct Cli {
-    /// Which filter.
-    #[arg(long, value_enum)]
-    filter: FilterKind,
+    /// Which filter: margbus's (afcf-plus, afcf, fcf, ekf) or a peer (madgwick, mahony,
+    /// fusion, vqf; with their defaults, the profile options do not apply to them).
+    #[arg(long)]
+    filter: String,
     /// Recording in the ../shared/data CSV layout.
     #[arg(long)]
     input: PathBuf,
@@ -35,6 +38,17 @@ struct Cli {
     /// Override the AFCF/FCF magnetometer gain per sample at dt_ref (0 < mu <= 1).
     #[arg(long)]
     mu_m0: Option<f64>,
+    /// Drop the rows before S seconds, re-zero the time and start the filter on the first
+    /// kept row (a power-up in flight); 0 is the whole recording.
+    #[arg(long, value_name = "S")]
+    start_at: Option<f64>,
+    /// As --start-at, S seconds after the first row with movement = 1 and ground truth.
+    #[arg(long, value_name = "S", conflicts_with = "start_at")]
+    start_after_motion: Option<f64>,
+    /// Reset the filter every S seconds (the seed paper's restarts in flight) and score the
+    /// whole recording.
+    #[arg(long, value_name = "S")]
+    restart_every: Option<f64>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -60,17 +74,15 @@ fn main() -> ExitCode {
     if let Some(v) = cli.mu_m0 {
         ap.mu_m0 = v;
     }
-    let mut filter = match cli.filter.build_with(
-        ap,
-        ekf::Params::default(),
-        margbus_filters::plus::Params::default(),
-    ) {
-        Ok(f) => f,
-        Err(e) => {
-            eprintln!("margbus-eval: {e}");
-            return ExitCode::from(2);
-        }
+    let start = eval::Start {
+        at_s: cli.start_at,
+        after_motion_s: cli.start_after_motion,
+        restart_every_s: cli.restart_every,
     };
+    if let Err(e) = start.validate() {
+        eprintln!("margbus-eval: {e}");
+        return ExitCode::from(2);
+    }
     let rec = match margbus_publisher::read_recording(&cli.input) {
         Ok(r) => r,
         Err(e) => {
@@ -78,7 +90,30 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let (report, q) = eval::evaluate(filter.as_mut(), &rec);
+    let built = match <FilterKind as clap::ValueEnum>::from_str(&cli.filter, true) {
+        Ok(kind) => kind
+            .build_with(
+                ap,
+                ekf::Params::default(),
+                margbus_filters::plus::Params::default(),
+            )
+            .map_err(|e| e.to_string()),
+        Err(_) => accuracy::build(&cli.filter, accuracy::period(&rec)),
+    };
+    let mut filter = match built {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("margbus-eval: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let (report, q, rec) = match eval::evaluate_from(filter.as_mut(), &rec, &start) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("margbus-eval: {e}");
+            return ExitCode::from(2);
+        }
+    };
     if let Some(path) = &cli.output {
         if let Err(e) = eval::write_estimates(path, &rec, &q) {
             eprintln!("margbus-eval: cannot write {}: {e}", path.display());
@@ -87,7 +122,7 @@ fn main() -> ExitCode {
     }
     if cli.json {
         let mut v = serde_json::to_value(&report).expect("report serialises");
-        v["filter"] = cli.filter.name().into();
+        v["filter"] = cli.filter.clone().into();
         v["input"] = cli.input.display().to_string().into();
         println!("{v}");
     } else {
@@ -98,7 +133,7 @@ fn main() -> ExitCode {
                 format!("{x:.3}°")
             }
         };
-        println!("filter        {}", cli.filter.name());
+        println!("filter        {}", cli.filter);
         println!(
             "input         {} ({} samples)",
             cli.input.display(),
@@ -119,6 +154,29 @@ fn main() -> ExitCode {
         match report.convergence_s {
             Some(t) => println!("convergence   {t:.3} s (< 3° until movement starts)"),
             None => println!("convergence   n/c"),
+        }
+        if start.is_in_flight() {
+            let c = |x: Option<f64>| x.map_or("never".to_string(), |t| format!("{t:.2} s"));
+            println!(
+                "heading       within {}° after {} (and for {} s)",
+                eval::HEADING_CONVERGED_DEG,
+                c(report.heading_converged_s),
+                eval::CONVERGED_HOLD_S
+            );
+            println!(
+                "inclination   within {}° after {}",
+                eval::INCLINATION_CONVERGED_DEG,
+                c(report.inclination_converged_s)
+            );
+            let at: Vec<String> = report
+                .error_at_s
+                .iter()
+                .map(|(t, e)| format!("{t} s {}", e.map_or("n/a".into(), f)))
+                .collect();
+            println!("error at      {}", at.join(", "));
+            if report.restarts > 0 {
+                println!("restarts      {}", report.restarts);
+            }
         }
     }
     if report.bad_outputs > 0 {
