@@ -1,8 +1,10 @@
 //! `afcf-plus`: AFCF's first-sample switching, then corrections that do not starve on real
-//! data (issue 7). The README has its accuracy on BROAD, its ablation and its cost.
+//! data (issue 7) and that recover from a start in motion (issue 13). `docs/accuracy.md` has
+//! its accuracy on BROAD from rest and in flight, the ablations and the tuning records.
 //!
 //! - **Start:** the first valid sample goes through AFCF's switching step (the two-vector
-//!   solution), so the attitude is valid at the first sample exactly as with `afcf`.
+//!   solution), so the attitude is valid at the first sample exactly as with `afcf`. Taken
+//!   in motion, that sample can be anything up to 165° off (BROAD, 2–10 s into the motion).
 //! - **Gyro:** strapdown with the bias estimate removed.
 //! - **Tilt:** the specific force is carried into the navigation frame with the current
 //!   attitude and low-pass filtered there (time constant `tau_acc_s`). Translational
@@ -14,9 +16,26 @@
 //!   is rejected, and after `mag_recover_s` of continuous rejection the reference is reset to
 //!   the present field. Within the limit, the heading gain falls linearly from full at
 //!   half the norm limit to zero at the limit.
+//! - **Start-up schedule:** a start is *unsettled*: the tilt and heading time constants are
+//!   `tau_start_s` and `tau_start_mag_s`, and grow to their nominal values as the filter
+//!   settles. The tilt settles with the time since the start (over `ramp_s`); its residual is
+//!   no guide, since sustained translation looks like tens of degrees of tilt error. The
+//!   heading settles over `ramp_mag_s` only while its own residual (the low-passed heading
+//!   error) is below `settle_heading`, holds while it is above, and starts again above
+//!   `unsettle_heading`; while unsettled it turns by the whole heading angle rather than its
+//!   saturated sine, so a heading 180° off is as quick as one 10° off.
+//! - **Provisional field reference:** until the tilt has settled, the dip reference follows
+//!   the present dip and is not tested (`provisional_dip`). One taken from a start in motion
+//!   (a wrong tilt) rejected every right sample afterwards for `mag_recover_s` (60 s): BROAD
+//!   trial 16 from 10 s into its motion stayed 122–135° off in heading for a minute.
 //! - **Gyro bias:** at rest (gyro and specific force steady for `rest_s`) the bias follows the
-//!   mean gyro reading with time constant `tau_bias_rest_s`. An integral term on the tilt
-//!   correction in motion (`k_bias_motion`) exists but is off: it did not help on BROAD.
+//!   mean gyro reading with time constant `tau_bias_rest_s`. In motion, once settled
+//!   (`bias_settle`), an integral term takes the part of the corrections the gyro missed:
+//!   the tilt's (`k_bias_motion`) while fewer than 30 % of recent samples have `|f|` off
+//!   gravity by `bias_acc_dev_m_s2` (translation leans the attitude in step with the motion,
+//!   and the corrections that follow do not average out in body axes: without the gate BROAD
+//!   trial 16 learnt −1 °/s that was not there), and the heading's (`k_bias_heading`) while
+//!   the field is undisturbed. A flight that never rests learns its bias this way.
 //!
 //! All gains come from time constants in seconds, so one parameter set serves any rate.
 //!
@@ -24,8 +43,12 @@
 //! product for the corrections. No sqrt, division or trigonometry sits on the attitude's
 //! chain from one step to the next. Unit quaternions come from series that are exact to
 //! 1e-15 at these angles, and `|q|` gets a Newton step only when rounding has moved it by
-//! 1e-12. The magnetometer stage and the rest detector run once per `slow_period_s` (20 ms),
-//! because the field and the bias change over seconds, not milliseconds.
+//! 1e-12. The magnetometer stage, the rest detector, the start-up schedule and the bias in
+//! motion run once per `slow_period_s` (20 ms), because the field, the bias and the
+//! settling change over seconds, not milliseconds; their gains are worked out once per
+//! interval length. The in-flight mechanisms add two additions per sample (the tilt
+//! corrections summed for the bias): 521 instructions per update on x86-64 against 512
+//! before them (`bench/callgrind.sh`), 0.19 of VQF's.
 
 use crate::afcf::{self, Afcf};
 use crate::flags::Flags;
@@ -49,8 +72,19 @@ pub struct Params {
     pub rest_s: f64,
     /// Bias time constant at rest, s.
     pub tau_bias_rest_s: f64,
-    /// Motion bias gain (1/s): bias rate per rad/s of tilt correction; 0 disables.
+    /// Bias in motion (an integral term beside the corrections): bias rate, rad/s per s, per
+    /// rad/s of tilt correction (in body axes) while there is no translation; 0 disables.
     pub k_bias_motion: f64,
+    /// The same for the heading correction (the bias about the vertical, which the tilt
+    /// cannot see) while the field is undisturbed; 0 disables.
+    pub k_bias_heading: f64,
+    /// Bias in motion starts once the tilt (for `k_bias_motion`) or the heading (for
+    /// `k_bias_heading`) is this settled, 0 to 1: the large corrections of a start are the
+    /// start's error, not the gyro's bias.
+    pub bias_settle: f64,
+    /// Bias in motion learns from the tilt only while the low-passed deviation of the
+    /// specific force's norm from gravity stays below this, m/s² (no translation).
+    pub bias_acc_dev_m_s2: f64,
     /// Largest bias estimate, rad/s per axis.
     pub bias_max_rad_s: f64,
     /// Magnetic disturbance: relative norm limit, and limit on the change of sin(dip)
@@ -63,11 +97,32 @@ pub struct Params {
     pub mag_recover_s: f64,
     /// Gap after which the filter restarts as at power-up, s.
     pub dt_max_s: f64,
-    /// After a (re)start the tilt and heading time constants grow linearly from
-    /// `tau_start_s` to their nominal values over `ramp_s`, so the filter converges within
-    /// seconds from the first sample's error and then settles to the slow, robust gains.
+    /// While unsettled the tilt and heading time constants are `tau_start_s`; as they settle
+    /// they grow linearly to their nominal values over `ramp_s`, so the filter converges
+    /// within seconds from the first sample's error and then keeps the slow, robust gains.
     pub tau_start_s: f64,
+    /// The heading's time constant while unsettled, s.
+    pub tau_start_mag_s: f64,
     pub ramp_s: f64,
+    /// The heading's ramp, s (the tilt's is `ramp_s`).
+    pub ramp_mag_s: f64,
+    /// How settled the heading is comes from its own residual (the sine of the heading
+    /// error), low-passed with this time constant, s. Below `settle_heading` the heading
+    /// settles; above `unsettle_heading` it starts again; between the two it holds. (The
+    /// tilt settles with the time since the start: its residual, the navigation-frame tilt
+    /// of the specific force, reads sustained translation as tens of degrees of error, and
+    /// gains sped up by it made BROAD's translation trial worse; see docs/accuracy.md.)
+    pub tau_settle_s: f64,
+    pub settle_heading: f64,
+    pub unsettle_heading: f64,
+    /// While the heading is unsettled, a field reference rejected for this long is replaced
+    /// by the present field (instead of after `mag_recover_s`), s.
+    pub mag_recover_start_s: f64,
+    /// The field's dip is tested only against a reference taken once the tilt has settled
+    /// (until then the reference follows the present dip). `false` tests it from the first
+    /// sample, as the first version did: after a start in motion every right sample then
+    /// looks disturbed (an ablation switch).
+    pub provisional_dip: bool,
     /// The magnetometer stage and the rest detector run once per this interval, s, on the
     /// sample that ends it (with that interval's gains); the gyro and the tilt correction run
     /// on every sample. 0 runs them on every sample. The field and the bias change over
@@ -80,20 +135,30 @@ impl Default for Params {
     fn default() -> Self {
         Params {
             tau_acc_s: 6.0,
-            tau_mag_s: 12.0,
+            tau_mag_s: 16.0,
             rest_gyro_rad_s: 2.0 * math::DEG,
             rest_acc_m_s2: 0.5,
             rest_s: 1.5,
             tau_bias_rest_s: 6.0,
-            k_bias_motion: 0.0,
+            k_bias_motion: 0.06,
+            k_bias_heading: 0.02,
+            bias_settle: 0.5,
+            bias_acc_dev_m_s2: 2.0,
             bias_max_rad_s: 2.0 * math::DEG,
             mag_norm_tol: 0.1,
             mag_dip_tol_rad: 0.15,
             tau_mag_ref_s: 20.0,
             mag_recover_s: 60.0,
             dt_max_s: 1.0,
-            tau_start_s: 0.5,
+            tau_start_s: 0.1,
+            tau_start_mag_s: 0.05,
             ramp_s: 10.0,
+            ramp_mag_s: 40.0,
+            tau_settle_s: 1.0,
+            settle_heading: 0.05,
+            unsettle_heading: 0.5,
+            mag_recover_start_s: 3.0,
+            provisional_dip: true,
             slow_period_s: 0.02,
         }
     }
@@ -110,13 +175,20 @@ impl Params {
             (self.rest_s, "rest_s"),
             (self.tau_bias_rest_s, "tau_bias_rest_s"),
             (self.bias_max_rad_s, "bias_max_rad_s"),
+            (self.bias_acc_dev_m_s2, "bias_acc_dev_m_s2"),
             (self.mag_norm_tol, "mag_norm_tol"),
             (self.mag_dip_tol_rad, "mag_dip_tol_rad"),
             (self.tau_mag_ref_s, "tau_mag_ref_s"),
             (self.mag_recover_s, "mag_recover_s"),
             (self.dt_max_s, "dt_max_s"),
             (self.tau_start_s, "tau_start_s"),
+            (self.tau_start_mag_s, "tau_start_mag_s"),
             (self.ramp_s, "ramp_s"),
+            (self.ramp_mag_s, "ramp_mag_s"),
+            (self.tau_settle_s, "tau_settle_s"),
+            (self.settle_heading, "settle_heading"),
+            (self.unsettle_heading, "unsettle_heading"),
+            (self.mag_recover_start_s, "mag_recover_start_s"),
         ] {
             if !pos(v) {
                 return Err(ParamError::new(key, "must be finite and > 0"));
@@ -128,8 +200,16 @@ impl Params {
                 "must be within [0, 0.1] s",
             ));
         }
-        if !(self.k_bias_motion.is_finite() && self.k_bias_motion >= 0.0) {
-            return Err(ParamError::new("k_bias_motion", "must be finite and >= 0"));
+        for (v, key) in [
+            (self.k_bias_motion, "k_bias_motion"),
+            (self.k_bias_heading, "k_bias_heading"),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ParamError::new(key, "must be finite and >= 0"));
+            }
+        }
+        if !(self.bias_settle >= 0.0 && self.bias_settle <= 1.0) {
+            return Err(ParamError::new("bias_settle", "must be within [0, 1]"));
         }
         Ok(())
     }
@@ -156,8 +236,19 @@ pub struct State {
     mag_norm: f64,
     mag_dip: f64,
     mag_rejected_t: f64,
-    /// Time since the (re)start, s (saturates at the ramp's end).
-    t_init: f64,
+    /// How settled the tilt and the heading are, 0 (just started, or a large residual) to
+    /// 1 (nominal gains).
+    pub settle_acc: f64,
+    pub settle_mag: f64,
+    /// The low-passed heading residual (the heading error's sine).
+    res_heading: f64,
+    /// Tilt correction applied since the slow stage last ran (navigation frame, rad).
+    tilt_sum: (f64, f64),
+    /// The dip reference was taken with a settled tilt (until then it is not tested).
+    dip_ref_ok: bool,
+    /// Low-passed fraction of slow-stage samples whose specific-force norm is off gravity by
+    /// more than `bias_acc_dev_m_s2`.
+    acc_dev: f64,
     /// Time since the slow stage (magnetometer, rest) last ran, s; its last field verdict.
     slow_t: f64,
     mag_disturbed: bool,
@@ -178,7 +269,12 @@ impl State {
         mag_norm: 0.0,
         mag_dip: 0.0,
         mag_rejected_t: 0.0,
-        t_init: 0.0,
+        settle_acc: 0.0,
+        settle_mag: 0.0,
+        res_heading: 0.0,
+        tilt_sum: (0.0, 0.0),
+        dip_ref_ok: false,
+        acc_dev: 0.0,
         slow_t: 0.0,
         mag_disturbed: false,
     };
@@ -187,15 +283,58 @@ impl State {
 /// Coefficients derived once from the parameters: inverse time constants, 1/s.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Coefficients {
-    /// (acc, mag, bias at rest, rest low-pass, field reference)
-    inv_tau: [f64; 5],
-    /// Slopes of the start-up ramp of the tilt and heading time constants (s per s).
-    ramp_acc: f64,
-    ramp_mag: f64,
+    /// (acc, mag, bias at rest, rest low-pass, field reference, residuals, tilt ramp,
+    /// heading ramp)
+    inv_tau: [f64; 8],
+    /// Either bias-in-motion gain is on.
+    bias_in_motion: bool,
 }
+
+/// Bias in motion learns from the tilt while fewer than this fraction of recent samples have
+/// a specific-force norm off gravity by more than `bias_acc_dev_m_s2` (tried: 0.1, 0.3, 0.5;
+/// 0.5 let trial 16's translation in).
+const BIAS_OFF_FRACTION: f64 = 0.3;
 
 /// Time constant of the rest detector's low-pass, s.
 const TAU_REST_LP_S: f64 = 0.5;
+
+/// The slow stage's gains for an interval `dts` (worked out again only when the interval
+/// changes by more than rounding: at a fixed rate, once).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SlowGains {
+    dts: f64,
+    /// heading at its nominal time constant, field reference, bias at rest, rest low-pass,
+    /// residual low-pass
+    mag: f64,
+    field_ref: f64,
+    bias_rest: f64,
+    rest: f64,
+    residual: f64,
+}
+
+impl SlowGains {
+    const NONE: SlowGains = SlowGains {
+        dts: f64::NAN,
+        mag: 0.0,
+        field_ref: 0.0,
+        bias_rest: 0.0,
+        rest: 0.0,
+        residual: 0.0,
+    };
+
+    #[cold]
+    fn new(dts: f64, c: &Coefficients) -> SlowGains {
+        let [_, im, ib, ir, iref, ires, _, _] = c.inv_tau;
+        SlowGains {
+            dts,
+            mag: gain(dts * im),
+            field_ref: gain(dts * iref),
+            bias_rest: gain(dts * ib),
+            rest: gain(dts * ir),
+            residual: gain(dts * ires),
+        }
+    }
+}
 
 /// The filter.
 #[derive(Clone, Debug)]
@@ -206,9 +345,12 @@ pub struct AfcfPlus {
     /// AFCF with its defaults, for the switching step of the first sample (built once, so
     /// that a start neither allocates nor can fail).
     first: Afcf,
-    /// The tilt gain for `gain_dt` (at a fixed rate: worked out once).
+    /// The tilt gain for `gain_dt` and the settledness `k_acc_settle` (at a fixed rate and
+    /// once settled: worked out once).
     gain_dt: f64,
     k_acc: f64,
+    k_acc_settle: f64,
+    slow_gains: SlowGains,
 }
 
 /// The discrete gain `1 − exp(−x)` of a first-order low-pass, `x = dt/τ`. The hot path
@@ -297,9 +439,11 @@ impl AfcfPlus {
                 1.0 / p.tau_bias_rest_s,
                 1.0 / TAU_REST_LP_S,
                 1.0 / p.tau_mag_ref_s,
+                1.0 / p.tau_settle_s,
+                1.0 / p.ramp_s,
+                1.0 / p.ramp_mag_s,
             ],
-            ramp_acc: (p.tau_acc_s - p.tau_start_s).max(0.0) / p.ramp_s,
-            ramp_mag: (p.tau_mag_s - p.tau_start_s).max(0.0) / p.ramp_s,
+            bias_in_motion: p.k_bias_motion > 0.0 || p.k_bias_heading > 0.0,
         };
         Ok(AfcfPlus {
             p,
@@ -308,12 +452,41 @@ impl AfcfPlus {
             first: Afcf::new(afcf::Params::default())?,
             gain_dt: f64::NAN,
             k_acc: 0.0,
+            k_acc_settle: 0.0,
+            slow_gains: SlowGains::NONE,
         })
     }
 
     fn set_gains(&mut self, dt: f64) {
         self.gain_dt = dt;
-        self.k_acc = gain(dt * self.c.inv_tau[0]);
+        self.k_acc =
+            gain(dt / Self::tau_now(self.p.tau_acc_s, self.p.tau_start_s, self.s.settle_acc));
+        self.k_acc_settle = self.s.settle_acc;
+    }
+
+    /// The time constant `tau` as far as `settle` has come from `tau_start_s`.
+    #[inline(always)]
+    fn tau_now(tau: f64, tau_start: f64, settle: f64) -> f64 {
+        let t0 = if tau_start < tau { tau_start } else { tau };
+        t0 + (tau - t0) * settle
+    }
+
+    /// One slow step of a settledness: down to 0 when the residual is beyond the unsettle
+    /// limit, held when it is beyond the settle limit, else up toward 1 over `ramp_s`.
+    #[inline(always)]
+    fn settle(v: f64, r: f64, lim: f64, unlim: f64, dts: f64, inv_ramp: f64) -> f64 {
+        if r > unlim {
+            0.0
+        } else if r > lim {
+            v
+        } else {
+            let v = v + dts * inv_ramp;
+            if v < 1.0 {
+                v
+            } else {
+                1.0
+            }
+        }
     }
 
     pub fn state(&self) -> &State {
@@ -336,7 +509,15 @@ impl AfcfPlus {
 
     /// The first sample with a valid accelerometer: AFCF's switching step.
     #[cold]
-    fn start(a: &mut Afcf, s: &mut State, w: Option<&Vec3>, f: &Vec3, h: &Vec3, dt: f64) {
+    fn start(
+        a: &mut Afcf,
+        s: &mut State,
+        w: Option<&Vec3>,
+        f: &Vec3,
+        h: &Vec3,
+        dt: f64,
+        provisional_dip: bool,
+    ) {
         a.reset();
         let e = a.step(&Vec3::zeros(), f, h, dt);
         s.q = e.q;
@@ -346,6 +527,7 @@ impl AfcfPlus {
         s.inv_acc_lp = 1.0 / s.acc_lp;
         s.rest_w = w.copied().unwrap_or_else(Vec3::zeros);
         s.rest_f = *f;
+        s.dip_ref_ok = !provisional_dip;
         if s.heading_init {
             let h_n = s.q.rotate(h);
             s.mag_norm = h_n.norm();
@@ -407,18 +589,16 @@ impl AfcfPlus {
         // start: AFCF's switching step on the first sample with a valid accelerometer
         if !s.init {
             if acc_ok {
-                Self::start(&mut self.first, s, w_ok.then_some(w), f, h, dt);
+                let pd = p.provisional_dip;
+                Self::start(&mut self.first, s, w_ok.then_some(w), f, h, dt, pd);
                 fl.insert(Flags::ACC_INIT);
+                // a start is unsettled: the fast tilt gain
+                self.k_acc = gain(dt / Self::tau_now(p.tau_acc_s, p.tau_start_s, 0.0));
+                self.k_acc_settle = 0.0;
             }
             return self.estimate(fl);
         }
-        let mut k_acc = self.k_acc;
-        let ramp = s.t_init < p.ramp_s;
-        if ramp {
-            // start-up ramp of the time constants
-            k_acc = gain(dt / (p.tau_start_s + c.ramp_acc * s.t_init));
-            s.t_init += dt;
-        }
+        let k_acc = self.k_acc;
         // the slow stage runs on this sample, over the interval `dts` since it last ran
         // (a quarter sample early: at 2 kHz the 40th sample ends 20 ms whichever way the
         // sum of the 40 intervals rounds, so a replay of logged timestamps takes the same
@@ -428,7 +608,11 @@ impl AfcfPlus {
         let dts = s.slow_t;
         if slow {
             s.slow_t = 0.0;
+            if !((dts - self.slow_gains.dts).abs() <= 1e-9 * dts) {
+                self.slow_gains = SlowGains::new(dts, c);
+            }
         }
+        let sg = &self.slow_gains;
         // gyro: the exact rotation of the bias-corrected rate over dt, q1 = q ⊗ exp(θ/2)
         let th = if w_ok {
             Vec3::new(
@@ -446,8 +630,8 @@ impl AfcfPlus {
         // applying them together rather than one after the other differs by ~1e-8 rad)
         let mut corr = Vec3::zeros();
         let mut exact_tilt = false;
-        let mut tilt = Vec3::zeros();
         if acc_ok {
+            let tilt;
             // tilt: low-pass the navigation-frame specific force and turn the attitude so that
             // the filtered vector points up (−z, NED). It pointed up, (0, 0, −acc_lp), after the
             // last step, so the new vector is (k f_x, k f_y, −((1 − k) acc_lp − k f_z)).
@@ -475,17 +659,22 @@ impl AfcfPlus {
                 exact_tilt = true;
             }
             s.inv_acc_lp = if s.acc_lp > 1e-3 { 1.0 / s.acc_lp } else { 0.0 };
+            s.tilt_sum.0 += tilt.x;
+            s.tilt_sum.1 += tilt.y;
+        }
+        if slow {
+            Self::slow_tilt(s, p, c, nf2, dts, sg.residual);
         }
         // heading: about the navigation vertical only
         if mag_ok && !slow && s.mag_disturbed {
             fl.insert(Flags::MAG_REJECTED);
         }
         if mag_ok && slow {
-            let [_, im, _, _, iref] = c.inv_tau;
-            let k_mag = if ramp {
-                gain(dts / (p.tau_start_s + c.ramp_mag * s.t_init))
+            let iramp = c.inv_tau[7];
+            let k_mag = if s.settle_mag >= 1.0 {
+                sg.mag
             } else {
-                gain(dts * im)
+                gain(dts / Self::tau_now(p.tau_mag_s, p.tau_start_mag_s, s.settle_mag))
             };
             // the field after this step's tilt turn, to first order in the turn (its second
             // order is below 1e-8 rad)
@@ -505,17 +694,27 @@ impl AfcfPlus {
                 s.mag_norm = n;
                 s.mag_dip = dip;
             }
-            // how far the norm is off the reference, in units of the limit
+            // how far the norm is off the reference, in units of the limit; the dip is tested
+            // only against a reference taken with a settled tilt (one taken from a wrong
+            // attitude would reject every right sample after it)
             let dn = (n - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
-            let disturbed = dn > 1.0 || (dip - s.mag_dip).abs() > p.mag_dip_tol_rad;
+            let disturbed =
+                dn > 1.0 || (s.dip_ref_ok && (dip - s.mag_dip).abs() > p.mag_dip_tol_rad);
             s.mag_disturbed = disturbed;
             if disturbed {
                 fl.insert(Flags::MAG_REJECTED);
                 s.mag_rejected_t += dts;
-                if s.mag_rejected_t > p.mag_recover_s {
+                // a reference taken before the heading settled is provisional: replaced soon
+                let recover = if s.settle_mag < 1.0 {
+                    p.mag_recover_start_s
+                } else {
+                    p.mag_recover_s
+                };
+                if s.mag_rejected_t > recover {
                     s.mag_norm = n;
                     s.mag_dip = dip;
                     s.mag_rejected_t = 0.0;
+                    s.dip_ref_ok = !p.provisional_dip || s.settle_acc >= 1.0;
                 }
             } else {
                 if s.heading_init {
@@ -533,12 +732,28 @@ impl AfcfPlus {
                     } else {
                         h_n.y.signum()
                     };
+                    // unsettled: the whole angle, so that a heading far off is turned at
+                    // once rather than at the saturated rate (50 Hz, off the hot path)
+                    let e_turn = if s.settle_mag < 1.0 {
+                        math::atan2(h_n.y, h_n.x)
+                    } else {
+                        e
+                    };
                     // trust falls off linearly from half the norm limit to the limit, so
                     // there is no cliff at the limit (measured in the first version of this
                     // filter: a hard 10 % gate 1.73° mean on BROAD, this ramp 1.70°)
                     let wgt = if dn <= 0.5 { 1.0 } else { 2.0 * (1.0 - dn) };
                     // a turn of −e k about the vertical
-                    corr.z = -e * k_mag * wgt;
+                    corr.z = -e_turn * k_mag * wgt;
+                    s.res_heading += (e - s.res_heading) * sg.residual;
+                    s.settle_mag = Self::settle(
+                        s.settle_mag,
+                        s.res_heading.abs(),
+                        p.settle_heading,
+                        p.unsettle_heading,
+                        dts,
+                        iramp,
+                    );
                 } else if h_n.x * h_n.x + h_n.y * h_n.y > 1e-18 {
                     q = exp_half(&corr).mul(&q);
                     corr = Vec3::zeros();
@@ -547,16 +762,22 @@ impl AfcfPlus {
                     s.heading_init = true;
                 }
                 s.mag_rejected_t = 0.0;
-                let k_ref = gain(dts * iref);
+                let k_ref = sg.field_ref;
                 s.mag_norm += (n - s.mag_norm) * k_ref;
-                s.mag_dip += (dip - s.mag_dip) * k_ref;
+                if s.dip_ref_ok {
+                    s.mag_dip += (dip - s.mag_dip) * k_ref;
+                } else {
+                    // the dip of a tilt that is still converging: followed closely until the
+                    // tilt has settled, then tracked and tested
+                    s.mag_dip += (dip - s.mag_dip) * gain(dts / p.tau_start_s);
+                    s.dip_ref_ok = s.settle_acc >= 1.0;
+                }
             }
         }
         let q = exp_half(&corr).mul(&q);
         // gyro bias: at rest the estimate follows the mean gyro reading
         if w_ok && acc_ok && slow {
-            let [_, _, ib, ir, _] = c.inv_tau;
-            let (k_bias, k_rest) = (gain(dts * ib), gain(dts * ir));
+            let (k_bias, k_rest) = (sg.bias_rest, sg.rest);
             let lp = |m: &mut Vec3, v: &Vec3| {
                 m.x += (v.x - m.x) * k_rest;
                 m.y += (v.y - m.y) * k_rest;
@@ -574,8 +795,16 @@ impl AfcfPlus {
                 s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
             }
         }
-        if p.k_bias_motion > 0.0 && w_ok && acc_ok && s.rest_t < p.rest_s {
-            Self::bias_in_motion(s, p, &q, &tilt);
+        if slow && w_ok && acc_ok && s.rest_t < p.rest_s && c.bias_in_motion {
+            Self::bias_in_motion(s, p, &q, corr.z);
+        }
+        if slow {
+            s.tilt_sum = (0.0, 0.0);
+            if s.settle_acc != self.k_acc_settle {
+                // the tilt gain follows the settledness (at most once per slow step)
+                self.k_acc = gain(dt / Self::tau_now(p.tau_acc_s, p.tau_start_s, s.settle_acc));
+                self.k_acc_settle = s.settle_acc;
+            }
         }
         let n2 = q.norm_squared();
         if (n2 - 1.0).abs() < 1e-12 {
@@ -598,12 +827,48 @@ impl AfcfPlus {
         self.estimate(fl)
     }
 
-    /// The tilt correction's rate, in body axes, is the part of the bias it sees.
+    /// The slow stage of the tilt: how settled it is (with the time since the start), and
+    /// how much of the recent motion was translation (for the bias in motion).
+    fn slow_tilt(s: &mut State, p: &Params, c: &Coefficients, nf2: f64, dts: f64, k: f64) {
+        let iramp = c.inv_tau[6];
+        // |f| − g from |f|² − g² = (|f| − g)(|f| + g), on this sample; the fraction of
+        // samples off by more than the limit (robust to taps, which are brief)
+        let d = (nf2 - s.acc_lp * s.acc_lp) * 0.5 * s.inv_acc_lp;
+        let off = if d.abs() > p.bias_acc_dev_m_s2 {
+            1.0
+        } else {
+            0.0
+        };
+        s.acc_dev += (off - s.acc_dev) * k;
+        let v = s.settle_acc + dts * iramp;
+        s.settle_acc = if v < 1.0 { v } else { 1.0 };
+    }
+
+    /// Bias in motion, once per slow step: the corrections since the last one (tilt while
+    /// the tilt is settled, heading while the heading is), in body axes, are the part of the
+    /// bias the gyro step missed. An integral term beside the proportional corrections.
     #[cold]
-    fn bias_in_motion(s: &mut State, p: &Params, q: &Quat, tilt: &Vec3) {
+    fn bias_in_motion(s: &mut State, p: &Params, q: &Quat, heading: f64) {
+        // the tilt's corrections only without translation: the attitude leans toward a
+        // sustained acceleration, in step with the motion, and the corrections that follow
+        // do not average out in body axes
+        let quiet = s.acc_dev < BIAS_OFF_FRACTION;
+        let t = if s.settle_acc >= p.bias_settle && quiet {
+            (
+                s.tilt_sum.0 * p.k_bias_motion,
+                s.tilt_sum.1 * p.k_bias_motion,
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        let z = if s.settle_mag >= p.bias_settle {
+            heading * p.k_bias_heading
+        } else {
+            0.0
+        };
         let m = p.bias_max_rad_s;
-        let e_b = q.rotate_inv(tilt);
-        let b = |b: f64, e: f64| limit(b - e * p.k_bias_motion, m);
+        let e_b = q.rotate_inv(&Vec3::new(t.0, t.1, z));
+        let b = |b: f64, e: f64| limit(b - e, m);
         s.bias = Vec3::new(b(s.bias.x, e_b.x), b(s.bias.y, e_b.y), b(s.bias.z, e_b.z));
     }
 
@@ -697,6 +962,127 @@ mod tests {
                 ..Params::default()
             };
             assert_eq!(AfcfPlus::new(p).unwrap_err().key, "slow_period_s");
+        }
+    }
+
+    /// Heading error (deg) of a body → NED estimate against level and north.
+    fn heading_error_deg(q: &Quat) -> f64 {
+        let x = q.rotate(&Vec3::new(1.0, 0.0, 0.0));
+        math::atan2(x.y, x.x).abs() / math::DEG
+    }
+
+    /// A first sample taken under a 1 g sideways acceleration (a start in motion: the
+    /// two-vector solution is tens of degrees off), then level and still, facing north, at
+    /// 100 Hz. Returns the heading error after `secs`.
+    fn start_under_acceleration(p: Params, secs: f64) -> f64 {
+        let mut a = AfcfPlus::new(p).unwrap();
+        let (f, h) = (Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
+        let dt = 0.01;
+        let e = a.step(&Vec3::zeros(), &(f + Vec3::new(0.0, 9.81, 0.0)), &h, dt);
+        assert!(
+            heading_error_deg(&e.q) > 20.0,
+            "{}",
+            heading_error_deg(&e.q)
+        );
+        let mut q = e.q;
+        for _ in 0..(secs / dt) as usize {
+            q = a.step(&Vec3::zeros(), &f, &h, dt).q;
+        }
+        heading_error_deg(&q)
+    }
+
+    #[test]
+    fn a_start_taken_under_acceleration_has_its_heading_back_within_seconds() {
+        let e = start_under_acceleration(Params::default(), 5.0);
+        assert!(e < 2.0, "heading {e:.2} deg off after 5 s");
+    }
+
+    #[test]
+    fn the_bias_about_the_vertical_is_learned_from_the_heading_without_rest() {
+        // turning steadily about the vertical (never at rest), a gyro bias of 0.5 deg/s on
+        // z: the heading correction's integral takes it into the estimate
+        let mut a = AfcfPlus::new(Params::default()).unwrap();
+        let dt = 0.01;
+        let (rate, bias) = (0.5, 0.5 * math::DEG);
+        let (f, h_n) = (Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
+        for k in 0..(240.0 / dt) as usize {
+            let yaw = rate * k as f64 * dt;
+            let q = Quat::from_euler(0.0, 0.0, yaw);
+            let h = q.rotate_inv(&h_n);
+            a.step(&Vec3::new(0.0, 0.0, rate + bias), &f, &h, dt);
+        }
+        let b = a.state().bias.z;
+        assert!(
+            (b - bias).abs() < 0.2 * bias,
+            "bias z {:.3} deg/s, true {:.3}",
+            b / math::DEG,
+            bias / math::DEG
+        );
+        let off = Params {
+            k_bias_heading: 0.0,
+            ..Params::default()
+        };
+        let mut a = AfcfPlus::new(off).unwrap();
+        for k in 0..(240.0 / dt) as usize {
+            let q = Quat::from_euler(0.0, 0.0, rate * k as f64 * dt);
+            a.step(
+                &Vec3::new(0.0, 0.0, rate + bias),
+                &f,
+                &q.rotate_inv(&h_n),
+                dt,
+            );
+        }
+        assert!(
+            a.state().bias.z.abs() < 0.01 * bias,
+            "learnt without the integral"
+        );
+    }
+
+    #[test]
+    fn a_reset_starts_unsettled_and_the_tilt_settles_with_time() {
+        let mut a = AfcfPlus::new(Params::default()).unwrap();
+        let (f, h) = (Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
+        for _ in 0..4500 {
+            a.step(&Vec3::zeros(), &f, &h, 0.01);
+        }
+        assert_eq!(a.state().settle_acc, 1.0);
+        assert_eq!(a.state().settle_mag, 1.0);
+        a.reset();
+        a.step(&Vec3::zeros(), &f, &h, 0.01);
+        assert_eq!(a.state().settle_acc, 0.0);
+        for _ in 0..500 {
+            a.step(&Vec3::zeros(), &f, &h, 0.01);
+        }
+        let s = a.state().settle_acc;
+        assert!((s - 0.5).abs() < 0.01, "{s} after 5 s of a 10 s ramp");
+    }
+
+    #[test]
+    fn bad_in_flight_parameters_are_refused() {
+        for (p, key) in [
+            (
+                Params {
+                    bias_settle: 1.5,
+                    ..Params::default()
+                },
+                "bias_settle",
+            ),
+            (
+                Params {
+                    k_bias_heading: -0.1,
+                    ..Params::default()
+                },
+                "k_bias_heading",
+            ),
+            (
+                Params {
+                    ramp_mag_s: 0.0,
+                    ..Params::default()
+                },
+                "ramp_mag_s",
+            ),
+        ] {
+            assert_eq!(AfcfPlus::new(p).unwrap_err().key, key);
         }
     }
 

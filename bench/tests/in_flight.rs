@@ -1,0 +1,226 @@
+//! Power-up in flight on real data (issue 13): the harness's crops and restarts, and afcf-plus
+//! started in motion on the BROAD trials against VQF on the same crops. The bounds are the
+//! issue's acceptance, with VQF's figures computed here, not copied.
+
+use margbus_bench::{accuracy, data_dir, eval, BROAD_TRIALS};
+use margbus_filters::plus::{AfcfPlus, Params};
+use margbus_filters::{AttitudeFilter, Estimate, Flags, Quat, Vec3};
+
+fn load(t: &str) -> margbus_publisher::Recording {
+    margbus_publisher::read_recording(&data_dir().join(format!("broad/{t}.csv")))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn after_motion(s: f64) -> eval::Start {
+    eval::Start {
+        after_motion_s: Some(s),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn a_crop_rezeroes_the_time_and_starts_on_the_first_moving_row_plus_s() {
+    let rec = load(BROAD_TRIALS[0]);
+    let first_motion = rec
+        .rows
+        .iter()
+        .find(|r| r.movement && r.q_sensor_to_enu.is_some())
+        .unwrap()
+        .t_s;
+    let c = after_motion(2.0).apply(&rec).unwrap();
+    assert_eq!(c.rows[0].t_s, 0.0);
+    let k = rec.rows.len() - c.rows.len();
+    assert!(rec.rows[k].t_s >= first_motion + 2.0 && rec.rows[k - 1].t_s < first_motion + 2.0);
+    assert_eq!(c.rows[1].gyro_rad_s, rec.rows[k + 1].gyro_rad_s);
+    let at = eval::Start {
+        at_s: Some(10.0),
+        ..Default::default()
+    };
+    assert!(
+        (at.apply(&rec).unwrap().rows.len() as f64 - (rec.rows.len() as f64 - 10.0 / 0.0035)).abs()
+            < 2.0
+    );
+}
+
+#[test]
+fn a_crop_past_the_end_or_two_crops_at_once_are_refused_with_a_reason() {
+    let rec = load(BROAD_TRIALS[0]);
+    let late = eval::Start {
+        at_s: Some(1e4),
+        ..Default::default()
+    };
+    let e = late.apply(&rec).unwrap_err();
+    assert!(
+        e.contains("fewer than two rows") && e.contains("ends at"),
+        "{e}"
+    );
+    let both = eval::Start {
+        at_s: Some(1.0),
+        after_motion_s: Some(1.0),
+        restart_every_s: None,
+    };
+    assert!(both.validate().unwrap_err().contains("exclude"));
+    for bad in [-1.0, f64::NAN] {
+        assert!(eval::Start {
+            restart_every_s: Some(bad),
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
+    }
+}
+
+/// Counts its resets; answers identity.
+struct Counting(usize);
+
+impl AttitudeFilter for Counting {
+    fn update(&mut self, _: &Vec3, _: &Vec3, _: &Vec3, _: f64) -> Estimate {
+        Estimate {
+            q: Quat::IDENTITY,
+            flags: Flags::ATTITUDE_VALID,
+            mu_a: f64::NAN,
+            mu_m: f64::NAN,
+            e_a: f64::NAN,
+            e_m: f64::NAN,
+        }
+    }
+    fn reset(&mut self) {
+        self.0 += 1;
+    }
+    fn attitude(&self) -> Quat {
+        Quat::IDENTITY
+    }
+}
+
+#[test]
+fn restart_every_resets_the_filter_on_schedule_over_the_whole_recording() {
+    let rec = load(BROAD_TRIALS[0]);
+    let mut f = Counting(0);
+    let start = eval::Start {
+        restart_every_s: Some(4.0),
+        ..Default::default()
+    };
+    let (r, q, _) = eval::evaluate_from(&mut f, &rec, &start).unwrap();
+    let span = rec.rows.last().unwrap().t_s - rec.rows[0].t_s;
+    assert_eq!(r.restarts, f.0);
+    assert_eq!(f.0, (span / 4.0).floor() as usize);
+    assert_eq!(q.len(), rec.rows.len());
+}
+
+#[test]
+fn converged_means_within_the_limit_from_then_on_for_the_hold_time() {
+    let s: Vec<(f64, f64)> = (0..300).map(|k| (k as f64 * 0.1, 0.0)).collect();
+    let mut v = s.clone();
+    // in at 1 s, out again at 5 s, in for good from 6 s
+    for (t, e) in v.iter_mut() {
+        *e = if *t < 1.0 || (*t >= 5.0 && *t < 6.0) {
+            9.0
+        } else {
+            1.0
+        };
+    }
+    let c = eval::converged_after(&v, 2.0, 10.0).unwrap();
+    assert!((c - 6.0).abs() < 1e-9, "{c}");
+    // in for good from 25 s: the recording ends before 10 s have passed
+    for (t, e) in v.iter_mut() {
+        *e = if *t < 25.0 { 9.0 } else { 1.0 };
+    }
+    assert_eq!(eval::converged_after(&v, 2.0, 10.0), None);
+}
+
+#[test]
+fn started_10_s_into_fast_translation_the_heading_is_back_within_5_s() {
+    // trial 16 from 10 s into its motion starts nearly upside down (164° off). With the dip
+    // tested against the first sample's reference the issue-7 filter's heading stayed
+    // 122-135° off for a minute; with the provisional reference it is within 5° in seconds.
+    // Today's faster start gets there too without it, but later: the RMSE over the crop
+    // doubles (measured 9.24° against 20.60°).
+    let rec = load("16_undisturbed_fast_translation_B");
+    let run = |p: Params| {
+        eval::evaluate_from(&mut AfcfPlus::new(p).unwrap(), &rec, &after_motion(10.0))
+            .unwrap()
+            .0
+    };
+    let r = run(Params::default());
+    assert!(r.first_error_deg > 150.0, "first {:.1}", r.first_error_deg);
+    let h = r.heading_converged_s.expect("the heading converges");
+    assert!(h <= 5.0, "heading within 5° after {h:.2} s");
+    let old = run(Params {
+        provisional_dip: false,
+        ..Params::default()
+    });
+    assert!(
+        r.total_rmse_deg < 0.6 * old.total_rmse_deg,
+        "with the provisional reference {:.2}°, without {:.2}°",
+        r.total_rmse_deg,
+        old.total_rmse_deg
+    );
+}
+
+#[test]
+fn started_in_motion_afcf_plus_is_as_accurate_as_vqf_on_the_dev_trials() {
+    // the issue's acceptance at +2 s and +10 s: mean total RMSE at most VQF's on the same
+    // crops, no trial worse than 1.5x VQF's, the median heading convergence at most VQF's
+    // and at most 5 s
+    for s in [2.0, 10.0] {
+        let (mut mine, mut theirs) = (Vec::new(), Vec::new());
+        let (mut hc_mine, mut hc_vqf) = (Vec::new(), Vec::new());
+        for t in BROAD_TRIALS {
+            let rec = load(t);
+            let a = accuracy::run_from("afcf-plus", &rec, &after_motion(s)).unwrap();
+            let v = accuracy::run_from("vqf", &rec, &after_motion(s)).unwrap();
+            assert!(
+                a.total_rmse_deg <= 1.5 * v.total_rmse_deg,
+                "+{s} s {t}: {:.2} vs VQF {:.2}",
+                a.total_rmse_deg,
+                v.total_rmse_deg
+            );
+            mine.push(a.total_rmse_deg);
+            theirs.push(v.total_rmse_deg);
+            hc_mine.push(a.heading_converged_s);
+            hc_vqf.push(v.heading_converged_s);
+        }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        assert!(
+            mean(&mine) <= mean(&theirs),
+            "+{s} s: {mine:.2?} vs VQF {theirs:.2?}"
+        );
+        let (hm, hv) = (
+            accuracy::median_converged(&hc_mine).expect("converges"),
+            accuracy::median_converged(&hc_vqf).expect("converges"),
+        );
+        assert!(
+            hm <= hv && hm <= 5.0,
+            "+{s} s: median {hm:.2} s vs VQF {hv:.2} s"
+        );
+        eprintln!(
+            "+{s} s: afcf-plus {mine:.2?} mean {:.2}, VQF {theirs:.2?} mean {:.2}; heading {hm:.1} / {hv:.1} s",
+            mean(&mine),
+            mean(&theirs)
+        );
+    }
+}
+
+#[test]
+fn reset_every_4_s_afcf_plus_has_the_lowest_mean_of_the_four() {
+    let start = eval::Start {
+        restart_every_s: Some(4.0),
+        ..Default::default()
+    };
+    let means: Vec<(String, f64)> = ["afcf-plus", "afcf", "ekf", "vqf"]
+        .iter()
+        .map(|f| {
+            let v: Vec<f64> = BROAD_TRIALS
+                .iter()
+                .map(|t| {
+                    accuracy::run_from(f, &load(t), &start)
+                        .unwrap()
+                        .total_rmse_deg
+                })
+                .collect();
+            (f.to_string(), v.iter().sum::<f64>() / v.len() as f64)
+        })
+        .collect();
+    let best = means.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    assert_eq!(best.0, "afcf-plus", "{means:.2?}");
+}
