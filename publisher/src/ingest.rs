@@ -92,6 +92,10 @@ pub enum Source {
         /// Replay speed (1 = real time); the payload keeps the recording's timestamps.
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
+        /// Skip the rows before this time of the recording, s (a power-up in flight); the
+        /// payload keeps the recording's timestamps.
+        #[arg(long, value_name = "S", default_value_t = 0.0)]
+        start_at: f64,
     },
 }
 
@@ -205,9 +209,16 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 1.0,
             )
         }
-        Source::Replay { file, speed } => {
+        Source::Replay {
+            file,
+            speed,
+            start_at,
+        } => {
             if !(*speed > 0.0 && speed.is_finite()) {
                 return Err(format!("--speed {speed}: must be > 0"));
+            }
+            if !(*start_at >= 0.0 && start_at.is_finite()) {
+                return Err(format!("--start-at {start_at}: must be a time >= 0 s"));
             }
             let rec = csv::read_recording(file).map_err(|e| e.to_string())?;
             let p = if rec.rows.len() > 1 {
@@ -215,7 +226,16 @@ pub fn run(cli: Cli) -> Result<(), String> {
             } else {
                 0.01
             };
-            (Feed::Replay(rec.rows, 0), (p * 1e9).round() as u64, *speed)
+            let t0 = rec.rows.first().map_or(0.0, |r| r.t_s);
+            let k = rec.rows.partition_point(|r| r.t_s < t0 + start_at);
+            if k >= rec.rows.len() {
+                return Err(format!(
+                    "--start-at {start_at}: {} ends at {:.3} s",
+                    file.display(),
+                    rec.rows.last().map_or(0.0, |r| r.t_s - t0)
+                ));
+            }
+            (Feed::Replay(rec.rows, k), (p * 1e9).round() as u64, *speed)
         }
     };
     let calibration = cli
@@ -248,7 +268,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let (mut published, mut seq) = (0u64, 0u64);
     let mut deadline_misses = 0u64;
     let first_t = match &feed {
-        Feed::Replay(rows, _) => rows.first().map_or(0.0, |r| r.t_s),
+        Feed::Replay(rows, k) => rows.get(*k).map_or(0.0, |r| r.t_s),
         Feed::Sim(..) | Feed::Cal(..) => 0.0,
     };
     loop {
