@@ -9,9 +9,10 @@
 //! because the shared 2-core VM's absolute times drift from minute to minute.
 
 use margbus_estimator::Processor;
-use margbus_msg::stats::{write_json, Stage};
-use margbus_msg::{now_ns, sleep_until_ns, Attitude, MargSample};
+use margbus_msg::{Attitude, MargSample};
 use margbus_publisher::sim::{Scenario, SimConfig, Simulator};
+use margbus_runtime::stats::{write_json, Stage};
+use margbus_runtime::{now_ns, sleep_until_ns};
 use serde_json::{json, Map, Value};
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
@@ -163,7 +164,7 @@ fn read_json(p: &Path) -> Result<Value, String> {
 
 /// The ingest's or estimator's RT flags for a child process.
 fn rt_args(cpu: Option<usize>, rt_priority: Option<i32>, mlockall: bool) -> Vec<String> {
-    margbus_msg::rt::Request {
+    margbus_runtime::rt::Request {
         cpu,
         rt_priority,
         mlockall,
@@ -178,10 +179,10 @@ fn rt_args(cpu: Option<usize>, rt_priority: Option<i32>, mlockall: bool) -> Vec<
 pub fn floor(
     seconds: f64,
     rate_hz: f64,
-    rt: margbus_msg::rt::Request,
+    rt: margbus_runtime::rt::Request,
     out: &Path,
 ) -> Result<(), String> {
-    let granted = margbus_msg::rt::setup("margbus-bench floor", rt);
+    let granted = margbus_runtime::rt::setup("margbus-bench floor", rt);
     let period = (1e9 / rate_hz) as u64;
     let mut late = Stage::new("timer wake lateness");
     let mut misses = 0u64;
@@ -231,10 +232,10 @@ pub fn sock_ingest(
     socket: &Path,
     seconds: f64,
     rate_hz: f64,
-    rt: margbus_msg::rt::Request,
+    rt: margbus_runtime::rt::Request,
     out: &Path,
 ) -> Result<(), String> {
-    let granted = margbus_msg::rt::setup("margbus-bench sock-ingest", rt);
+    let granted = margbus_runtime::rt::setup("margbus-bench sock-ingest", rt);
     let tx = UnixDatagram::unbound().map_err(|e| e.to_string())?;
     tx.connect(socket)
         .map_err(|e| format!("cannot connect to {}: {e}", socket.display()))?;
@@ -293,10 +294,10 @@ pub fn sock_ingest(
 pub fn sock_estimator(
     listen: &Path,
     forward: &Path,
-    rt: margbus_msg::rt::Request,
+    rt: margbus_runtime::rt::Request,
     out: &Path,
 ) -> Result<(), String> {
-    let granted = margbus_msg::rt::setup("margbus-bench sock-estimator", rt);
+    let granted = margbus_runtime::rt::setup("margbus-bench sock-estimator", rt);
     let _ = std::fs::remove_file(listen);
     let rx =
         UnixDatagram::bind(listen).map_err(|e| format!("cannot bind {}: {e}", listen.display()))?;

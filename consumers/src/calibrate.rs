@@ -9,11 +9,12 @@ use clap::Parser;
 use margbus_filters::calib::{CalibError, Calibration, Event, Face, Session, SessionConfig};
 use margbus_filters::math::DEG;
 use margbus_filters::Vec3;
-use margbus_msg::calfile::{
+use margbus_msg::{validity, Validator};
+use margbus_runtime::calfile::{
     AccelSection, CalibrationFile, GyroSection, MagSection, QualitySection,
     CALIBRATION_FILE_VERSION,
 };
-use margbus_msg::{now_ns, termination_requested, validity, Validator};
+use margbus_runtime::{now_ns, termination_requested};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::time::Duration;

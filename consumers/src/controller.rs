@@ -9,8 +9,9 @@
 
 use clap::Parser;
 use margbus_filters::Quat;
-use margbus_msg::stats::{write_json, Stage};
-use margbus_msg::{now_ns, termination_requested, ActuatorCommand, Attitude, Validator};
+use margbus_msg::{ActuatorCommand, Attitude, Validator};
+use margbus_runtime::stats::{write_json, Stage};
+use margbus_runtime::{now_ns, termination_requested};
 use serde_json::json;
 use std::path::PathBuf;
 use std::time::Duration;

@@ -14,8 +14,9 @@
 
 use clap::Parser;
 use margbus_filters::quat::{Quat, Q_NED_TO_ENU};
-use margbus_msg::stats::write_json;
-use margbus_msg::{now_ns, termination_requested, validity, Attitude, MargSample, Validator};
+use margbus_msg::{validity, Attitude, MargSample, Validator};
+use margbus_runtime::stats::write_json;
+use margbus_runtime::{now_ns, termination_requested};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::fs::File;

@@ -18,8 +18,9 @@ fn parse_face(s: &str) -> Result<Face, String> {
 }
 use clap::{Parser, Subcommand};
 use margbus_filters::quat::Q_NED_TO_ENU;
-use margbus_msg::stats::{write_json, Stage};
-use margbus_msg::{now_ns, sleep_until_ns, termination_requested, validity, MargSample};
+use margbus_msg::{validity, MargSample};
+use margbus_runtime::stats::{write_json, Stage};
+use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -42,7 +43,7 @@ pub struct Cli {
     #[arg(long)]
     pub summary: Option<PathBuf>,
     #[command(flatten)]
-    pub rt: margbus_msg::rt::Request,
+    pub rt: margbus_runtime::rt::Request,
     /// Apply this calibration file (from `margbus calibrate`) to every sample before
     /// publishing, and mark the samples `CALIBRATED`.
     #[arg(long)]
@@ -241,9 +242,9 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let calibration = cli
         .calibration
         .as_deref()
-        .map(margbus_msg::calfile::CalibrationFile::load)
+        .map(margbus_runtime::calfile::CalibrationFile::load)
         .transpose()?;
-    let rt = margbus_msg::rt::setup("margbus-ingest", cli.rt);
+    let rt = margbus_runtime::rt::setup("margbus-ingest", cli.rt);
     let node = margbus_msg::node(&cli.domain, "margbus-ingest").map_err(|e| e.to_string())?;
     let topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
     let publisher = topic.publisher().map_err(|e| e.to_string())?;

@@ -67,7 +67,7 @@ pub fn plugin_python() -> PathBuf {
     PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
 }
 
-/// plugins/python/<script>.
+/// `plugins/python/<script>`.
 pub fn plugin_script(script: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../plugins/python")
@@ -191,7 +191,7 @@ pub fn read_csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
 /// does after its children) and asserts nothing of the domain is left in `/dev/shm` or the
 /// iceoryx2 root path.
 pub fn assert_domain_clean(dom: &str) {
-    let left = margbus_msg::cleanup_domain(dom).expect("cleanup");
+    let left = margbus_runtime::cleanup_domain(dom).expect("cleanup");
     assert!(left.is_empty(), "left behind by domain {dom}: {left:#?}");
 }
 

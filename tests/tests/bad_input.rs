@@ -5,7 +5,8 @@
 //! samples afterwards give valid attitudes again.
 
 use margbus_filters::Flags;
-use margbus_msg::{attitude_flags, now_ns, validity, Attitude, MargSample};
+use margbus_msg::{attitude_flags, validity, Attitude, MargSample};
+use margbus_runtime::now_ns;
 use margbus_tests::*;
 use std::time::Duration;
 

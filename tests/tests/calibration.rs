@@ -7,9 +7,9 @@
 
 use margbus_filters::math::DEG;
 use margbus_filters::{afcf, Afcf, AttitudeFilter, Quat, Vec3};
-use margbus_msg::calfile::CalibrationFile;
 use margbus_publisher::calsim::SensorErrors;
 use margbus_publisher::sim::{Rng, SimConfig, Simulator, G};
+use margbus_runtime::calfile::CalibrationFile;
 use margbus_tests::*;
 use std::path::Path;
 use std::process::Command;

@@ -353,5 +353,5 @@ fn a_demo_with_kills_and_restarts_recovers_and_leaves_no_shared_memory() {
         Some(true),
         "{s}"
     );
-    assert!(margbus_msg::domain_resources(&dom).is_empty());
+    assert!(margbus_runtime::domain_resources(&dom).is_empty());
 }

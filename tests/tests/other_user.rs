@@ -84,7 +84,7 @@ fn another_user_can_neither_subscribe_nor_publish() {
     std::thread::sleep(Duration::from_millis(200));
 
     // what the owner created is private to it
-    let files = margbus_msg::domain_resources(&dom);
+    let files = margbus_runtime::domain_resources(&dom);
     assert!(!files.is_empty());
     for f in &files {
         let md = std::fs::metadata(f).unwrap();

@@ -4,7 +4,7 @@
 
 use clap::{Parser, Subcommand};
 use margbus_bench::{accuracy, data_dir, latency};
-use margbus_msg::rt::Request;
+use margbus_runtime::rt::Request;
 use std::path::PathBuf;
 use std::process::ExitCode;
 

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     set_log_level_from_env_or(LogLevel::Error);
-    match margbus_consumers::calibrate::run(margbus_msg::cli_config::parse()) {
+    match margbus_consumers::calibrate::run(margbus_runtime::cli_config::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("margbus-calibrate: {e}");

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     set_log_level_from_env_or(LogLevel::Error);
-    let cli: margbus_publisher::ingest::Cli = margbus_msg::cli_config::parse();
+    let cli: margbus_publisher::ingest::Cli = margbus_runtime::cli_config::parse();
     match margbus_publisher::ingest::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

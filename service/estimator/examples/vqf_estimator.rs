@@ -79,7 +79,7 @@ impl AttitudeFilter for VqfFilter {
 }
 
 fn main() -> ExitCode {
-    let cli: margbus_estimator::Cli = margbus_msg::cli_config::parse();
+    let cli: margbus_estimator::Cli = margbus_runtime::cli_config::parse();
     let filter = Box::new(VqfFilter {
         vqf: None,
         valid: false,

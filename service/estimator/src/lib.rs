@@ -5,30 +5,24 @@
 //! Loop modes: `event` (sleep on the sample event, wake per sample), `timer` (own ABSTIME
 //! deadline loop at `--rate-hz`, drains what arrived), `poll` (spin; only on an isolated core).
 
+// Doc comments of clap arguments are also the --help text, where `<name>` is a placeholder.
+#![allow(rustdoc::invalid_html_tags)]
 pub mod filter;
 
 pub use filter::FilterKind;
 
 use clap::Parser;
 use margbus_filters::{AttitudeFilter, Vec3};
-use margbus_msg::stats::{table_header, write_json, Stage};
-use margbus_msg::{
-    attitude_flags, estimator_field, now_ns, sleep_until_ns, termination_requested, Attitude,
-    MargSample, Validator,
-};
+use margbus_msg::{attitude_flags, estimator_field, Attitude, MargSample, Validator};
+use margbus_runtime::stats::{table_header, write_json, Stage};
+use margbus_runtime::{now_ns, termination_requested};
 use serde_json::json;
 use std::path::PathBuf;
 use std::time::Duration;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Mode {
-    /// Sleep on the sample event; wake for each sample (lowest latency without spinning).
-    Event,
-    /// Own periodic loop (clock_nanosleep ABSTIME at --rate-hz); drain what arrived.
-    Timer,
-    /// Spin on the subscriber (use only on an isolated core).
-    Poll,
-}
+/// The wait strategies of `--mode` (they live in the runtime crate, for every reader).
+pub use margbus_runtime::wait::Mode;
+use margbus_runtime::wait::Waiter;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -49,7 +43,7 @@ pub struct Cli {
     #[arg(long, default_value_t = 2000.0)]
     pub rate_hz: f64,
     #[command(flatten)]
-    pub rt: margbus_msg::rt::Request,
+    pub rt: margbus_runtime::rt::Request,
     /// Input deadline, ms: when no sample has arrived for this long (the ingest died or
     /// stalled), the last attitude is republished flagged `INPUT_STALE` (not valid), once per
     /// deadline, until samples return. 0 disables it.
@@ -360,7 +354,7 @@ pub fn run_with(
             cli.input_timeout_ms
         ));
     }
-    let rt = margbus_msg::rt::setup("margbus-estimator", cli.rt);
+    let rt = margbus_runtime::rt::setup("margbus-estimator", cli.rt);
     let node = margbus_msg::node(&cli.domain, &format!("margbus-estimator-{name}"))
         .map_err(|e| e.to_string())?;
     let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
@@ -377,20 +371,18 @@ pub fn run_with(
     let mut proc = Processor::new(filter, &name);
     proc.set_connected(connected);
     let mut st = Stages::new();
-    let period_ns = (1e9 / cli.rate_hz) as u64;
     let start = now_ns();
     let end = cli.seconds.map(|s| start + (s * 1e9) as u64);
     let mut next_report = start + (cli.report_every_s.max(0.0) * 1e9) as u64;
-    let mut next_tick = start + period_ns;
     let mut last_wake: Option<u64> = None;
     let (mut published, mut send_errors, mut receive_errors) = (0u64, 0u64, 0u64);
-    let mut deadline_misses = 0u64;
     let input_timeout_ns = (cli.input_timeout_ms * 1e6) as u64;
     let event_wait = if input_timeout_ns > 0 {
         Duration::from_nanos(input_timeout_ns.min(50_000_000) / 2)
     } else {
         Duration::from_millis(50)
     };
+    let mut waiter = Waiter::new(cli.mode, cli.rate_hz, start, event_wait);
     let (mut last_input_ns, mut last_stale_ns) = (now_ns(), 0u64);
     let mut last_att: Option<Attitude> = None;
     let mut stale_published = 0u64;
@@ -400,23 +392,8 @@ pub fn run_with(
         if termination_requested() || end.is_some_and(|e| now_ns() >= e) {
             break;
         }
-        match cli.mode {
-            Mode::Event => {
-                let _ = listener.timed_wait(|_| {}, event_wait);
-            }
-            Mode::Timer => {
-                sleep_until_ns(next_tick);
-                let late = now_ns().saturating_sub(next_tick);
-                st.wake_late.record(late);
-                if late > period_ns {
-                    deadline_misses += 1;
-                }
-                next_tick += period_ns;
-                if late > 10 * period_ns {
-                    next_tick = now_ns() + period_ns; // do not burst to catch up after a stall
-                }
-            }
-            Mode::Poll => std::hint::spin_loop(),
+        if let Some(late) = waiter.wait(&listener) {
+            st.wake_late.record(late);
         }
         let wake = now_ns();
         let mut got = false;
@@ -525,7 +502,7 @@ pub fn run_with(
         "rejected_samples": v.rejected(),
         "send_errors": send_errors,
         "receive_errors": receive_errors,
-        "deadline_misses": deadline_misses,
+        "deadline_misses": waiter.deadline_misses(),
         "realtime": rt,
         "latency_ns": lat,
     });

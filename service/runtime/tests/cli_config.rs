@@ -1,7 +1,7 @@
 //! One TOML file per process, the command line on top.
 
 use clap::{Parser, Subcommand};
-use margbus_msg::cli_config::try_parse;
+use margbus_runtime::cli_config::try_parse;
 use std::ffi::OsString;
 
 #[derive(Parser, Debug, PartialEq)]

@@ -101,7 +101,7 @@ fn parse_kill(s: &str) -> Result<(String, f64), String> {
 
 /// `--cpu N --rt-priority P --mlockall` for a hot-path process.
 fn rt_args(cpu: Option<usize>, d: &Demo) -> Vec<String> {
-    margbus_msg::rt::Request {
+    margbus_runtime::rt::Request {
         cpu,
         rt_priority: d.rt_priority,
         mlockall: d.mlockall,
@@ -133,7 +133,7 @@ fn python_plugin(name: &str) -> Option<&'static str> {
 fn plugins_dir() -> PathBuf {
     std::env::var("MARGBUS_PLUGINS")
         .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../plugins/python"))
+        .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../plugins/python"))
 }
 
 /// The plug-ins' Python (plugins/python/setup.sh creates the pinned venv once).
@@ -428,7 +428,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         .collect();
     // every child has exited: remove what the killed ones left and the domain's persistent
     // segment, so the demo leaves nothing in /dev/shm
-    let left = margbus_msg::cleanup_domain(&domain).map_err(|e| e.to_string())?;
+    let left = margbus_runtime::cleanup_domain(&domain).map_err(|e| e.to_string())?;
     if !left.is_empty() {
         errors.push(format!(
             "iceoryx2 resources left behind: {}",

@@ -4,7 +4,7 @@
 use clap::Parser;
 use iceoryx2::prelude::*;
 use margbus::{demo, print_summary, Cli, Cmd};
-use margbus_msg::cli_config::parse_from;
+use margbus_runtime::cli_config::parse_from;
 use std::ffi::OsString;
 use std::process::ExitCode;
 

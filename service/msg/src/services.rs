@@ -1,0 +1,233 @@
+//! Opening margbus's services with the settings every side agrees on, and the domain's
+//! iceoryx2 configuration (needs `std`: iceoryx2's nodes and services live in a process).
+
+use crate::*;
+use core::fmt;
+use iceoryx2::port::event_id::EventId;
+use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue, AttributeVerifier};
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+/// `margbus/actuator`.
+pub fn open_actuator(node: &Node<ipc::Service>) -> Result<Topic<ActuatorCommand>, OpenError> {
+    open_topic(node, ACTUATOR_SERVICE, 0)
+}
+
+/// An error opening a margbus service, with what to do about it.
+#[derive(Debug)]
+pub struct OpenError(pub String);
+
+impl fmt::Display for OpenError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for OpenError {}
+
+/// iceoryx2 configuration for a margbus domain: processes of one domain share services,
+/// processes of different domains never see each other (tests, side-by-side deployments).
+/// The domain becomes the prefix of every shared-memory file (`/dev/shm/margbus_<domain>_…`).
+pub fn config_for_domain(domain: &str) -> Result<Config, OpenError> {
+    let mut cfg = Config::global_config().clone();
+    let prefix = format!("mb_{domain}_");
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
+        OpenError(format!(
+            "invalid domain `{domain}` (letters, digits, _ and -, short): {e:?}"
+        ))
+    })?;
+    Ok(cfg)
+}
+
+/// A node in `domain`, with iceoryx2's SIGINT/SIGTERM handling; dead nodes' resources
+/// (a crashed process's) are cleaned up on the way in.
+pub fn node(domain: &str, name: &str) -> Result<Node<ipc::Service>, OpenError> {
+    let cfg = config_for_domain(domain)?;
+    let node = NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(|e| OpenError(format!("node name `{name}`: {e:?}")))?)
+        .config(&cfg)
+        .create::<ipc::Service>()
+        .map_err(|e| {
+            let s = format!("{e:?}");
+            let hint = if s.contains("Permission") {
+                PERMISSION_HINT.to_string()
+            } else {
+                root_path_denied(&cfg).unwrap_or_default()
+            };
+            OpenError(format!(
+                "cannot create iceoryx2 node `{name}` in domain `{domain}`: {s}{hint}"
+            ))
+        })?;
+    let _ = node.try_cleanup_dead_nodes();
+    Ok(node)
+}
+
+/// Why a node cannot be created when iceoryx2 only says `InternalError`: the root path
+/// (`/tmp/iceoryx2`) exists but belongs to another user.
+fn root_path_denied(cfg: &Config) -> Option<String> {
+    use std::os::unix::fs::MetadataExt;
+    let root = cfg.global.root_path().to_string();
+    let md = std::fs::metadata(&root).ok()?;
+    // can this user create a file there? (std only: no libc access(2) in the payload crate)
+    let probe = std::path::Path::new(&root).join(format!(".margbus-probe-{}", std::process::id()));
+    let ok = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .map(|_| std::fs::remove_file(&probe))
+        .is_ok();
+    (!ok).then(|| {
+        format!(
+            ": permission denied on iceoryx2's root path {root} (owner uid {}, mode {:o}); \
+             run every margbus process as the same service user",
+            md.uid(),
+            md.mode() & 0o7777
+        )
+    })
+}
+
+const PERMISSION_HINT: &str = ": permission denied (iceoryx2 segments belong to the user that \
+created them; run every margbus process as the same service user)";
+
+fn verifier() -> AttributeVerifier {
+    let key = |k: &str| AttributeKey::try_from(k).expect("static key fits");
+    let val = |v: &str| AttributeValue::try_from(v).expect("static value fits");
+    AttributeVerifier::new()
+        .require(
+            &key(ATTR_PAYLOAD_VERSION),
+            &val(&PAYLOAD_VERSION.to_string()),
+        )
+        .and_then(|v| v.require(&key(ATTR_FRAME), &val(FRAME)))
+        .expect("two attributes fit")
+}
+
+fn explain<E: fmt::Debug>(what: &str, e: E) -> OpenError {
+    let s = format!("{e:?}");
+    let hint = if s.contains("IncompatibleAttributes") || s.contains("IncompatibleTypes") {
+        format!(
+            ": the service exists with another payload version or layout (this process speaks \
+             {ATTR_PAYLOAD_VERSION} = {PAYLOAD_VERSION}); stop the other processes or rebuild them from the same margbus version"
+        )
+    } else if s.contains("Permission") {
+        PERMISSION_HINT.to_string()
+    } else {
+        String::new()
+    };
+    OpenError(format!("cannot open `{what}`: {s}{hint}"))
+}
+
+/// The publish-subscribe and event services of one margbus topic.
+pub struct Topic<T: core::fmt::Debug + ZeroCopySend + 'static> {
+    /// The publish-subscribe service (payload `T`).
+    pub pubsub: publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    /// The event service of the same name, notified after every sample.
+    pub event: event::PortFactory<ipc::Service>,
+    /// The service name (`margbus/marg`, `margbus/attitude/<name>`, …).
+    pub name: String,
+}
+
+type Port<P> = Result<P, OpenError>;
+
+impl<T: core::fmt::Debug + ZeroCopySend + 'static> Topic<T> {
+    /// A subscriber with the margbus buffer (1 s at 2 kHz) that starts with the next sample.
+    pub fn subscriber(&self) -> Port<iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>> {
+        self.subscriber_with_history(0)
+    }
+
+    /// A subscriber that is also handed the last `history` samples the publisher sent before
+    /// it connected (at most the service's history size: [`MARG_HISTORY`] on `margbus/marg`,
+    /// 0 elsewhere). A restarted estimator uses them for a warm start.
+    pub fn subscriber_with_history(
+        &self,
+        history: usize,
+    ) -> Port<iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>> {
+        self.pubsub
+            .subscriber_builder()
+            .buffer_size(SUBSCRIBER_BUFFER)
+            .history_request(history)
+            .create()
+            .map_err(|e| OpenError(format!("cannot subscribe to {}: {e:?}", self.name)))
+    }
+
+    /// A publisher (a topic has one writer; see `MAX_PUBLISHERS`).
+    pub fn publisher(&self) -> Port<iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>> {
+        self.pubsub
+            .publisher_builder()
+            .create()
+            .map_err(|e| OpenError(format!("cannot publish on {}: {e:?}", self.name)))
+    }
+
+    /// A listener on the topic's sample event.
+    pub fn listener(&self) -> Port<iceoryx2::port::listener::Listener<ipc::Service>> {
+        self.event
+            .listener_builder()
+            .create()
+            .map_err(|e| OpenError(format!("cannot listen on {}: {e:?}", self.name)))
+    }
+
+    /// A notifier on the topic's sample event (notify [`sample_event`] after each sample).
+    pub fn notifier(&self) -> Port<iceoryx2::port::notifier::Notifier<ipc::Service>> {
+        self.event
+            .notifier_builder()
+            .create()
+            .map_err(|e| OpenError(format!("cannot notify on {}: {e:?}", self.name)))
+    }
+
+    /// Subscribers connected now.
+    pub fn subscribers(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory;
+        self.pubsub.dynamic_config().number_of_subscribers()
+    }
+}
+
+fn open_topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    history: usize,
+) -> Result<Topic<T>, OpenError> {
+    let sn: ServiceName = name
+        .try_into()
+        .map_err(|e| OpenError(format!("service name `{name}`: {e:?}")))?;
+    let pubsub = node
+        .service_builder(&sn)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+        .history_size(history)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create_with_attributes(&verifier())
+        .map_err(|e| explain(name, e))?;
+    let event = node
+        .service_builder(&sn)
+        .event()
+        .max_nodes(MAX_NODES)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_notifiers(MAX_PUBLISHERS)
+        .open_or_create_with_attributes(&verifier())
+        .map_err(|e| explain(name, e))?;
+    Ok(Topic {
+        pubsub,
+        event,
+        name: name.to_string(),
+    })
+}
+
+/// `margbus/marg`.
+pub fn open_marg(node: &Node<ipc::Service>) -> Result<Topic<MargSample>, OpenError> {
+    open_topic(node, MARG_SERVICE, MARG_HISTORY)
+}
+
+/// `margbus/attitude/<estimator>`.
+pub fn open_attitude(
+    node: &Node<ipc::Service>,
+    estimator: &str,
+) -> Result<Topic<Attitude>, OpenError> {
+    open_topic(node, &format!("{ATTITUDE_SERVICE_PREFIX}{estimator}"), 0)
+}
+
+/// The event id every publisher notifies after a sample.
+pub fn sample_event() -> EventId {
+    EventId::new(EVENT_SAMPLE)
+}

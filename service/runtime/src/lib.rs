@@ -1,0 +1,127 @@
+//! margbus-runtime: what margbus's processes share, beside the payloads of `margbus-msg`.
+//!
+//! * The clock: [`now_ns`] (CLOCK_MONOTONIC) and [`sleep_until_ns`] (ABSTIME, drift-free
+//!   periodic loops), and [`termination_requested`] (SIGINT/SIGTERM, read without a syscall).
+//! * [`wait`]: how a reader waits for the next sample (event, timer, poll).
+//! * [`rt`]: real-time set-up (CPU pinning, SCHED_FIFO, mlockall) as asked and as granted.
+//! * [`stats`]: HdrHistogram latency stages and the JSON summaries.
+//! * [`cli_config`]: clap arguments that may also come from a TOML file.
+//! * [`calfile`]: the calibration file the ingest applies.
+//! * Domain clean-up: [`domain_resources`] and [`cleanup_domain`], so nothing of a domain stays
+//!   in `/dev/shm` after its processes exit.
+//!
+//! A plug-in needs none of this: `margbus-msg` alone speaks the services.
+
+pub mod calfile;
+pub mod cli_config;
+pub mod rt;
+pub mod stats;
+pub mod wait;
+
+use iceoryx2::prelude::*;
+use margbus_msg::{config_for_domain, OpenError};
+
+/// CLOCK_MONOTONIC now, ns.
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given; CLOCK_MONOTONIC always exists.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until the CLOCK_MONOTONIC instant `t_ns` (absolute: drift-free periodic loops).
+pub fn sleep_until_ns(t_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: a valid absolute timespec; a null remainder is allowed with TIMER_ABSTIME.
+        let r = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                core::ptr::null_mut(),
+            )
+        };
+        if r != libc::EINTR {
+            break;
+        }
+        if termination_requested() {
+            break;
+        }
+    }
+}
+
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// SIGINT or SIGTERM has arrived (iceoryx2's handler, installed by every node). Sticky: iceoryx2
+/// resets its own flag when read, and a process asks from more than one place.
+pub fn termination_requested() -> bool {
+    use std::sync::atomic::Ordering;
+    if STOP.load(Ordering::Relaxed) {
+        return true;
+    }
+    let now = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    if now {
+        STOP.store(true, Ordering::Relaxed);
+    }
+    now
+}
+
+/// Files of `domain` that iceoryx2 left in `/dev/shm` and its root path (`/tmp/iceoryx2`):
+/// every name that starts with the domain's prefix `mb_<domain>_`.
+pub fn domain_resources(domain: &str) -> Vec<std::path::PathBuf> {
+    let prefix = format!("mb_{domain}_");
+    let mut found = Vec::new();
+    let root = Config::global_config().global.root_path();
+    let root = std::path::PathBuf::from(root.to_string());
+    fn walk(dir: &std::path::Path, prefix: &str, found: &mut Vec<std::path::PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(p);
+            } else if p.is_dir() {
+                walk(&p, prefix, found);
+            }
+        }
+    }
+    walk(std::path::Path::new("/dev/shm"), &prefix, &mut found);
+    walk(&root, &prefix, &mut found);
+    found.sort();
+    found
+}
+
+/// After every process of `domain` has exited: removes what crashed (SIGKILLed) processes
+/// left behind (iceoryx2's dead-node cleanup) and the domain's persistent node counter (the
+/// `…node.<version>.global_mgmt` segment iceoryx2 keeps by design), so nothing of the domain
+/// stays in `/dev/shm` or the iceoryx2 root path. Returns what is still there (empty when
+/// clean). Must not run while a process of the domain is alive: that is the caller's promise
+/// (the launcher calls it after its children exited; tests after theirs).
+pub fn cleanup_domain(domain: &str) -> Result<Vec<std::path::PathBuf>, OpenError> {
+    let cfg = config_for_domain(domain)?;
+    {
+        // a node of our own runs iceoryx2's dead-node cleanup over the whole domain
+        let n = NodeBuilder::new()
+            .config(&cfg)
+            .create::<ipc::Service>()
+            .map_err(|e| OpenError(format!("cannot create a node in `{domain}`: {e:?}")))?;
+        let _ = n.try_cleanup_dead_nodes();
+        let _ = Node::<ipc::Service>::list(&cfg, |info| {
+            if let NodeState::Dead(dead) = info {
+                let _ = dead.try_remove_stale_resources();
+            }
+            CallbackProgression::Continue
+        });
+    }
+    // SAFETY: iceoryx2 requires that no other process uses the domain; see the doc above.
+    let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) };
+    Ok(domain_resources(domain))
+}
