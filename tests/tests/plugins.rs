@@ -154,3 +154,117 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
         "live {rmse_live:.3}° vs offline {rmse_off:.3}°"
     );
 }
+
+#[test]
+fn the_minimal_plugin_crate_depends_on_margbus_msg_alone() {
+    // its normal dependencies, with iceoryx2's own subtree left out: iceoryx2 0.10 itself
+    // depends on toml (it reads iceoryx2.toml), unconditionally; margbus-msg adds nothing
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let tree = |extra: &[&str]| {
+        let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+        c.current_dir(&root).args([
+            "tree",
+            "--offline",
+            "-p",
+            "margbus-minimal-plugin",
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+        ]);
+        let out = c.args(extra).output().expect("cargo tree runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let own: Vec<String> = tree(&["--prune", "iceoryx2"])
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap_or("").to_string())
+        .collect();
+    assert_eq!(own, ["margbus-minimal-plugin", "margbus-msg"], "{own:?}");
+    let all = tree(&[]);
+    for name in [
+        "clap",
+        "hdrhistogram",
+        "core_affinity",
+        "margbus-runtime",
+        "serde_json",
+    ] {
+        assert!(
+            !all.lines().any(|l| l.starts_with(&format!("{name} "))),
+            "{name} in the plug-in's tree:\n{all}"
+        );
+    }
+}
+
+#[test]
+fn a_plugin_on_margbus_msg_alone_answers_every_sample_with_its_attitude() {
+    let (dom, out) = (domain("minplug"), scratch("minplug"));
+    let o = out.to_str().unwrap();
+    let logger = start(
+        "margbus-logger",
+        &[
+            "--domain",
+            &dom,
+            "--attitude",
+            "triad",
+            "--out",
+            o,
+            "--no-mcap",
+        ],
+    );
+    let plugin = start(
+        "margbus-minimal-plugin",
+        &["--domain", &dom, "--name", "triad"],
+    );
+    let summary = out.join("ingest.json");
+    let ingest = start(
+        "margbus-ingest",
+        &[
+            "--domain",
+            &dom,
+            "--wait-subscribers",
+            "2",
+            "--seconds",
+            "2",
+            "--summary",
+            summary.to_str().unwrap(),
+            "sim",
+            "--rest",
+        ],
+    );
+    ingest.wait_clean(Duration::from_secs(20));
+    std::thread::sleep(Duration::from_millis(100));
+    let said = plugin.stop();
+    logger.stop();
+    assert_domain_clean(&dom);
+    let published = read_json(&summary)["samples_published"].as_u64().unwrap();
+    assert!(published > 3000, "{published}");
+    let (_, marg) = read_csv_strict(&out.join("marg.csv"));
+    let (_, att) = read_csv_strict(&out.join("attitude_triad.csv"));
+    // one attitude per sample, in order, each valid; one sample's TRIAD carries that
+    // sample's noise (the simulator's at 2 kHz), so its error scatters about the truth
+    assert_eq!(att.len() as u64, published, "{said}");
+    let truth = |r: &Vec<f64>| Quat::new(r[10], r[11], r[12], r[13]);
+    let mut errors = Vec::new();
+    for (k, (a, m)) in att.iter().zip(&marg).enumerate() {
+        assert_eq!(a[1] as usize, k, "source_seq");
+        assert!((a[7] as u32) & margbus_msg::attitude_flags::ATTITUDE_VALID != 0);
+        let e = Q_NED_TO_ENU
+            .mul(&Quat::new(a[3], a[4], a[5], a[6]))
+            .angle_to(&truth(m))
+            .to_degrees();
+        errors.push(e);
+    }
+    errors.sort_by(f64::total_cmp);
+    let (median, p99) = (errors[errors.len() / 2], errors[errors.len() * 99 / 100]);
+    eprintln!("TRIAD error at rest: median {median:.2}°, p99 {p99:.2}°");
+    assert!(
+        median < 3.0 && p99 < 10.0,
+        "median {median:.2}°, p99 {p99:.2}°"
+    );
+    assert!(said.contains("\"gaps\":0"), "{said}");
+}
