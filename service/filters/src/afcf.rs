@@ -269,14 +269,17 @@ impl Afcf {
         Ok(f)
     }
 
+    /// The parameters it was built with.
     pub fn params(&self) -> &Params {
         &self.params
     }
 
+    /// The state (attitude, gains, the last `e_a`, `e_m`).
     pub fn state(&self) -> &State {
         &self.state
     }
 
+    /// Replaces the state (a warm start, or a test that needs a given one).
     pub fn set_state(&mut self, s: State) {
         self.state = s;
     }

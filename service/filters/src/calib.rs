@@ -12,27 +12,61 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum CalibError {
     /// Not every face was seen; the mask has bit `Face::index()` set for each one present.
-    MissingFaces { present_mask: u8 },
+    MissingFaces {
+        /// Bit `Face::index()` set for each face present.
+        present_mask: u8,
+    },
     /// The six face means give a singular sensitivity matrix.
     SingularAccel,
     /// A gyro bias component exceeds the datasheet limit (rad/s).
-    GyroBiasTooLarge { bias: [f64; 3], limit: f64 },
+    GyroBiasTooLarge {
+        /// The estimate, rad/s.
+        bias: [f64; 3],
+        /// The limit, rad/s.
+        limit: f64,
+    },
     /// No static window was pooled for the gyro bias.
     NoStaticWindow,
     /// Fewer magnetometer samples than the fit needs.
-    TooFewMagSamples { got: usize, need: usize },
+    TooFewMagSamples {
+        /// Samples taken.
+        got: usize,
+        /// Samples the fit needs.
+        need: usize,
+    },
     /// The least-squares system is rank deficient (poor orientation coverage).
     MagDegenerate,
     /// `M` has a non-positive eigenvalue: the data is not an ellipsoid (poor coverage).
-    NotAnEllipsoid { eigenvalues: [f64; 3] },
+    NotAnEllipsoid {
+        /// The eigenvalues of `M`.
+        eigenvalues: [f64; 3],
+    },
     /// Fit residual `std(|h|)/B_ref` above the limit.
-    MagResidualTooHigh { residual: f64, limit: f64 },
+    MagResidualTooHigh {
+        /// The residual.
+        residual: f64,
+        /// The limit.
+        limit: f64,
+    },
     /// Ratio of the longest to the shortest ellipsoid radius above the limit.
-    RadiiRatioTooHigh { ratio: f64, limit: f64 },
+    RadiiRatioTooHigh {
+        /// The ratio.
+        ratio: f64,
+        /// The limit.
+        limit: f64,
+    },
     /// Condition number of the (conditioned) design matrix above the limit.
-    IllConditioned { cond: f64, limit: f64 },
+    IllConditioned {
+        /// The condition number.
+        cond: f64,
+        /// The limit.
+        limit: f64,
+    },
     /// The session's magnetometer buffer filled up before the turns were complete.
-    MagBufferFull { capacity: usize },
+    MagBufferFull {
+        /// The buffer's capacity, samples.
+        capacity: usize,
+    },
 }
 
 impl core::fmt::Display for CalibError {
@@ -109,15 +143,18 @@ pub struct Stats3 {
 }
 
 impl Stats3 {
+    /// Adds one sample (Welford: one pass, no buffer).
     pub fn push(&mut self, x: &Vec3) {
         self.n += 1;
         let d = x - self.mean;
         self.mean += d / self.n as f64;
         self.m2 += d.component_mul(&(x - self.mean));
     }
+    /// Samples added.
     pub fn count(&self) -> u64 {
         self.n
     }
+    /// Mean per axis (0 before the first sample).
     pub fn mean(&self) -> Vec3 {
         self.mean
     }
@@ -136,11 +173,14 @@ impl Stats3 {
 /// +g along the axis) or down.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Face {
+    /// The axis: 0 = x, 1 = y, 2 = z.
     pub axis: u8,
+    /// The axis points up (specific force +g along it).
     pub up: bool,
 }
 
 impl Face {
+    /// The six faces, in `index()` order: +X, −X, +Y, −Y, +Z, −Z.
     pub const ALL: [Face; 6] = [
         Face { axis: 0, up: true },
         Face { axis: 0, up: false },
@@ -150,10 +190,12 @@ impl Face {
         Face { axis: 2, up: false },
     ];
 
+    /// Position in [`Face::ALL`], 0 to 5.
     pub fn index(self) -> usize {
         2 * self.axis as usize + (!self.up) as usize
     }
 
+    /// `+X`, `-X`, … for an operator.
     pub fn name(self) -> &'static str {
         ["+X", "-X", "+Y", "-Y", "+Z", "-Z"][self.index()]
     }
@@ -229,13 +271,18 @@ pub fn is_still(acc: &Stats3, gyro: &Stats3, th: &Thresholds) -> bool {
 /// Accelerometer calibration: forward model `raw = S f + b`, correction `f = K raw − B`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AccelCalibration {
+    /// Sensitivity (scale and misalignment) of the forward model.
     pub s: Matrix3<f64>,
+    /// Bias of the forward model, accelerometer units.
     pub b: Vec3,
+    /// Correction matrix, `S⁻¹`.
     pub k: Matrix3<f64>,
+    /// Correction offset, `S⁻¹ b`.
     pub b_corr: Vec3,
 }
 
 impl AccelCalibration {
+    /// No correction: `f = raw`.
     pub fn identity() -> Self {
         AccelCalibration {
             s: Matrix3::identity(),
@@ -245,6 +292,7 @@ impl AccelCalibration {
         }
     }
 
+    /// The corrected specific force of a raw reading.
     pub fn apply(&self, raw: &Vec3) -> Vec3 {
         self.k * raw - self.b_corr
     }
@@ -292,6 +340,7 @@ impl GyroBias {
         self.n += window.count();
     }
 
+    /// The pooled bias, refused if a component exceeds `limit` (rad/s) or no window was added.
     pub fn finish(&self, limit: f64) -> Result<Vec3, CalibError> {
         if self.n == 0 {
             return Err(CalibError::NoStaticWindow);
@@ -339,22 +388,29 @@ impl Default for EllipsoidLimits {
 pub struct MagQuality {
     /// `std(|h|)/B_ref` over the fitted samples.
     pub residual: f64,
+    /// Longest over shortest ellipsoid radius.
     pub radii_ratio: f64,
+    /// Condition number of the conditioned design matrix.
     pub cond: f64,
+    /// Samples fitted.
     pub samples: usize,
 }
 
 /// Magnetometer calibration: `h = W (raw − c)`, with `|h| = m0` on the fitted data.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MagCalibration {
+    /// Soft-iron correction (symmetric).
     pub w: Matrix3<f64>,
+    /// Hard-iron offset, raw units.
     pub c: Vec3,
     /// Reference magnitude `B_ref` (the AFCF's `m0`).
     pub m0: f64,
+    /// How well the fit holds.
     pub quality: MagQuality,
 }
 
 impl MagCalibration {
+    /// The corrected field of a raw reading.
     pub fn apply(&self, raw: &Vec3) -> Vec3 {
         self.w * (raw - self.c)
     }
@@ -496,7 +552,9 @@ pub fn fit_ellipsoid(
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SessionConfig {
+    /// Stillness and face thresholds.
     pub thresholds: Thresholds,
+    /// Limits the magnetometer fit must meet.
     pub ellipsoid: EllipsoidLimits,
     /// Length of a static face window, s.
     pub window_s: f64,
@@ -521,9 +579,11 @@ impl Default for SessionConfig {
 /// The full result.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Calibration {
+    /// Accelerometer correction.
     pub accel: AccelCalibration,
     /// Gyro bias, rad/s: `w = w_raw − gyro_bias`.
     pub gyro_bias: Vec3,
+    /// Magnetometer correction.
     pub mag: MagCalibration,
     /// Largest accelerometer residual `| |f| − g |` over the six face means, after correction
     /// (accelerometer units).
@@ -537,7 +597,10 @@ pub struct Calibration {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Event {
     /// Waiting for a still face; `progress` of the window in [0, 1).
-    Collecting { progress: f64 },
+    Collecting {
+        /// Fraction of the window collected, 0 to 1.
+        progress: f64,
+    },
     /// The window was not still: hold the unit steady.
     NotStill,
     /// Still, but no face is level within `delta_a`.
@@ -547,9 +610,19 @@ pub enum Event {
     /// Face accepted; now turn about the vertical.
     FaceAccepted(Face),
     /// Turning on `face`: degrees covered so far.
-    Turning { face: Face, degrees: f64 },
+    Turning {
+        /// The face held.
+        face: Face,
+        /// Degrees turned about the vertical so far.
+        degrees: f64,
+    },
     /// The turn on `face` is complete; `faces_done` of 6.
-    TurnComplete { face: Face, faces_done: usize },
+    TurnComplete {
+        /// The face held.
+        face: Face,
+        /// Faces complete, of 6.
+        faces_done: usize,
+    },
     /// All six faces and turns are in: the solved calibration or the reason it was refused.
     Complete(Result<Calibration, CalibError>),
     /// Nothing more to do (after `Complete`).
@@ -581,6 +654,7 @@ pub struct Session<const N: usize> {
 }
 
 impl<const N: usize> Session<N> {
+    /// A session waiting for its first face.
     pub fn new(cfg: SessionConfig) -> Self {
         Session {
             cfg,

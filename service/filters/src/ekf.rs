@@ -41,11 +41,14 @@ pub struct Params {
     /// Magnetic dip of the reference field `m_ref = (cos dip, 0, sin dip)`, rad; `None` takes it
     /// from the first (a, m) pair, which should then be recorded at rest.
     pub mag_dip_rad: Option<f64>,
+    /// How the state starts at the first sample.
     pub init: Init,
     /// Gated variant: skip a block whose norm error is at or beyond `e2`, inflate its R by
     /// `1 / max(f(e), 0.01)` inside the ramp.
     pub gated: bool,
+    /// Norm error where the gated variant starts to inflate R.
     pub e1: f64,
+    /// Norm error at and beyond which the gated variant skips the block.
     pub e2: f64,
     /// Local gravity in accelerometer units.
     pub g_ref: f64,
@@ -76,6 +79,7 @@ impl Default for Params {
 }
 
 impl Params {
+    /// Checks every value; the error names the first one out of range.
     pub fn validate(&self) -> Result<(), ParamError> {
         let pos = |k, v: f64| {
             if v > 0.0 && v.is_finite() {
@@ -111,15 +115,23 @@ impl Params {
 /// EKF state: `x = [q; b_g]` and its covariance.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct State {
+    /// Attitude, body → NED.
     pub q: Quat,
+    /// Gyro bias estimate, rad/s.
     pub bias: Vec3,
+    /// Error covariance of `[q; b_g]`.
     pub p: Mat7,
+    /// The first sample has been taken.
     pub initialized: bool,
+    /// The heading has been initialised from the field.
     pub heading_valid: bool,
+    /// Reference field direction in NED (from the dip, or the first sample).
     pub m_ref: Option<Vec3>,
+    /// Reference field magnitude for gating (the first sample's unless given).
     pub m0: Option<f64>,
 }
 
+/// The comparison EKF (SPEC §9): 7 states, quaternion and gyro bias.
 #[derive(Clone, Debug)]
 pub struct Ekf {
     params: Params,
@@ -127,6 +139,7 @@ pub struct Ekf {
 }
 
 impl Ekf {
+    /// A filter before its first sample; refuses parameters out of range.
     pub fn new(params: Params) -> Result<Self, ParamError> {
         params.validate()?;
         Ok(Ekf {
@@ -145,10 +158,12 @@ impl Ekf {
         })
     }
 
+    /// The parameters it was built with.
     pub fn params(&self) -> &Params {
         &self.params
     }
 
+    /// The state.
     pub fn state(&self) -> &State {
         &self.state
     }

@@ -61,18 +61,22 @@ flag_bits! {
 }
 
 impl Flags {
+    /// No flag set.
     pub const EMPTY: Flags = Flags(0);
 
+    /// Every flag of `other` is set.
     #[inline(always)]
     pub fn contains(self, other: Flags) -> bool {
         self.0 & other.0 == other.0
     }
 
+    /// Sets the flags of `other`.
     #[inline(always)]
     pub fn insert(&mut self, other: Flags) {
         self.0 |= other.0;
     }
 
+    /// Sets (`on`) or clears the flags of `other`.
     #[inline(always)]
     pub fn set(&mut self, other: Flags, on: bool) {
         if on {

@@ -8,7 +8,35 @@
 //!
 //! `no_std`, no allocation; the update paths never panic and never return a non-finite or
 //! non-unit quaternion, whatever they are fed (SPEC §8).
+//!
+//! Every filter has the same shape: `Params` (physical units, documented defaults, checked
+//! by `new`), derived coefficients, a `Copy` state, and an [`Estimate`] per update whose
+//! [`Flags`] say why the update did what it did. [`plus::AfcfPlus`] is the estimator's
+//! default: AFCF's first-sample start, then corrections that recover from a start in motion
+//! (`docs/accuracy.md`).
+//!
+//! # The smallest filter loop
+//!
+//! ```
+//! use margbus_filters::plus::{AfcfPlus, Params};
+//! use margbus_filters::{AttitudeFilter, Flags, Vec3};
+//!
+//! let mut filter = AfcfPlus::new(Params::default()).expect("the defaults are valid");
+//! // a sensor at rest, level, facing magnetic north, at 100 Hz: gyro (rad/s), specific
+//! // force (m/s², body FRD: up reads −z) and field (µT), with a small gyro bias
+//! let (w, f, h) = (Vec3::new(0.002, 0.0, 0.0), Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
+//! let first = filter.update(&w, &f, &h, 0.01);
+//! // valid at the first sample (AFCF's two-vector start)
+//! assert!(first.flags.contains(Flags::ATTITUDE_VALID | Flags::HEADING_VALID));
+//! let mut e = first;
+//! for _ in 0..1000 {
+//!     e = filter.update(&w, &f, &h, 0.01);
+//! }
+//! // body → NED, scalar first: still level and north after 10 s of a biased gyro
+//! assert!(e.q.angle_to(&margbus_filters::Quat::IDENTITY) < 0.5_f64.to_radians());
+//! ```
 #![cfg_attr(not(feature = "std"), no_std)]
+#![warn(missing_docs)]
 #![forbid(unsafe_code)]
 // `!(x > eps)` is how this crate rejects NaN along with small values: a NaN fails every
 // comparison, so the negated form is the one that is right for non-finite input.
@@ -61,11 +89,14 @@ pub trait AttitudeFilter {
 /// A parameter value out of its accepted range: `key` names it, `reason` says what is accepted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ParamError {
+    /// The parameter, as named in `Params` and the TOML file.
     pub key: &'static str,
+    /// What is accepted.
     pub reason: &'static str,
 }
 
 impl ParamError {
+    /// The error for `key`.
     pub const fn new(key: &'static str, reason: &'static str) -> Self {
         ParamError { key, reason }
     }

@@ -9,14 +9,18 @@ use crate::quat::{Quat, Vec3};
 /// same sign).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Branch {
+    /// The branch for `α ≥ 0`.
     AlphaNonNegative,
+    /// The branch for `α < 0`.
     AlphaNegative,
 }
 
 /// A solution and how it was found.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Solution {
+    /// The attitude, body → nav.
     pub q: Quat,
+    /// Which branch produced it.
     pub branch: Branch,
     /// The C17 guard rotated the references by 180° about nav z.
     pub rotated: bool,

@@ -29,10 +29,12 @@ pub struct Rms {
 }
 
 impl Rms {
+    /// Adds one value.
     pub fn push(&mut self, x: f64) {
         self.sum_sq += x * x;
         self.n += 1;
     }
+    /// Values added.
     pub fn count(&self) -> u64 {
         self.n
     }

@@ -65,8 +65,9 @@ pub struct Params {
     pub tau_acc_s: f64,
     /// Heading correction time constant, s.
     pub tau_mag_s: f64,
-    /// Rest detection: gyro deviation limit, rad/s, and specific-force deviation limit, m/s².
+    /// Rest detection: the gyro's deviation limit, rad/s ...
     pub rest_gyro_rad_s: f64,
+    /// ... and the specific force's, m/s².
     pub rest_acc_m_s2: f64,
     /// Time the rest conditions must hold, s.
     pub rest_s: f64,
@@ -87,9 +88,10 @@ pub struct Params {
     pub bias_acc_dev_m_s2: f64,
     /// Largest bias estimate, rad/s per axis.
     pub bias_max_rad_s: f64,
-    /// Magnetic disturbance: relative norm limit, and limit on the change of sin(dip)
-    /// (0.15 is about 10° of dip at a 55° reference dip).
+    /// Magnetic disturbance: the field's norm limit, relative to the tracked norm.
     pub mag_norm_tol: f64,
+    /// Magnetic disturbance: the limit on the change of sin(dip) (0.15 is about 10° of dip
+    /// at a 55° reference dip).
     pub mag_dip_tol_rad: f64,
     /// Time constant of the tracked field reference, s.
     pub tau_mag_ref_s: f64,
@@ -103,6 +105,7 @@ pub struct Params {
     pub tau_start_s: f64,
     /// The heading's time constant while unsettled, s.
     pub tau_start_mag_s: f64,
+    /// The tilt's ramp, s.
     pub ramp_s: f64,
     /// The heading's ramp, s (the tilt's is `ramp_s`).
     pub ramp_mag_s: f64,
@@ -113,7 +116,9 @@ pub struct Params {
     /// of the specific force, reads sustained translation as tens of degrees of error, and
     /// gains sped up by it made BROAD's translation trial worse; see docs/accuracy.md.)
     pub tau_settle_s: f64,
+    /// The heading residual below which the heading settles.
     pub settle_heading: f64,
+    /// The heading residual above which the heading starts again.
     pub unsettle_heading: f64,
     /// While the heading is unsettled, a field reference rejected for this long is replaced
     /// by the present field (instead of after `mag_recover_s`), s.
@@ -165,6 +170,7 @@ impl Default for Params {
 }
 
 impl Params {
+    /// Checks every value; the error names the first one out of range.
     pub fn validate(&self) -> Result<(), ParamError> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         for (v, key) in [
@@ -218,7 +224,9 @@ impl Params {
 /// The state: `Copy`, resettable.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct State {
+    /// Attitude, body → NED.
     pub q: Quat,
+    /// Gyro bias estimate, rad/s (at rest and in motion).
     pub bias: Vec3,
     /// Magnitude of the low-passed navigation-frame specific force, m/s². After every
     /// step the filtered vector points straight up (the attitude was turned to make it so),
@@ -226,7 +234,9 @@ pub struct State {
     pub acc_lp: f64,
     /// `1 / acc_lp` (0 when it is below 1e-3 m/s²).
     inv_acc_lp: f64,
+    /// The first sample has been taken: the attitude is valid.
     pub init: bool,
+    /// The heading has been set from the field.
     pub heading_init: bool,
     /// Rest detection: low-passed gyro and specific force (body), time at rest.
     rest_w: Vec3,
@@ -236,9 +246,9 @@ pub struct State {
     mag_norm: f64,
     mag_dip: f64,
     mag_rejected_t: f64,
-    /// How settled the tilt and the heading are, 0 (just started, or a large residual) to
-    /// 1 (nominal gains).
+    /// How settled the tilt is, 0 (just started) to 1 (nominal gains).
     pub settle_acc: f64,
+    /// How settled the heading is, 0 (just started, or a large residual) to 1.
     pub settle_mag: f64,
     /// The low-passed heading residual (the heading error's sine).
     res_heading: f64,
@@ -430,6 +440,7 @@ fn limit(v: f64, m: f64) -> f64 {
 }
 
 impl AfcfPlus {
+    /// A filter before its first sample; refuses parameters out of range.
     pub fn new(p: Params) -> Result<Self, ParamError> {
         p.validate()?;
         let c = Coefficients {
@@ -489,6 +500,7 @@ impl AfcfPlus {
         }
     }
 
+    /// The state.
     pub fn state(&self) -> &State {
         &self.s
     }

@@ -12,9 +12,13 @@ pub type Vec3 = Vector3<f64>;
 /// need a unit quaternion say so.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Quat {
+    /// Scalar part.
     pub w: f64,
+    /// Vector part, x.
     pub x: f64,
+    /// Vector part, y.
     pub y: f64,
+    /// Vector part, z.
     pub z: f64,
 }
 
@@ -25,48 +29,58 @@ impl Default for Quat {
 }
 
 impl Quat {
+    /// No rotation.
     pub const IDENTITY: Quat = Quat::new(1.0, 0.0, 0.0, 0.0);
 
+    /// From its components, scalar first.
     #[inline(always)]
     pub const fn new(w: f64, x: f64, y: f64, z: f64) -> Self {
         Quat { w, x, y, z }
     }
 
+    /// From `[w, x, y, z]` (the payloads' layout).
     #[inline(always)]
     pub const fn from_array(a: [f64; 4]) -> Self {
         Quat::new(a[0], a[1], a[2], a[3])
     }
 
+    /// As `[w, x, y, z]`.
     #[inline(always)]
     pub const fn to_array(self) -> [f64; 4] {
         [self.w, self.x, self.y, self.z]
     }
 
+    /// The vector part `(x, y, z)`.
     #[inline(always)]
     pub fn vector(&self) -> Vec3 {
         Vec3::new(self.x, self.y, self.z)
     }
 
+    /// Four-component dot product.
     #[inline(always)]
     pub fn dot(&self, o: &Quat) -> f64 {
         self.w * o.w + self.x * o.x + self.y * o.y + self.z * o.z
     }
 
+    /// `|q|²`.
     #[inline(always)]
     pub fn norm_squared(&self) -> f64 {
         self.dot(self)
     }
 
+    /// `|q|`.
     #[inline(always)]
     pub fn norm(&self) -> f64 {
         math::sqrt(self.norm_squared())
     }
 
+    /// Every component times `s`.
     #[inline(always)]
     pub fn scale(&self, s: f64) -> Quat {
         Quat::new(self.w * s, self.x * s, self.y * s, self.z * s)
     }
 
+    /// Component-wise sum.
     #[inline(always)]
     pub fn add(&self, o: &Quat) -> Quat {
         Quat::new(self.w + o.w, self.x + o.x, self.y + o.y, self.z + o.z)
@@ -83,11 +97,13 @@ impl Quat {
         )
     }
 
+    /// `−q` (the same rotation).
     #[inline(always)]
     pub fn neg(&self) -> Quat {
         self.scale(-1.0)
     }
 
+    /// The conjugate: the inverse rotation of a unit quaternion.
     #[inline(always)]
     pub fn conj(&self) -> Quat {
         Quat::new(self.w, -self.x, -self.y, -self.z)
@@ -100,6 +116,7 @@ impl Quat {
         self.scale(1.0 / self.norm())
     }
 
+    /// Every component is finite.
     #[inline(always)]
     pub fn is_finite(&self) -> bool {
         self.w.is_finite() && self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
