@@ -3,7 +3,7 @@
 //!
 //! Issue 2's acceptance asks AFCF with default params to reach a mean total RMSE at most the
 //! published Madgwick mean (4.61 deg) on the five BROAD trials. It does not: measured 7.28 deg
-//! (README "Accuracy"; trial 16's sustained multi-g translation starves the norm-gated tilt
+//! (docs/accuracy.md; trial 16's sustained multi-g translation starves the norm-gated tilt
 //! correction while the gyro bias, which AFCF does not estimate, drifts it). The bounds below
 //! are regression guards at the measured figures, not that acceptance figure.
 
@@ -107,7 +107,7 @@ fn xio_recording_with_uneven_dt_runs_without_a_bad_output() {
 #[test]
 fn afcf_plus_is_as_accurate_as_vqf_on_broad() {
     // issue 7: mean total RMSE <= 1.68 deg (VQF 2.1.2's mean on these five files; measured
-    // 1.66, README "afcf-plus"), and every trial within 2x VQF's result on it
+    // 1.62, docs/accuracy.md), and every trial within 2x VQF's result on it
     let vqf = [1.99, 1.75, 0.74, 1.55, 2.38];
     let mut total = Vec::new();
     let mut every_sample = Vec::new();

@@ -14,7 +14,7 @@ pub enum FilterKind {
     /// The comparison EKF (SPEC §9), gated, two-vector init.
     Ekf,
     /// The default: AFCF's first-sample start with a non-starving tilt correction,
-    /// tracked-field heading and online gyro bias (README "afcf-plus").
+    /// tracked-field heading and online gyro bias (docs/accuracy.md).
     AfcfPlus,
 }
 

@@ -45,7 +45,7 @@ pub enum Adapt {
 /// rescaled to the actual `dt` so the time constant `tau = −dt_ref / ln(1 − mu0)` holds at any
 /// rate (SPEC §7, C16).
 ///
-/// `Default` is the profile chosen on real data (BROAD, 285.7 Hz; see README "Accuracy");
+/// `Default` is the profile chosen on real data (BROAD, 285.7 Hz; see `docs/accuracy.md`);
 /// [`Params::paper`] is the paper's literal setting and [`Params::spec`] the spec's defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -92,7 +92,7 @@ pub struct Params {
 
 impl Default for Params {
     fn default() -> Self {
-        // Chosen on the five BROAD trials by `margbus-tune` (README "Accuracy"): the best
+        // Chosen on the five BROAD trials by `margbus-tune` (`docs/accuracy.md`): the best
         // mean total RMSE among the sets that keep the adaptive ramp. Time constants: tilt
         // 2.0 s, heading 10.0 s, at any rate. The narrower ramp (0.05-0.1) rejects
         // accelerations that the paper's 0.1-0.2 lets through at full weight.

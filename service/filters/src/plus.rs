@@ -131,7 +131,7 @@ pub struct Params {
     /// The magnetometer stage and the rest detector run once per this interval, s, on the
     /// sample that ends it (with that interval's gains); the gyro and the tilt correction run
     /// on every sample. 0 runs them on every sample. The field and the bias change over
-    /// seconds, so 20 ms (50 Hz) loses nothing measurable (README) and saves most of their
+    /// seconds, so 20 ms (50 Hz) loses nothing measurable (`docs/accuracy.md`) and saves most of their
     /// cost at 2 kHz; an update that runs them costs what every update would.
     pub slow_period_s: f64,
 }
