@@ -39,6 +39,32 @@ pub struct Start {
     pub restart_every_s: Option<f64>,
 }
 
+/// The command-line options of [`Start`], shared by `margbus-eval` and `margbus-bench accuracy`.
+#[derive(Clone, Copy, Debug, Default, clap::Args)]
+pub struct StartArgs {
+    /// Drop the rows before S seconds, re-zero the time and start the filter on the first
+    /// kept row (a power-up in flight); 0 is the whole recording.
+    #[arg(long, value_name = "S")]
+    pub start_at: Option<f64>,
+    /// As --start-at, S seconds after the first row with movement = 1 and ground truth.
+    #[arg(long, value_name = "S", conflicts_with = "start_at")]
+    pub start_after_motion: Option<f64>,
+    /// Reset the filter every S seconds (the seed paper's restarts in flight) and score the
+    /// whole recording.
+    #[arg(long, value_name = "S")]
+    pub restart_every: Option<f64>,
+}
+
+impl From<StartArgs> for Start {
+    fn from(a: StartArgs) -> Start {
+        Start {
+            at_s: a.start_at,
+            after_motion_s: a.start_after_motion,
+            restart_every_s: a.restart_every,
+        }
+    }
+}
+
 impl Start {
     /// A crop or restarts are asked for (the report then speaks of an in-flight start).
     pub fn is_in_flight(&self) -> bool {

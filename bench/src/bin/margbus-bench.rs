@@ -57,15 +57,9 @@ enum Cmd {
         /// Filters to run (default: all).
         #[arg(long, value_delimiter = ',')]
         filters: Vec<String>,
-        /// Start every filter S seconds into each recording (a power-up in flight).
-        #[arg(long, value_name = "S")]
-        start_at: Option<f64>,
-        /// Start every filter S seconds after the first moving sample with ground truth.
-        #[arg(long, value_name = "S", conflicts_with = "start_at")]
-        start_after_motion: Option<f64>,
-        /// Reset every filter every S seconds and score the whole recording.
-        #[arg(long, value_name = "S")]
-        restart_every: Option<f64>,
+        /// Where every filter starts: the whole recording, or in flight.
+        #[command(flatten)]
+        start: margbus_bench::eval::StartArgs,
         #[arg(long, default_value = "target/bench-accuracy")]
         out: PathBuf,
     },
@@ -190,16 +184,10 @@ fn main() -> ExitCode {
             data,
             trials,
             filters,
-            start_at,
-            start_after_motion,
-            restart_every,
+            start,
             out,
         } => {
-            let start = margbus_bench::eval::Start {
-                at_s: start_at,
-                after_motion_s: start_after_motion,
-                restart_every_s: restart_every,
-            };
+            let start = margbus_bench::eval::Start::from(start);
             let data = data.unwrap_or_else(|| data_dir().join("broad"));
             let filters = if filters.is_empty() {
                 accuracy::all_filters()

@@ -38,17 +38,8 @@ struct Cli {
     /// Override the AFCF/FCF magnetometer gain per sample at dt_ref (0 < mu <= 1).
     #[arg(long)]
     mu_m0: Option<f64>,
-    /// Drop the rows before S seconds, re-zero the time and start the filter on the first
-    /// kept row (a power-up in flight); 0 is the whole recording.
-    #[arg(long, value_name = "S")]
-    start_at: Option<f64>,
-    /// As --start-at, S seconds after the first row with movement = 1 and ground truth.
-    #[arg(long, value_name = "S", conflicts_with = "start_at")]
-    start_after_motion: Option<f64>,
-    /// Reset the filter every S seconds (the seed paper's restarts in flight) and score the
-    /// whole recording.
-    #[arg(long, value_name = "S")]
-    restart_every: Option<f64>,
+    #[command(flatten)]
+    start: eval::StartArgs,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -74,11 +65,7 @@ fn main() -> ExitCode {
     if let Some(v) = cli.mu_m0 {
         ap.mu_m0 = v;
     }
-    let start = eval::Start {
-        at_s: cli.start_at,
-        after_motion_s: cli.start_after_motion,
-        restart_every_s: cli.restart_every,
-    };
+    let start = eval::Start::from(cli.start);
     if let Err(e) = start.validate() {
         eprintln!("margbus-eval: {e}");
         return ExitCode::from(2);
@@ -168,10 +155,12 @@ fn main() -> ExitCode {
                 eval::INCLINATION_CONVERGED_DEG,
                 c(report.inclination_converged_s)
             );
-            let at: Vec<String> = report
-                .error_at_s
+            let at: Vec<String> = eval::ERROR_AT_S
                 .iter()
-                .map(|(t, e)| format!("{t} s {}", e.map_or("n/a".into(), f)))
+                .map(|t| {
+                    let e = report.error_at_s.get(&format!("{t}")).copied().flatten();
+                    format!("{t} s {}", e.map_or("n/a".into(), f))
+                })
                 .collect();
             println!("error at      {}", at.join(", "));
             if report.restarts > 0 {

@@ -53,12 +53,8 @@ fn main() {
     }
 }
 
-/// Total RMSE per trial (degrees) of every parameter set, on all cores.
-fn score<P: Copy + Send + Sync, F: AttitudeFilter>(
-    grid: &[P],
-    trials: &[Recording],
-    build: impl Fn(&P) -> F + Sync,
-) -> Vec<(P, Vec<f64>)> {
+/// `f` of every item of `grid`, on all cores, in grid order.
+fn par_map<P: Sync, R: Send>(grid: &[P], f: impl Fn(&P) -> R + Sync) -> Vec<R> {
     let results = Mutex::new(Vec::new());
     let next = std::sync::atomic::AtomicUsize::new(0);
     std::thread::scope(|s| {
@@ -66,18 +62,30 @@ fn score<P: Copy + Send + Sync, F: AttitudeFilter>(
             s.spawn(|| loop {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let Some(p) = grid.get(i) else { break };
-                let per: Vec<f64> = trials
-                    .iter()
-                    .map(|rec| eval::evaluate(&mut build(p), rec).0.total_rmse_deg)
-                    .collect();
-                results.lock().unwrap().push((i, *p, per));
+                let r = f(p);
+                results.lock().unwrap().push((i, r));
             });
         }
     });
     let mut r = results.into_inner().unwrap();
-    // grid order first, so that ties in the mean sort the same way on every run
     r.sort_by_key(|x| x.0);
-    let mut r: Vec<_> = r.into_iter().map(|(_, p, per)| (p, per)).collect();
+    r.into_iter().map(|x| x.1).collect()
+}
+
+/// Total RMSE per trial (degrees) of every parameter set, on all cores, best mean first.
+fn score<P: Copy + Send + Sync, F: AttitudeFilter>(
+    grid: &[P],
+    trials: &[Recording],
+    build: impl Fn(&P) -> F + Sync,
+) -> Vec<(P, Vec<f64>)> {
+    let per = par_map(grid, |p| -> Vec<f64> {
+        trials
+            .iter()
+            .map(|rec| eval::evaluate(&mut build(p), rec).0.total_rmse_deg)
+            .collect()
+    });
+    // grid order first, so that ties in the mean sort the same way on every run
+    let mut r: Vec<_> = grid.iter().copied().zip(per).collect();
     r.sort_by(|a, b| mean(&a.1).total_cmp(&mean(&b.1)));
     r
 }
@@ -379,7 +387,6 @@ mod in_flight {
     use margbus_filters::{AttitudeFilter, Ekf};
     use margbus_publisher::sim::{SimConfig, EPISODES};
     use margbus_publisher::Recording;
-    use std::sync::Mutex;
 
     /// Starts in motion, s after the first moving sample with ground truth: the scores
     /// average several, because one crop in fast motion is chaotic (a change confined to
@@ -444,24 +451,12 @@ mod in_flight {
 
     /// Every set's figures per trial, on all cores, in grid order.
     fn run_grid(grid: &[plus::Params], trials: &[Recording]) -> Vec<Vec<Figures>> {
-        let results = Mutex::new(Vec::new());
-        let next = std::sync::atomic::AtomicUsize::new(0);
-        std::thread::scope(|s| {
-            for _ in 0..std::thread::available_parallelism().map_or(2, |n| n.get()) {
-                s.spawn(|| loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(p) = grid.get(i) else { break };
-                    let per: Vec<Figures> = trials
-                        .iter()
-                        .map(|r| figures(&mut || Box::new(AfcfPlus::new(*p).unwrap()), r))
-                        .collect();
-                    results.lock().unwrap().push((i, per));
-                });
-            }
-        });
-        let mut r = results.into_inner().unwrap();
-        r.sort_by_key(|x| x.0);
-        r.into_iter().map(|x| x.1).collect()
+        super::par_map(grid, |p| {
+            trials
+                .iter()
+                .map(|r| figures(&mut || Box::new(AfcfPlus::new(*p).unwrap()), r))
+                .collect()
+        })
     }
 
     /// The simulator's checks a set must pass (`--filters afcf-plus,afcf,ekf` demo and
