@@ -224,3 +224,40 @@ fn reset_every_4_s_afcf_plus_has_the_lowest_mean_of_the_four() {
     let best = means.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
     assert_eq!(best.0, "afcf-plus", "{means:.2?}");
 }
+
+/// Inclination RMS (deg) over a recording's final rest: the rows after its last moving one,
+/// from 5 s after it.
+fn final_rest_inclination(
+    filter: &mut dyn AttitudeFilter,
+    rec: &margbus_publisher::Recording,
+) -> f64 {
+    let (_, q) = eval::evaluate(filter, rec);
+    let last = rec.rows.iter().rposition(|r| r.movement).unwrap();
+    let t0 = rec.rows[last].t_s + 5.0;
+    let mut rms = margbus_filters::metrics::Rms::default();
+    for (r, q) in rec.rows.iter().zip(&q).skip(last) {
+        if let (Some(t), true) = (r.q_sensor_to_enu, r.t_s >= t0) {
+            rms.push(margbus_filters::metrics::broad_errors(q, &t).2.to_degrees());
+        }
+    }
+    rms.value()
+}
+
+#[test]
+fn in_the_rest_after_the_motion_the_inclination_is_as_good_as_vqfs() {
+    // the other lab's pendulum showed afcf-plus's inclination 0.6-2.5° off in its final rest
+    // where VQF's was 0.15°; on BROAD's final rests it was 0.11-1.04° against VQF's
+    // 0.07-0.25° before the tilt got its own time constant at rest
+    for t in BROAD_TRIALS {
+        let rec = load(t);
+        let mine = final_rest_inclination(&mut AfcfPlus::new(Params::default()).unwrap(), &rec);
+        let vqf = final_rest_inclination(accuracy::build("vqf", 0.0035).unwrap().as_mut(), &rec);
+        assert!(mine <= 1.5 * vqf, "{t}: {mine:.2}° against VQF's {vqf:.2}°");
+        let slow = Params {
+            tau_acc_rest_s: 1e9,
+            ..Params::default()
+        };
+        let without = final_rest_inclination(&mut AfcfPlus::new(slow).unwrap(), &rec);
+        eprintln!("{t}: final rest inclination {mine:.2}° (without {without:.2}°), VQF {vqf:.2}°");
+    }
+}

@@ -691,6 +691,13 @@ mod in_flight {
                 },
             ),
             (
+                "the tilt at rest as slow as in motion",
+                plus::Params {
+                    tau_acc_rest_s: 1e9,
+                    ..d
+                },
+            ),
+            (
                 "heading starts as slowly as the tilt",
                 plus::Params {
                     tau_start_mag_s: d.tau_start_s,

@@ -9,7 +9,10 @@
 //! - **Tilt:** the specific force is carried into the navigation frame with the current
 //!   attitude and low-pass filtered there (time constant `tau_acc_s`). Translational
 //!   acceleration averages out in that frame, so the correction never has to be gated off; the
-//!   attitude is turned each step so that the filtered vector points up.
+//!   attitude is turned each step so that the filtered vector points up. While the rest
+//!   detector says still, the time constant is `tau_acc_rest_s` (1 s): the specific force is
+//!   then gravity alone (BROAD's final rests: inclination 0.08–0.31° RMS against 0.11–1.04°
+//!   without it; VQF 0.07–0.25°).
 //! - **Heading:** the field, in the navigation frame, turns the attitude about the vertical
 //!   only (never roll/pitch) toward magnetic north with time constant `tau_mag_s`. The field's
 //!   norm and dip are tracked slowly; a sample whose norm or dip is off the tracked reference
@@ -47,7 +50,7 @@
 //! motion run once per `slow_period_s` (20 ms), because the field, the bias and the
 //! settling change over seconds, not milliseconds; their gains are worked out once per
 //! interval length. The in-flight mechanisms add two additions per sample (the tilt
-//! corrections summed for the bias): 521 instructions per update on x86-64 against 512
+//! corrections summed for the bias): 522 instructions per update on x86-64 against 512
 //! before them (`bench/callgrind.sh`), 0.19 of VQF's.
 
 use crate::afcf::{self, Afcf};
@@ -65,6 +68,9 @@ pub struct Params {
     pub tau_acc_s: f64,
     /// Heading correction time constant, s.
     pub tau_mag_s: f64,
+    /// The tilt's time constant while the rest detector says still, s (at rest the specific
+    /// force is gravity alone, so it can be trusted quickly).
+    pub tau_acc_rest_s: f64,
     /// Rest detection: the gyro's deviation limit, rad/s ...
     pub rest_gyro_rad_s: f64,
     /// ... and the specific force's, m/s².
@@ -141,6 +147,7 @@ impl Default for Params {
         Params {
             tau_acc_s: 6.0,
             tau_mag_s: 16.0,
+            tau_acc_rest_s: 1.0,
             rest_gyro_rad_s: 2.0 * math::DEG,
             rest_acc_m_s2: 0.5,
             rest_s: 1.5,
@@ -176,6 +183,7 @@ impl Params {
         for (v, key) in [
             (self.tau_acc_s, "tau_acc_s"),
             (self.tau_mag_s, "tau_mag_s"),
+            (self.tau_acc_rest_s, "tau_acc_rest_s"),
             (self.rest_gyro_rad_s, "rest_gyro_rad_s"),
             (self.rest_acc_m_s2, "rest_acc_m_s2"),
             (self.rest_s, "rest_s"),
@@ -360,6 +368,7 @@ pub struct AfcfPlus {
     gain_dt: f64,
     k_acc: f64,
     k_acc_settle: f64,
+    k_acc_rest: bool,
     slow_gains: SlowGains,
 }
 
@@ -464,15 +473,29 @@ impl AfcfPlus {
             gain_dt: f64::NAN,
             k_acc: 0.0,
             k_acc_settle: 0.0,
+            k_acc_rest: false,
             slow_gains: SlowGains::NONE,
         })
     }
 
     fn set_gains(&mut self, dt: f64) {
         self.gain_dt = dt;
-        self.k_acc =
-            gain(dt / Self::tau_now(self.p.tau_acc_s, self.p.tau_start_s, self.s.settle_acc));
+        let rest = self.s.rest_t >= self.p.rest_s;
+        self.k_acc = gain(dt / Self::tau_acc(&self.p, self.s.settle_acc, rest));
         self.k_acc_settle = self.s.settle_acc;
+        self.k_acc_rest = rest;
+    }
+
+    /// The tilt's time constant: as far as it has settled, and no slower than
+    /// `tau_acc_rest_s` at rest.
+    #[inline(always)]
+    fn tau_acc(p: &Params, settle: f64, rest: bool) -> f64 {
+        let t = Self::tau_now(p.tau_acc_s, p.tau_start_s, settle);
+        if rest && p.tau_acc_rest_s < t {
+            p.tau_acc_rest_s
+        } else {
+            t
+        }
     }
 
     /// The time constant `tau` as far as `settle` has come from `tau_start_s`.
@@ -607,6 +630,7 @@ impl AfcfPlus {
                 // a start is unsettled: the fast tilt gain
                 self.k_acc = gain(dt / Self::tau_now(p.tau_acc_s, p.tau_start_s, 0.0));
                 self.k_acc_settle = 0.0;
+                self.k_acc_rest = false;
             }
             return self.estimate(fl);
         }
@@ -812,10 +836,13 @@ impl AfcfPlus {
         }
         if slow {
             s.tilt_sum = (0.0, 0.0);
-            if s.settle_acc != self.k_acc_settle {
-                // the tilt gain follows the settledness (at most once per slow step)
-                self.k_acc = gain(dt / Self::tau_now(p.tau_acc_s, p.tau_start_s, s.settle_acc));
+            let rest = s.rest_t >= p.rest_s;
+            if s.settle_acc != self.k_acc_settle || rest != self.k_acc_rest {
+                // the tilt gain follows the settledness and the rest detector (at most once
+                // per slow step)
+                self.k_acc = gain(dt / Self::tau_acc(p, s.settle_acc, rest));
                 self.k_acc_settle = s.settle_acc;
+                self.k_acc_rest = rest;
             }
         }
         let n2 = q.norm_squared();
