@@ -195,8 +195,8 @@ pub fn evaluate_from(
     Ok((r, q, cropped))
 }
 
-/// The first time `t` (relative to `t0`) such that every `(t, e)` sample in `[t, t + hold]` is
-/// within `limit` and the samples reach `t + hold`; `None` if there is none.
+/// The first time `t` such that every `(t, e)` sample in `[t, t + hold]` is within `limit`
+/// and the samples reach `t + hold`; `None` if there is none.
 pub fn converged_after(samples: &[(f64, f64)], limit: f64, hold: f64) -> Option<f64> {
     let mut since: Option<f64> = None;
     for &(t, e) in samples {

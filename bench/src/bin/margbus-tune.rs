@@ -571,10 +571,7 @@ mod in_flight {
         let v = vqf(trials);
         let results = run_grid(&grid, trials);
         let (ekf_demo, plain) = simulator_references();
-        let feasible: Vec<bool> = grid
-            .iter()
-            .map(|p| simulator_ok(p, &ekf_demo, &plain))
-            .collect();
+        let feasible = super::par_map(&grid, |p| simulator_ok(p, &ekf_demo, &plain));
         println!(
             "{} of {} sets pass the simulator's checks (demo below the EKF, A1 and M1); only \
              they are ranked and chosen",

@@ -354,6 +354,49 @@ impl SlowGains {
     }
 }
 
+/// The tilt gain per sample and what it was worked out for: the interval, how settled the
+/// tilt was, and whether it was at rest (at a fixed rate, once settled and in motion: once).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct TiltGain {
+    dt: f64,
+    settle: f64,
+    rest: bool,
+    k: f64,
+}
+
+impl TiltGain {
+    const NONE: TiltGain = TiltGain {
+        dt: f64::NAN,
+        settle: 0.0,
+        rest: false,
+        k: 0.0,
+    };
+
+    /// The gain for `dt`, the settledness and the rest state.
+    #[cold]
+    fn set(&mut self, p: &Params, dt: f64, settle: f64, rest: bool) {
+        let tau = AfcfPlus::tau_now(p.tau_acc_s, p.tau_start_s, settle);
+        let tau = if rest && p.tau_acc_rest_s < tau {
+            p.tau_acc_rest_s
+        } else {
+            tau
+        };
+        *self = TiltGain {
+            dt,
+            settle,
+            rest,
+            k: gain(dt / tau),
+        };
+    }
+
+    /// Worked out again if the settledness or the rest state changed (once per slow step).
+    fn follow(&mut self, p: &Params, settle: f64, rest: bool) {
+        if settle != self.settle || rest != self.rest {
+            self.set(p, self.dt, settle, rest);
+        }
+    }
+}
+
 /// The filter.
 #[derive(Clone, Debug)]
 pub struct AfcfPlus {
@@ -363,12 +406,7 @@ pub struct AfcfPlus {
     /// AFCF with its defaults, for the switching step of the first sample (built once, so
     /// that a start neither allocates nor can fail).
     first: Afcf,
-    /// The tilt gain for `gain_dt` and the settledness `k_acc_settle` (at a fixed rate and
-    /// once settled: worked out once).
-    gain_dt: f64,
-    k_acc: f64,
-    k_acc_settle: f64,
-    k_acc_rest: bool,
+    tilt_gain: TiltGain,
     slow_gains: SlowGains,
 }
 
@@ -470,32 +508,9 @@ impl AfcfPlus {
             c,
             s: State::POWER_ON,
             first: Afcf::new(afcf::Params::default())?,
-            gain_dt: f64::NAN,
-            k_acc: 0.0,
-            k_acc_settle: 0.0,
-            k_acc_rest: false,
+            tilt_gain: TiltGain::NONE,
             slow_gains: SlowGains::NONE,
         })
-    }
-
-    fn set_gains(&mut self, dt: f64) {
-        self.gain_dt = dt;
-        let rest = self.s.rest_t >= self.p.rest_s;
-        self.k_acc = gain(dt / Self::tau_acc(&self.p, self.s.settle_acc, rest));
-        self.k_acc_settle = self.s.settle_acc;
-        self.k_acc_rest = rest;
-    }
-
-    /// The tilt's time constant: as far as it has settled, and no slower than
-    /// `tau_acc_rest_s` at rest.
-    #[inline(always)]
-    fn tau_acc(p: &Params, settle: f64, rest: bool) -> f64 {
-        let t = Self::tau_now(p.tau_acc_s, p.tau_start_s, settle);
-        if rest && p.tau_acc_rest_s < t {
-            p.tau_acc_rest_s
-        } else {
-            t
-        }
     }
 
     /// The time constant `tau` as far as `settle` has come from `tau_start_s`.
@@ -599,8 +614,9 @@ impl AfcfPlus {
         if !(dt.is_finite() && dt > 0.0) {
             return self.estimate(Flags::REJECTED_DT);
         }
-        if dt != self.gain_dt {
-            self.set_gains(dt);
+        if dt != self.tilt_gain.dt {
+            let rest = self.s.rest_t >= self.p.rest_s;
+            self.tilt_gain.set(&self.p, dt, self.s.settle_acc, rest);
         }
         let p = &self.p;
         let c = &self.c;
@@ -628,13 +644,11 @@ impl AfcfPlus {
                 Self::start(&mut self.first, s, w_ok.then_some(w), f, h, dt, pd);
                 fl.insert(Flags::ACC_INIT);
                 // a start is unsettled: the fast tilt gain
-                self.k_acc = gain(dt / Self::tau_now(p.tau_acc_s, p.tau_start_s, 0.0));
-                self.k_acc_settle = 0.0;
-                self.k_acc_rest = false;
+                self.tilt_gain.set(p, dt, 0.0, false);
             }
             return self.estimate(fl);
         }
-        let k_acc = self.k_acc;
+        let k_acc = self.tilt_gain.k;
         // the slow stage runs on this sample, over the interval `dts` since it last ran
         // (a quarter sample early: at 2 kHz the 40th sample ends 20 ms whichever way the
         // sum of the 40 intervals rounds, so a replay of logged timestamps takes the same
@@ -836,14 +850,8 @@ impl AfcfPlus {
         }
         if slow {
             s.tilt_sum = (0.0, 0.0);
-            let rest = s.rest_t >= p.rest_s;
-            if s.settle_acc != self.k_acc_settle || rest != self.k_acc_rest {
-                // the tilt gain follows the settledness and the rest detector (at most once
-                // per slow step)
-                self.k_acc = gain(dt / Self::tau_acc(p, s.settle_acc, rest));
-                self.k_acc_settle = s.settle_acc;
-                self.k_acc_rest = rest;
-            }
+            // the tilt gain follows the settledness and the rest detector
+            self.tilt_gain.follow(p, s.settle_acc, s.rest_t >= p.rest_s);
         }
         let n2 = q.norm_squared();
         if (n2 - 1.0).abs() < 1e-12 {
@@ -1034,6 +1042,42 @@ mod tests {
     fn a_start_taken_under_acceleration_has_its_heading_back_within_seconds() {
         let e = start_under_acceleration(Params::default(), 5.0);
         assert!(e < 2.0, "heading {e:.2} deg off after 5 s");
+    }
+
+    /// Powered up in a disturbed field (a magnet beside the first sample: twice the norm,
+    /// turned 90°), then the true field, level and still: the heading error after `secs`.
+    fn start_in_a_disturbed_field(p: Params, secs: f64) -> f64 {
+        let mut a = AfcfPlus::new(p).unwrap();
+        let (f, h) = (Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
+        let dt = 0.01;
+        let e = a.step(&Vec3::zeros(), &f, &Vec3::new(0.0, 40.0, 80.0), dt);
+        assert!(
+            heading_error_deg(&e.q) > 80.0,
+            "{}",
+            heading_error_deg(&e.q)
+        );
+        let mut q = e.q;
+        for _ in 0..(secs / dt) as usize {
+            q = a.step(&Vec3::zeros(), &f, &h, dt).q;
+        }
+        heading_error_deg(&q)
+    }
+
+    #[test]
+    fn a_field_reference_taken_at_power_up_in_a_disturbance_is_replaced_within_seconds() {
+        // the first sample's norm is the reference; every true sample after it is 50 % off
+        // and rejected, until the provisional reference gives way (mag_recover_start_s, 3 s)
+        let e = start_in_a_disturbed_field(Params::default(), 6.0);
+        assert!(e < 5.0, "heading {e:.1} deg off after 6 s");
+        let settled_rule = Params {
+            mag_recover_start_s: 60.0,
+            ..Params::default()
+        };
+        let e = start_in_a_disturbed_field(settled_rule, 6.0);
+        assert!(
+            e > 80.0,
+            "heading {e:.1} deg off after 6 s with a 60 s recovery"
+        );
     }
 
     #[test]
