@@ -37,6 +37,9 @@ pub struct Start {
     /// Reset the filter every this many seconds of the recording's time (the first reset
     /// `S` after the first row) and score the whole recording.
     pub restart_every_s: Option<f64>,
+    /// Keep the magnetometer on every N-th row only (a magnetometer at its own, lower rate:
+    /// the other rows have no field, as a sample without the `MAG` bit).
+    pub mag_every: Option<usize>,
 }
 
 /// The command-line options of [`Start`], shared by `margbus-eval` and `margbus-bench accuracy`.
@@ -53,6 +56,10 @@ pub struct StartArgs {
     /// whole recording.
     #[arg(long, value_name = "S")]
     pub restart_every: Option<f64>,
+    /// Keep the field on every N-th row only (BROAD at 285.7 Hz: 10 gives a 28.6 Hz
+    /// magnetometer); the other rows carry none.
+    #[arg(long, value_name = "N")]
+    pub mag_every: Option<usize>,
 }
 
 impl From<StartArgs> for Start {
@@ -61,6 +68,7 @@ impl From<StartArgs> for Start {
             at_s: a.start_at,
             after_motion_s: a.start_after_motion,
             restart_every_s: a.restart_every,
+            mag_every: a.mag_every,
         }
     }
 }
@@ -93,6 +101,9 @@ impl Start {
                 return Err(format!("--restart-every {v}: must be a finite time > 0 s"));
             }
         }
+        if self.mag_every == Some(0) {
+            return Err("--mag-every 0: must be at least 1".into());
+        }
         Ok(())
     }
 
@@ -116,10 +127,11 @@ impl Start {
                     })?;
                 m.t_s + s
             }
-            _ => return Ok(rec.clone()),
+            _ => t0,
         };
         let k = rec.rows.partition_point(|r| r.t_s < from);
-        if rec.rows.len() - k < 2 {
+        let cropped = self.at_s.is_some() || self.after_motion_s.is_some();
+        if cropped && rec.rows.len() - k < 2 {
             return Err(format!(
                 "{}: the start at {:.3} s leaves fewer than two rows (the recording ends at {:.3} s)",
                 rec.path.display(),
@@ -127,11 +139,19 @@ impl Start {
                 rec.rows.last().map_or(0.0, |r| r.t_s - t0)
             ));
         }
-        let z = rec.rows[k].t_s;
+        // no crop: the recording's own times
+        let z = if k == 0 { 0.0 } else { rec.rows[k].t_s };
+        let every = self.mag_every.unwrap_or(1);
         let rows = rec.rows[k..]
             .iter()
-            .map(|r| margbus_publisher::csv::Row {
+            .enumerate()
+            .map(|(i, r)| margbus_publisher::csv::Row {
                 t_s: r.t_s - z,
+                mag_ut: if (k + i) % every == 0 {
+                    r.mag_ut
+                } else {
+                    margbus_filters::Vec3::new(f64::NAN, f64::NAN, f64::NAN)
+                },
                 ..*r
             })
             .collect();

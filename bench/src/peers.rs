@@ -83,8 +83,15 @@ macro_rules! ahrs_adapter {
                 if dt.is_finite() && dt > 0.0 {
                     *self.f.sample_period_mut() = dt;
                 }
-                // a zero accelerometer or field is an error in ahrs: keep the gyro step then
-                if self.f.update(&v34(w), &v34(f), &v34(h)).is_err() {
+                // no field (a magnetometer at its own rate): the 6-axis update; a zero
+                // accelerometer or field is an error in ahrs: keep the gyro step then
+                let fresh = h.x.is_finite() && h.y.is_finite() && h.z.is_finite();
+                let r = if fresh {
+                    self.f.update(&v34(w), &v34(f), &v34(h)).map(|_| ())
+                } else {
+                    self.f.update_imu(&v34(w), &v34(f)).map(|_| ())
+                };
+                if r.is_err() {
                     self.f.update_gyro(&v34(w));
                 }
                 estimate(nwu_to_ned(&from_unit(&self.f.quat())))
@@ -155,7 +162,12 @@ impl AttitudeFilter for Fusion {
         self.f.update_by_duration_seconds(
             v(w, 180.0 / core::f64::consts::PI),
             v(f, 1.0 / G),
-            v(h, 1.0),
+            // Fusion skips a zero field: no fresh reading
+            if h.x.is_finite() && h.y.is_finite() && h.z.is_finite() {
+                v(h, 1.0)
+            } else {
+                v(&Vec3::zeros(), 1.0)
+            },
             dt as f32,
         );
         estimate(self.q())
@@ -191,8 +203,13 @@ impl Vqf {
 
 impl AttitudeFilter for Vqf {
     fn update(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, _dt: f64) -> Estimate {
-        self.f
-            .update([w.x, w.y, w.z], [f.x, f.y, f.z], Some([h.x, h.y, h.z]));
+        // no fresh field (a magnetometer at its own rate): VQF's 6D update for this sample
+        let fresh = h.x.is_finite() && h.y.is_finite() && h.z.is_finite();
+        self.f.update(
+            [w.x, w.y, w.z],
+            [f.x, f.y, f.z],
+            fresh.then_some([h.x, h.y, h.z]),
+        );
         estimate(self.q())
     }
     fn reset(&mut self) {

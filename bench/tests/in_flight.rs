@@ -58,6 +58,7 @@ fn a_crop_past_the_end_or_two_crops_at_once_are_refused_with_a_reason() {
         at_s: Some(1.0),
         after_motion_s: Some(1.0),
         restart_every_s: None,
+        mag_every: None,
     };
     assert!(both.validate().unwrap_err().contains("exclude"));
     for bad in [-1.0, f64::NAN] {
@@ -259,5 +260,33 @@ fn in_the_rest_after_the_motion_the_inclination_is_as_good_as_vqfs() {
         };
         let without = final_rest_inclination(&mut AfcfPlus::new(slow).unwrap(), &rec);
         eprintln!("{t}: final rest inclination {mine:.2}° (without {without:.2}°), VQF {vqf:.2}°");
+    }
+}
+
+/// Issue 15: a magnetometer at its own rate. The field on every 10th row (28.6 Hz on BROAD)
+/// moves afcf-plus's error by less than 0.1° on every trial; the rows between carry none.
+#[test]
+fn a_field_on_every_tenth_sample_keeps_afcf_plus_within_a_tenth_of_a_degree() {
+    for t in BROAD_TRIALS {
+        let rec = load(t);
+        let tenth = eval::Start {
+            mag_every: Some(10),
+            ..Default::default()
+        };
+        let dec = tenth.apply(&rec).unwrap();
+        assert_eq!(dec.rows.len(), rec.rows.len());
+        assert!(dec.rows[0].mag_ut.x.is_finite() && dec.rows[10].mag_ut.x.is_finite());
+        assert!(dec.rows[1..10].iter().all(|r| r.mag_ut.x.is_nan()));
+        assert_eq!(dec.rows[5].t_s, rec.rows[5].t_s, "no crop: the recording's own times");
+        let full = eval::evaluate(&mut AfcfPlus::new(Params::default()).unwrap(), &rec).0;
+        let part = eval::evaluate(&mut AfcfPlus::new(Params::default()).unwrap(), &dec).0;
+        let d = part.total_rmse_deg - full.total_rmse_deg;
+        assert!(
+            d.abs() < 0.1,
+            "{t}: {:.3}° with the field on every 10th row, {:.3}° with every row",
+            part.total_rmse_deg,
+            full.total_rmse_deg
+        );
+        assert_eq!(part.bad_outputs, 0);
     }
 }

@@ -13,7 +13,10 @@ pub use filter::FilterKind;
 
 use clap::Parser;
 use margbus_filters::{AttitudeFilter, Vec3};
-use margbus_msg::{attitude_flags, estimator_field, Attitude, MargSample, Validator};
+use margbus_msg::{attitude_flags, estimator_field, validity, Attitude, MargSample, Validator};
+
+/// The field passed to a filter for a sample without a fresh magnetometer reading.
+const NO_FIELD: [f64; 3] = [f64::NAN; 3];
 use margbus_runtime::stats::{table_header, write_json, Stage};
 use margbus_runtime::{now_ns, termination_requested};
 use serde_json::json;
@@ -197,8 +200,10 @@ impl Processor {
     fn warm_mean(&self, s: &MargSample) -> Option<(Vec3, Vec3)> {
         use margbus_filters::afcf::{propagate, GyroMode};
         let fin = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
-        let usable =
-            |k: &MargSample| fin(&k.specific_force_m_s2) && fin(&k.mag_ut) && fin(&k.gyro_rad_s);
+        // a magnetometer at its own rate leaves most samples without a field: the field is
+        // averaged over the samples that have one
+        let has_field = |k: &MargSample| k.validity & validity::MAG != 0 && fin(&k.mag_ut);
+        let usable = |k: &MargSample| fin(&k.specific_force_m_s2) && fin(&k.gyro_rad_s);
         if !usable(s) {
             return None;
         }
@@ -226,7 +231,7 @@ impl Processor {
             Vec3::zeros(),
         );
         let mut prev_t = h[start].t_sample_ns;
-        let mut n = 0usize;
+        let (mut n, mut n_h) = (0usize, 0usize);
         for k in h[start..].iter().chain(core::iter::once(s)) {
             let dt = k.t_sample_ns.saturating_sub(prev_t) as f64 * 1e-9;
             if dt > 0.0 {
@@ -234,11 +239,18 @@ impl Processor {
             }
             prev_t = k.t_sample_ns;
             f_sum += q.rotate(&Vec3::from(k.specific_force_m_s2));
-            h_sum += q.rotate(&Vec3::from(k.mag_ut));
+            if has_field(k) {
+                h_sum += q.rotate(&Vec3::from(k.mag_ut));
+                n_h += 1;
+            }
             n += 1;
         }
-        let inv = 1.0 / n as f64;
-        Some((q.rotate_inv(&(f_sum * inv)), q.rotate_inv(&(h_sum * inv))))
+        let h = if n_h > 0 {
+            q.rotate_inv(&(h_sum * (1.0 / n_h as f64)))
+        } else {
+            Vec3::from(NO_FIELD)
+        };
+        Some((q.rotate_inv(&(f_sum * (1.0 / n as f64))), h))
     }
 
     pub fn validator(&self) -> &Validator {
@@ -279,7 +291,10 @@ impl Processor {
             return None;
         }
         let mut f_in = Vec3::from(s.specific_force_m_s2);
-        let mut h_in = Vec3::from(s.mag_ut);
+        // no fresh reading (a magnetometer slower than the gyro): the filters take a
+        // non-finite field as none, and the flags do not call an absent field invalid
+        let fresh_field = s.validity & validity::MAG != 0;
+        let mut h_in = Vec3::from(if fresh_field { s.mag_ut } else { NO_FIELD });
         if self.prev_t_sample_ns.is_none() && !self.history.is_empty() {
             if let Some((f, h)) = self.warm_mean(s) {
                 (f_in, h_in) = (f, h);
@@ -312,7 +327,11 @@ impl Processor {
             t_publish_ns: 0,
             q_body_to_ned: e.q.to_array(),
             rate_rad_s: rate,
-            flags: e.flags.0 | extra,
+            flags: if fresh_field {
+                e.flags.0 | extra
+            } else {
+                (e.flags.0 & !margbus_filters::Flags::MAG_INVALID.0) | extra
+            },
             compute_ns: compute.min(u32::MAX as u64) as u32,
             estimator: self.name,
         };

@@ -267,9 +267,16 @@ pub struct State {
     /// Low-passed fraction of slow-stage samples whose specific-force norm is off gravity by
     /// more than `bias_acc_dev_m_s2`.
     acc_dev: f64,
-    /// Time since the slow stage (magnetometer, rest) last ran, s; its last field verdict.
+    /// Time since the slow stage (rest, settling, bias) last ran, s.
     slow_t: f64,
+    /// Time since the heading stage last ran, s, and its last field verdict. The heading
+    /// stage runs on the first fresh field at least `slow_period_s` after the last one: at a
+    /// full-rate field that is the slow stage's sample; at a magnetometer's own rate, each
+    /// reading (a sample without a field leaves the heading alone).
+    mag_t: f64,
     mag_disturbed: bool,
+    /// Heading corrections since the slow stage last ran (for the bias in motion), rad.
+    heading_sum: f64,
 }
 
 impl State {
@@ -294,7 +301,9 @@ impl State {
         dip_ref_ok: false,
         acc_dev: 0.0,
         slow_t: 0.0,
+        mag_t: 0.0,
         mag_disturbed: false,
+        heading_sum: 0.0,
     };
 }
 
@@ -408,6 +417,9 @@ pub struct AfcfPlus {
     first: Afcf,
     tilt_gain: TiltGain,
     slow_gains: SlowGains,
+    /// The same gains for the heading stage's own interval (equal to `slow_gains` at a
+    /// full-rate field, so then never worked out).
+    mag_gains: SlowGains,
 }
 
 /// The discrete gain `1 − exp(−x)` of a first-order low-pass, `x = dt/τ`. The hot path
@@ -510,6 +522,7 @@ impl AfcfPlus {
             first: Afcf::new(afcf::Params::default())?,
             tilt_gain: TiltGain::NONE,
             slow_gains: SlowGains::NONE,
+            mag_gains: SlowGains::NONE,
         })
     }
 
@@ -663,6 +676,23 @@ impl AfcfPlus {
             }
         }
         let sg = &self.slow_gains;
+        // the heading stage, on its own clock: the first fresh field at least a slow period
+        // after the last (a magnetometer at its own rate, or one sample without a field,
+        // moves it to the next sample that has one)
+        s.mag_t += dt;
+        let heading_now = mag_ok && s.mag_t + 0.25 * dt >= p.slow_period_s;
+        let dtm = s.mag_t;
+        let mg = if heading_now && !(slow && dtm == dts) {
+            if !((dtm - self.mag_gains.dts).abs() <= 1e-9 * dtm) {
+                self.mag_gains = SlowGains::new(dtm, c);
+            }
+            &self.mag_gains
+        } else {
+            sg
+        };
+        if heading_now {
+            s.mag_t = 0.0;
+        }
         // gyro: the exact rotation of the bias-corrected rate over dt, q1 = q ⊗ exp(θ/2)
         let th = if w_ok {
             Vec3::new(
@@ -716,15 +746,15 @@ impl AfcfPlus {
             Self::slow_tilt(s, p, c, nf2, dts, sg.residual);
         }
         // heading: about the navigation vertical only
-        if mag_ok && !slow && s.mag_disturbed {
+        if mag_ok && !heading_now && s.mag_disturbed {
             fl.insert(Flags::MAG_REJECTED);
         }
-        if mag_ok && slow {
+        if heading_now {
             let iramp = c.inv_tau[7];
             let k_mag = if s.settle_mag >= 1.0 {
-                sg.mag
+                mg.mag
             } else {
-                gain(dts / Self::tau_now(p.tau_mag_s, p.tau_start_mag_s, s.settle_mag))
+                gain(dtm / Self::tau_now(p.tau_mag_s, p.tau_start_mag_s, s.settle_mag))
             };
             // the field after this step's tilt turn, to first order in the turn (its second
             // order is below 1e-8 rad)
@@ -753,7 +783,7 @@ impl AfcfPlus {
             s.mag_disturbed = disturbed;
             if disturbed {
                 fl.insert(Flags::MAG_REJECTED);
-                s.mag_rejected_t += dts;
+                s.mag_rejected_t += dtm;
                 // a reference taken before the heading settled is provisional: replaced soon
                 let recover = if s.settle_mag < 1.0 {
                     p.mag_recover_start_s
@@ -795,13 +825,13 @@ impl AfcfPlus {
                     let wgt = if dn <= 0.5 { 1.0 } else { 2.0 * (1.0 - dn) };
                     // a turn of −e k about the vertical
                     corr.z = -e_turn * k_mag * wgt;
-                    s.res_heading += (e - s.res_heading) * sg.residual;
+                    s.res_heading += (e - s.res_heading) * mg.residual;
                     s.settle_mag = Self::settle(
                         s.settle_mag,
                         s.res_heading.abs(),
                         p.settle_heading,
                         p.unsettle_heading,
-                        dts,
+                        dtm,
                         iramp,
                     );
                 } else if h_n.x * h_n.x + h_n.y * h_n.y > 1e-18 {
@@ -812,18 +842,19 @@ impl AfcfPlus {
                     s.heading_init = true;
                 }
                 s.mag_rejected_t = 0.0;
-                let k_ref = sg.field_ref;
+                let k_ref = mg.field_ref;
                 s.mag_norm += (n - s.mag_norm) * k_ref;
                 if s.dip_ref_ok {
                     s.mag_dip += (dip - s.mag_dip) * k_ref;
                 } else {
                     // the dip of a tilt that is still converging: followed closely until the
                     // tilt has settled, then tracked and tested
-                    s.mag_dip += (dip - s.mag_dip) * gain(dts / p.tau_start_s);
+                    s.mag_dip += (dip - s.mag_dip) * gain(dtm / p.tau_start_s);
                     s.dip_ref_ok = s.settle_acc >= 1.0;
                 }
             }
         }
+        s.heading_sum += corr.z;
         let q = exp_half(&corr).mul(&q);
         // gyro bias: at rest the estimate follows the mean gyro reading
         if w_ok && acc_ok && slow {
@@ -846,10 +877,11 @@ impl AfcfPlus {
             }
         }
         if slow && w_ok && acc_ok && s.rest_t < p.rest_s && c.bias_in_motion {
-            Self::bias_in_motion(s, p, &q, corr.z);
+            Self::bias_in_motion(s, p, &q, s.heading_sum);
         }
         if slow {
             s.tilt_sum = (0.0, 0.0);
+            s.heading_sum = 0.0;
             // the tilt gain follows the settledness and the rest detector
             self.tilt_gain.follow(p, s.settle_acc, s.rest_t >= p.rest_s);
         }
