@@ -35,6 +35,21 @@ pub enum Cmd {
     Compare,
     /// Calibrate the sensor from the live stream (`margbus calibrate --help`).
     Calibrate,
+    /// The IIO devices of this machine (or of a tree): what to pass to `margbus ingest iio`.
+    Iio {
+        #[command(subcommand)]
+        cmd: IioCmd,
+    },
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum IioCmd {
+    /// Every IIO device with its name, label, channels, scan types, scales and rates.
+    List {
+        /// The IIO devices' sysfs directory.
+        #[arg(long, value_name = "DIR", default_value = "/sys/bus/iio/devices")]
+        sysfs: std::path::PathBuf,
+    },
 }
 
 #[derive(Parser, Debug)]

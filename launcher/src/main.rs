@@ -1,9 +1,9 @@
 //! `margbus demo [--seconds 10] [--out DIR] [--filters afcf,ekf]`, and the processes
 //! themselves: `margbus ingest|estimator|logger|controller [ARGS]` (the same as the
-//! `margbus-<process>` executables).
+//! `margbus-<process>` executables), and `margbus iio list`.
 use clap::Parser;
 use iceoryx2::prelude::*;
-use margbus::{demo, print_summary, Cli, Cmd};
+use margbus::{demo, print_summary, Cli, Cmd, IioCmd};
 use margbus_runtime::cli_config::parse_from;
 use std::ffi::OsString;
 use std::process::ExitCode;
@@ -51,6 +51,18 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Cmd::Iio {
+            cmd: IioCmd::List { sysfs },
+        } => match margbus_publisher::iio::list(&sysfs) {
+            Ok(text) => {
+                print!("{text}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("margbus iio list: {e}");
+                ExitCode::from(2)
+            }
+        },
         // handled above, before clap; listed so `margbus --help` shows them
         Cmd::Ingest
         | Cmd::Estimator

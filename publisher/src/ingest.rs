@@ -86,7 +86,14 @@ pub enum Source {
         /// Calibration session: a perfect sensor instead of the injected errors.
         #[arg(long)]
         no_sensor_errors: bool,
+        /// A magnetometer at its own rate (Hz, at most --rate-hz): a sample carries the field
+        /// (the `MAG` bit) only when a new reading is due; the others have none.
+        #[arg(long, value_name = "HZ")]
+        mag_rate_hz: Option<f64>,
     },
+    /// A real IMU (and magnetometer) through the Linux IIO buffered interface: see
+    /// docs/iio.md and `margbus iio list`.
+    Iio(Box<crate::iio::IioArgs>),
     /// Replay a recording in the ../shared/data layout.
     Replay {
         file: PathBuf,
@@ -101,7 +108,9 @@ pub enum Source {
 }
 
 enum Feed {
-    Sim(Simulator, u64),
+    /// The simulator, the next sample's index, and the field's rate relative to the samples'
+    /// (1 = every sample).
+    Sim(Simulator, u64, f64),
     Cal(Box<CalibrationSession>, u64),
     Replay(Vec<csv::Row>, usize),
 }
@@ -117,6 +126,12 @@ pub fn sim_sample(sim: &mut Simulator, seq: u64, deadline: u64, period_ns: u64) 
         [s.gyro_rad_s, s.accel_m_s2, s.mag_ut],
         &s.q_true,
     )
+}
+
+/// Sample `k` carries a new field reading when the magnetometer's own clock (at `ratio` times
+/// the sample rate) ticked since sample `k − 1`; sample 0 always does.
+pub fn field_due(k: u64, ratio: f64) -> bool {
+    k == 0 || ratio >= 1.0 || (k as f64 * ratio).floor() != ((k - 1) as f64 * ratio).floor()
 }
 
 /// A simulated sample: all three sensors and ground truth present.
@@ -141,9 +156,149 @@ fn with_truth(
     }
 }
 
+/// Where every source's samples go: `margbus/marg` and its event, with the calibration file
+/// applied, the sequence numbered and the first sample marked `STREAM_START`.
+struct Outlet {
+    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    topic: margbus_msg::Topic<MargSample>,
+    publisher:
+        iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, MargSample, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<iceoryx2::service::ipc::Service>,
+    calibration: Option<margbus_runtime::calfile::CalibrationFile>,
+    seq: u64,
+}
+
+impl Outlet {
+    fn open(cli: &Cli) -> Result<Outlet, String> {
+        let calibration = cli
+            .calibration
+            .as_deref()
+            .map(margbus_runtime::calfile::CalibrationFile::load)
+            .transpose()?;
+        let node = margbus_msg::node(&cli.domain, "margbus-ingest").map_err(|e| e.to_string())?;
+        let topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
+        let publisher = topic.publisher().map_err(|e| e.to_string())?;
+        let notifier = topic.notifier().map_err(|e| e.to_string())?;
+        Ok(Outlet {
+            _node: node,
+            topic,
+            publisher,
+            notifier,
+            calibration,
+            seq: 0,
+        })
+    }
+
+    /// Waits until `n` subscribers are connected (at most 10 s), then says READY.
+    fn wait_subscribers(&self, n: usize) -> Result<(), String> {
+        let t_wait = now_ns();
+        while self.topic.subscribers() < n {
+            if termination_requested() || now_ns() - t_wait > 10_000_000_000 {
+                return Err(format!(
+                    "only {} of {} subscribers connected to margbus/marg after 10 s",
+                    self.topic.subscribers(),
+                    n
+                ));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        println!("READY");
+        Ok(())
+    }
+
+    /// Publishes one sample (its `seq` and `t_publish_ns` filled in here) and notifies;
+    /// returns the publish time.
+    fn send(&mut self, mut sample: MargSample) -> Result<u64, String> {
+        sample.seq = self.seq;
+        if self.seq == 0 {
+            sample.validity |= validity::STREAM_START;
+        }
+        if let Some(c) = &self.calibration {
+            let [g, a, m] = c.apply(sample.gyro_rad_s, sample.specific_force_m_s2, sample.mag_ut);
+            (sample.gyro_rad_s, sample.specific_force_m_s2, sample.mag_ut) = (g, a, m);
+            sample.validity |= validity::CALIBRATED;
+        }
+        let loan = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| format!("loan failed after {} samples: {e:?}", self.seq))?;
+        let t_pub = now_ns();
+        sample.t_publish_ns = t_pub;
+        loan.write_payload(sample)
+            .send()
+            .map_err(|e| format!("send failed after {} samples: {e:?}", self.seq))?;
+        let _ = self
+            .notifier
+            .notify_with_custom_event_id(margbus_msg::sample_event());
+        self.seq += 1;
+        Ok(t_pub)
+    }
+}
+
+/// Writes the summary JSON (and the histograms beside it) when `--summary` asks for it.
+fn write_summary(
+    cli: &Cli,
+    summary: &serde_json::Value,
+    stages: &[&Stage],
+    names: &[&str],
+) -> Result<(), String> {
+    let Some(p) = &cli.summary else {
+        return Ok(());
+    };
+    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    write_json(p, summary).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    if let Some(dir) = p.parent() {
+        for (s, n) in stages.iter().zip(names) {
+            let _ = s.write_hgrm(&dir.join(format!("{n}.hgrm")));
+        }
+    }
+    Ok(())
+}
+
+/// The IIO source: samples as the devices deliver them.
+fn run_iio(cli: &Cli, args: &crate::iio::IioArgs) -> Result<(), String> {
+    let mut iio = crate::iio::Iio::open(args.clone())?;
+    eprintln!("margbus-ingest: reading {}", iio.describe());
+    let rt = margbus_runtime::rt::setup("margbus-ingest", cli.rt);
+    let mut out = Outlet::open(cli)?;
+    out.wait_subscribers(cli.wait_subscribers)?;
+    let end_ns = cli.seconds.map(|s| now_ns() + (s * 1e9) as u64);
+    let result = iio.run(end_ns, &mut |s| out.send(s));
+    let published = out.seq;
+    let c = &iio.counts;
+    eprintln!(
+        "margbus-ingest: published {published} samples from {} gyro scans ({} without the accelerometer, {} with a field)",
+        c.gyro_scans, c.accel_missing, c.magn_published
+    );
+    let summary = json!({
+        "process": "ingest",
+        "source": "iio",
+        "samples_published": published,
+        "iio": c,
+        "rates_hz": iio.rates.iter().map(|(d, r)| json!({"device": d, "rate_hz": r})).collect::<Vec<_>>(),
+        "realtime": rt,
+        "calibrated": out.calibration.is_some(),
+        "latency_ns": { "iio_timestamp_to_publish": iio.added_latency.summary() },
+    });
+    write_summary(
+        cli,
+        &summary,
+        &[&iio.added_latency],
+        &["iio_timestamp_to_publish"],
+    )?;
+    result
+}
+
 /// Runs the ingest until the source ends, the time is up, or SIGINT/SIGTERM.
 pub fn run(cli: Cli) -> Result<(), String> {
+    if let Source::Iio(args) = &cli.source {
+        return run_iio(&cli, args);
+    }
     let (mut feed, period_ns, speed) = match &cli.source {
+        Source::Iio(_) => return Err("the IIO source is run above".into()),
         Source::Sim {
             rate_hz,
             seed,
@@ -188,11 +343,21 @@ pub fn run(cli: Cli) -> Result<(), String> {
             seed,
             disturbances,
             rest,
+            mag_rate_hz,
             ..
         } => {
             if !(*rate_hz > 0.0 && *rate_hz <= 100_000.0) {
                 return Err(format!("--rate-hz {rate_hz}: must be in (0, 100000]"));
             }
+            let mag_ratio = match mag_rate_hz {
+                None => 1.0,
+                Some(m) if *m > 0.0 && *m <= *rate_hz => m / rate_hz,
+                Some(m) => {
+                    return Err(format!(
+                        "--mag-rate-hz {m}: must be in (0, --rate-hz {rate_hz}]"
+                    ))
+                }
+            };
             let cfg = SimConfig {
                 rate_hz: *rate_hz,
                 seed: *seed,
@@ -205,7 +370,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 ..SimConfig::default()
             };
             (
-                Feed::Sim(Simulator::new(cfg), 0),
+                Feed::Sim(Simulator::new(cfg), 0, mag_ratio),
                 (1e9 / rate_hz).round() as u64,
                 1.0,
             )
@@ -239,34 +404,14 @@ pub fn run(cli: Cli) -> Result<(), String> {
             (Feed::Replay(rec.rows, k), (p * 1e9).round() as u64, *speed)
         }
     };
-    let calibration = cli
-        .calibration
-        .as_deref()
-        .map(margbus_runtime::calfile::CalibrationFile::load)
-        .transpose()?;
     let rt = margbus_runtime::rt::setup("margbus-ingest", cli.rt);
-    let node = margbus_msg::node(&cli.domain, "margbus-ingest").map_err(|e| e.to_string())?;
-    let topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-    let publisher = topic.publisher().map_err(|e| e.to_string())?;
-    let notifier = topic.notifier().map_err(|e| e.to_string())?;
-
-    let t_wait = now_ns();
-    while topic.subscribers() < cli.wait_subscribers {
-        if termination_requested() || now_ns() - t_wait > 10_000_000_000 {
-            return Err(format!(
-                "only {} of {} subscribers connected to margbus/marg after 10 s",
-                topic.subscribers(),
-                cli.wait_subscribers
-            ));
-        }
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
-    println!("READY");
+    let mut out = Outlet::open(&cli)?;
+    out.wait_subscribers(cli.wait_subscribers)?;
 
     let mut lateness = Stage::new("ingest deadline -> publish");
     let t0 = now_ns() + 2_000_000;
     let end_ns = cli.seconds.map(|s| t0 + (s * 1e9) as u64);
-    let (mut published, mut seq) = (0u64, 0u64);
+    let mut published = 0u64;
     let mut deadline_misses = 0u64;
     let first_t = match &feed {
         Feed::Replay(rows, k) => rows.get(*k).map_or(0.0, |r| r.t_s),
@@ -277,11 +422,17 @@ pub fn run(cli: Cli) -> Result<(), String> {
             break;
         }
         // next sample and its deadline
-        let (deadline, mut sample) = match &mut feed {
-            Feed::Sim(sim, k) => {
+        let seq = out.seq;
+        let (deadline, sample) = match &mut feed {
+            Feed::Sim(sim, k, mag_ratio) => {
                 let d = t0 + *k * period_ns;
+                let mut s = sim_sample(sim, seq, d, period_ns);
+                if !field_due(*k, *mag_ratio) {
+                    s.mag_ut = [f64::NAN; 3];
+                    s.validity &= !validity::MAG;
+                }
                 *k += 1;
-                (d, sim_sample(sim, seq, d, period_ns))
+                (d, s)
             }
             Feed::Cal(session, k) => {
                 let Some(r) = session.next() else { break };
@@ -334,34 +485,15 @@ pub fn run(cli: Cli) -> Result<(), String> {
         if end_ns.is_some_and(|e| deadline >= e) {
             break;
         }
-        if seq == 0 {
-            sample.validity |= validity::STREAM_START;
-        }
-        if let Some(c) = &calibration {
-            let [g, a, m] = c.apply(sample.gyro_rad_s, sample.specific_force_m_s2, sample.mag_ut);
-            (sample.gyro_rad_s, sample.specific_force_m_s2, sample.mag_ut) = (g, a, m);
-            sample.validity |= validity::CALIBRATED;
-        }
         let now = now_ns();
         if now < deadline {
             sleep_until_ns(deadline);
         } else if now > deadline + period_ns {
             deadline_misses += 1;
         }
-        let loan = match publisher.loan_uninit() {
-            Ok(l) => l,
-            Err(e) => return Err(format!("loan failed after {published} samples: {e:?}")),
-        };
-        let t_pub = now_ns();
-        sample.t_publish_ns = t_pub;
-        let loan = loan.write_payload(sample);
-        if let Err(e) = loan.send() {
-            return Err(format!("send failed after {published} samples: {e:?}"));
-        }
-        let _ = notifier.notify_with_custom_event_id(margbus_msg::sample_event());
+        let t_pub = out.send(sample)?;
         lateness.record(t_pub.saturating_sub(deadline));
         published += 1;
-        seq += 1;
     }
     let summary = json!({
         "process": "ingest",
@@ -369,19 +501,15 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "deadline_misses": deadline_misses,
         "period_ns": period_ns,
         "realtime": rt,
-        "calibrated": calibration.is_some(),
+        "calibrated": out.calibration.is_some(),
         "latency_ns": { "ingest_deadline_to_publish": lateness.summary() },
     });
     eprintln!("margbus-ingest: published {published} samples, {deadline_misses} deadlines missed by more than a period");
-    if let Some(p) = &cli.summary {
-        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        }
-        write_json(p, &summary).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
-        if let Some(dir) = p.parent() {
-            let _ = lateness.write_hgrm(&dir.join("ingest_deadline_to_publish.hgrm"));
-        }
-    }
+    write_summary(
+        &cli,
+        &summary,
+        &[&lateness],
+        &["ingest_deadline_to_publish"],
+    )?;
     Ok(())
 }
