@@ -1,0 +1,483 @@
+//! `margbus ingest iio` on fake IIO trees (`margbus_publisher::iio::fake`: the drivers' sysfs
+//! files, a FIFO for each `/dev/iio:deviceN`), with the real processes over real shared
+//! memory. No timing is asserted; the figures are printed for the record.
+
+use margbus_filters::Quat;
+use margbus_publisher::iio::device::{apply, Kind, IDENTITY};
+use margbus_publisher::iio::fake::{FakeTree, Family, Writer};
+use margbus_tests::*;
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+/// Attitude rows `(source_seq, q)` of a logger's `attitude_<name>.csv`, fresh estimates only.
+fn attitudes(p: &Path) -> Vec<(u64, Quat, u32)> {
+    let (_, rows) = read_csv(p);
+    rows.iter()
+        .filter(|r| (r[7] as u32) & margbus_msg::attitude_flags::INPUT_STALE == 0)
+        .map(|r| (r[1] as u64, Quat::new(r[3], r[4], r[5], r[6]), r[7] as u32))
+        .collect()
+}
+
+fn max_diff(a: &Quat, b: &Quat) -> f64 {
+    let s = if a.dot(b) < 0.0 { -1.0 } else { 1.0 };
+    let (a, b) = (a.to_array(), b.scale(s).to_array());
+    (0..4).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
+}
+
+/// The rows of BROAD trial 07 from 20 s to 50 s: rest, then fast rotation.
+fn broad_part() -> Vec<margbus_publisher::Row> {
+    let rec = margbus_publisher::read_recording(
+        &data_dir().join("broad/07_undisturbed_fast_rotation_B.csv"),
+    )
+    .unwrap();
+    rec.rows
+        .into_iter()
+        .filter(|r| r.t_s >= 20.0 && r.t_s < 50.0)
+        .collect()
+}
+
+fn fmt_row(t: f64, g: [f64; 3], a: [f64; 3], m: [f64; 3], r: &margbus_publisher::Row) -> String {
+    let q = r.q_sensor_to_enu.map_or([f64::NAN; 4], |q| q.to_array());
+    let v: Vec<String> = [t]
+        .iter()
+        .chain(&g)
+        .chain(&a)
+        .chain(&m)
+        .chain(&q)
+        .map(|x| format!("{x}"))
+        .collect();
+    format!("{},{}", v.join(","), r.movement as u8)
+}
+
+/// Starts a logger and an afcf-plus estimator on `dom`, writing into `out`.
+fn consumers(dom: &str, out: &str) -> (Proc, Proc) {
+    let logger = start(
+        "margbus-logger",
+        &[
+            "--domain",
+            dom,
+            "--attitude",
+            "afcf-plus",
+            "--out",
+            out,
+            "--no-mcap",
+        ],
+    );
+    let est = start(
+        "margbus-estimator",
+        &[
+            "--domain",
+            dom,
+            "--filter",
+            "afcf-plus",
+            "--out",
+            out,
+            "--report-every-s",
+            "0",
+        ],
+    );
+    (logger, est)
+}
+
+/// A BROAD recording quantized to the family's formats and played through the fake devices
+/// gives the same samples and estimates as the CSV replay of the same quantized data.
+fn replay_through(family: Family, mag_every: usize) {
+    let tag = family.name().replace('+', "-");
+    let out = scratch(&format!("iio-{tag}"));
+    let tree = FakeTree::build(&out.join("tree"), family).unwrap();
+    if family == Family::Icm42688 {
+        // the kernel's part of the configfs mkdir: the trigger device appears
+        tree.add_trigger(0, "magn-100").unwrap();
+    }
+    let rows = broad_part();
+    let (ia, ig, im) = (
+        tree.device_of(Kind::Accel),
+        tree.device_of(Kind::AnglVel),
+        tree.device_of(Kind::Magn),
+    );
+    // the quantized data, and what the ingest should make of it
+    let mut raw = Vec::new();
+    let mut csv = String::from("t_s,gx,gy,gz,ax,ay,az,mx,my,mz,qw,qx,qy,qz,movement\n");
+    for (k, r) in rows.iter().enumerate() {
+        let ra = tree.quantize(ia, Kind::Accel, r.accel_m_s2.into());
+        let rg = tree.quantize(ig, Kind::AnglVel, r.gyro_rad_s.into());
+        let rm = tree.quantize(im, Kind::Magn, r.mag_ut.into());
+        let field = k % mag_every == 0;
+        let body = |v: [f64; 3]| apply(&IDENTITY, v);
+        let m = if field {
+            body(tree.decoded(im, Kind::Magn, rm))
+        } else {
+            [f64::NAN; 3]
+        };
+        csv += &fmt_row(
+            r.t_s,
+            body(tree.decoded(ig, Kind::AnglVel, rg)),
+            body(tree.decoded(ia, Kind::Accel, ra)),
+            m,
+            r,
+        );
+        csv.push('\n');
+        raw.push(((r.t_s * 1e9).round() as i64, ra, rg, rm, field));
+    }
+    let csv_path = out.join("quantized.csv");
+    std::fs::write(&csv_path, csv).unwrap();
+
+    // 1. through the fake devices
+    let (dom, o) = (domain(&format!("iio{tag}")), out.join("iio"));
+    let os = o.to_str().unwrap();
+    std::fs::create_dir_all(&o).unwrap();
+    let (logger, est) = consumers(&dom, os);
+    let mut args: Vec<String> = vec![
+        "--domain".into(),
+        dom.clone(),
+        "--wait-subscribers".into(),
+        "2".into(),
+        "--summary".into(),
+        format!("{os}/ingest.json"),
+    ];
+    args.extend(tree.ingest_args());
+    args.extend(["--rate-hz".into(), "285.714286".into()]);
+    let mut c = Command::new(bin("margbus-ingest"));
+    c.args(&args);
+    let ingest = start_cmd("margbus-ingest", c);
+    let mut w = Writer::open(&tree, Duration::from_secs(10)).unwrap();
+    let separate_magn = im != ig;
+    let separate_accel = ia != ig;
+    for k in 0..raw.len() {
+        // a separate magnetometer's reading is written one row early: it is in its FIFO
+        // before the gyro scan it belongs to
+        if separate_magn && k == 0 && raw[0].4 {
+            let s = w.scan(im, &[(Kind::Magn, raw[0].3)], raw[0].0);
+            w.write(im, &s).unwrap();
+        }
+        if separate_magn && k + 1 < raw.len() && raw[k + 1].4 {
+            let (t, .., rm, _) = raw[k + 1];
+            let s = w.scan(im, &[(Kind::Magn, rm)], t);
+            w.write(im, &s).unwrap();
+        }
+        let (t, ra, rg, rm, _) = raw[k];
+        if separate_accel {
+            let s = w.scan(ia, &[(Kind::Accel, ra)], t);
+            w.write(ia, &s).unwrap();
+            let s = w.scan(ig, &[(Kind::AnglVel, rg)], t);
+            if k % 7 == 3 {
+                // a scan in two writes: the reader keeps the partial scan
+                w.write(ig, &s[..5]).unwrap();
+                std::thread::sleep(Duration::from_micros(300));
+                w.write(ig, &s[5..]).unwrap();
+            } else {
+                w.write(ig, &s).unwrap();
+            }
+        } else {
+            // one device, one scan; its field every scan (MPU-9250: the AK8963's last)
+            let s = w.scan(
+                ig,
+                &[(Kind::Accel, ra), (Kind::AnglVel, rg), (Kind::Magn, rm)],
+                t,
+            );
+            if k % 7 == 3 {
+                w.write(ig, &s[..5]).unwrap();
+                std::thread::sleep(Duration::from_micros(300));
+                w.write(ig, &s[5..]).unwrap();
+            } else {
+                w.write(ig, &s).unwrap();
+            }
+        }
+        std::thread::sleep(Duration::from_micros(400));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let err = ingest.stop();
+    est.stop();
+    logger.stop();
+    drop(w);
+    assert_domain_clean(&dom);
+    // the set-up was put back
+    for i in 0..tree.devices.len() {
+        let en = std::fs::read_to_string(tree.dir(i).join("buffer/enable")).unwrap();
+        assert_eq!(
+            en.trim(),
+            "0",
+            "{}: buffer left enabled",
+            tree.devices[i].name
+        );
+        let clk = std::fs::read_to_string(tree.dir(i).join("current_timestamp_clock")).unwrap();
+        assert_eq!(clk.trim(), "realtime");
+    }
+    assert!(!tree
+        .configfs()
+        .join("iio/triggers/hrtimer/magn-100")
+        .exists());
+    let summary = read_json(&o.join("ingest.json"));
+
+    // 2. the CSV replay of the same quantized data
+    let (dom2, o2) = (domain(&format!("csv{tag}")), out.join("csv"));
+    let os2 = o2.to_str().unwrap();
+    std::fs::create_dir_all(&o2).unwrap();
+    let (logger2, est2) = consumers(&dom2, os2);
+    let replay = start(
+        "margbus-ingest",
+        &[
+            "--domain",
+            &dom2,
+            "--wait-subscribers",
+            "2",
+            "replay",
+            csv_path.to_str().unwrap(),
+            "--speed",
+            "10",
+        ],
+    );
+    replay.wait_clean(Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(300));
+    est2.stop();
+    logger2.stop();
+    assert_domain_clean(&dom2);
+
+    let a = attitudes(&o.join("attitude_afcf-plus.csv"));
+    let b = attitudes(&o2.join("attitude_afcf-plus.csv"));
+    assert_eq!(a.len(), rows.len(), "{tag}: one estimate per scan ({err})");
+    assert_eq!(b.len(), rows.len(), "{tag}: one estimate per replayed row");
+    let mut worst: f64 = 0.0;
+    for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(x.0, k as u64, "{tag}: source_seq");
+        worst = worst.max(max_diff(&x.1, &y.1));
+    }
+    // the samples themselves, as the logger wrote them
+    let (_, ma) = read_csv_strict(&o.join("marg.csv"));
+    let (_, mb) = read_csv_strict(&o2.join("marg.csv"));
+    assert_eq!(ma.len(), mb.len());
+    let mut fields = 0;
+    for (x, y) in ma.iter().zip(&mb) {
+        for c in 0..10 {
+            assert!(
+                x[c] == y[c] || (x[c].is_nan() && y[c].is_nan()),
+                "{tag}: sample differs in column {c}: {} vs {}",
+                x[c],
+                y[c]
+            );
+        }
+        fields += x[7].is_finite() as usize;
+    }
+    let gaps = read_json(&o.join("logger.json"))["sequence_gaps"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(gaps, 0, "{tag}: sequence gaps");
+    assert_eq!(summary["iio"]["accel_missing"], 0, "{tag}: {summary}");
+    assert!(summary["iio"]["partial_reads"].as_u64().is_some());
+    eprintln!(
+        "{tag}: {} scans, {} samples, {fields} with a field, {gaps} gaps, partial reads {}, \
+         max |q_iio - q_csv| {worst:e}",
+        rows.len(),
+        a.len(),
+        summary["iio"]["partial_reads"]
+    );
+    assert!(
+        worst <= 1e-12,
+        "{tag}: IIO vs CSV replay differ by {worst:e}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_broad_trial_through_a_fake_icm42688_gives_the_csv_replays_estimates() {
+    // the AK09916 at a third of the IMU's rate: 95 Hz against 286 Hz
+    replay_through(Family::Icm42688, 3);
+}
+
+#[test]
+fn a_broad_trial_through_a_fake_mpu9250_gives_the_csv_replays_estimates() {
+    replay_through(Family::Mpu9250, 1);
+}
+
+#[test]
+fn a_broad_trial_through_a_fake_lsm6dso_and_lis3mdl_gives_the_csv_replays_estimates() {
+    replay_through(Family::Lsm6dsoLis3mdl, 1);
+}
+
+/// Runs `margbus-ingest ARGS` to its end; (exit code, stderr).
+fn ingest_fails(dom: &str, extra: &[String]) -> (i32, String) {
+    let mut args = vec!["--domain".to_string(), dom.to_string()];
+    args.extend_from_slice(extra);
+    let o = Command::new(bin("margbus-ingest"))
+        .args(&args)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+    )
+}
+
+#[test]
+fn a_missing_a_busy_and_a_malformed_device_each_exit_2_naming_the_file() {
+    let out = scratch("iio-errors");
+    let tree = FakeTree::build(&out.join("tree"), Family::Lsm6dsoLis3mdl).unwrap();
+    let dom = domain("iioerr");
+    let mut base = tree.ingest_args();
+    // a device that does not exist
+    let k = base.iter().position(|a| a == "--gyro").unwrap();
+    base[k + 1] = "icm42688-gyro".into();
+    let (code, err) = ingest_fails(&dom, &base);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("no IIO device `icm42688-gyro`") && err.contains("/sys:"),
+        "{err}"
+    );
+    assert!(err.contains("lsm6dso_gyro"), "lists what is there: {err}");
+    // busy: the gyro's buffer already enabled
+    let good = tree.ingest_args();
+    let enable = tree.dir(1).join("buffer/enable");
+    std::fs::write(&enable, "1\n").unwrap();
+    let (code, err) = ingest_fails(&dom, &good);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains(&enable.display().to_string()) && err.contains("busy"),
+        "{err}"
+    );
+    // and nothing the failed start touched on the other devices stays changed
+    for i in [0, 2] {
+        let en = std::fs::read_to_string(tree.dir(i).join("buffer/enable")).unwrap();
+        assert_eq!(en.trim(), "0");
+    }
+    std::fs::write(&enable, "0\n").unwrap();
+    // a malformed _type
+    let ty = tree.dir(2).join("scan_elements/in_magn_y_type");
+    std::fs::write(&ty, "le:s16/12>>0\n").unwrap();
+    let (code, err) = ingest_fails(&dom, &good);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains(&ty.display().to_string()) && err.contains("le:s16/12>>0"),
+        "{err}"
+    );
+    std::fs::write(&ty, "le:s16/16>>0\n").unwrap();
+    // a device named by its label and by its compatible: found
+    let tree_args = |magn: &str| {
+        let mut a = tree.ingest_args();
+        let k = a.iter().position(|x| x == "--magn").unwrap();
+        a[k + 1] = magn.into();
+        a
+    };
+    for spec in ["magnetometer", "st,lis3mdl-magn", "iio:device2"] {
+        let mut a = vec!["--seconds".to_string(), "0.2".into()];
+        a.extend(tree_args(spec));
+        let (code, err) = ingest_fails(&dom, &a);
+        assert_eq!(code, 0, "{spec}: {err}");
+    }
+    assert_domain_clean(&dom);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_removed_device_makes_the_estimate_stale_and_the_ingest_recovers_when_it_returns() {
+    let out = scratch("iio-unplug");
+    let tree = FakeTree::build(&out.join("tree"), Family::Mpu9250).unwrap();
+    let dom = domain("iiounplug");
+    let o = out.join("run");
+    std::fs::create_dir_all(&o).unwrap();
+    let os = o.to_str().unwrap();
+    let logger = start(
+        "margbus-logger",
+        &[
+            "--domain",
+            &dom,
+            "--attitude",
+            "afcf-plus",
+            "--out",
+            os,
+            "--no-mcap",
+        ],
+    );
+    let est = start(
+        "margbus-estimator",
+        &[
+            "--domain",
+            &dom,
+            "--filter",
+            "afcf-plus",
+            "--out",
+            os,
+            "--report-every-s",
+            "0",
+            "--input-timeout-ms",
+            "50",
+        ],
+    );
+    let mut args: Vec<String> = vec![
+        "--domain".into(),
+        dom.clone(),
+        "--wait-subscribers".into(),
+        "2".into(),
+        "--summary".into(),
+        format!("{os}/ingest.json"),
+    ];
+    args.extend(tree.ingest_args());
+    args.push("--reopen".into());
+    let mut c = Command::new(bin("margbus-ingest"));
+    c.args(&args);
+    let ingest = start_cmd("margbus-ingest", c);
+    let mut w = Writer::open(&tree, Duration::from_secs(10)).unwrap();
+    let level = |k: i64| {
+        // level and still: gravity on −z of the body is +z up for the accelerometer
+        let a = tree.quantize(0, Kind::Accel, [0.0, 0.0, 9.81]);
+        let g = tree.quantize(0, Kind::AnglVel, [0.0, 0.0, 0.0]);
+        let m = tree.quantize(0, Kind::Magn, [20.0, 0.0, 45.0]);
+        let _ = k;
+        [(Kind::Accel, a), (Kind::AnglVel, g), (Kind::Magn, m)]
+    };
+    let t0 = margbus_runtime::now_ns() as i64;
+    let mut t = t0;
+    let feed = |w: &mut Writer, n: usize, t: &mut i64| {
+        for k in 0..n {
+            let s = w.scan(0, &level(k as i64), *t);
+            w.write(0, &s).unwrap();
+            *t += 5_000_000;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    feed(&mut w, 100, &mut t);
+    // unplugged: the files go, the FIFO's writer closes
+    w.close(0);
+    tree.remove(0).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    // back
+    tree.add(0).unwrap();
+    w.reopen(&tree, 0, Duration::from_secs(10)).unwrap();
+    t = margbus_runtime::now_ns() as i64;
+    feed(&mut w, 100, &mut t);
+    std::thread::sleep(Duration::from_millis(200));
+    let err = ingest.stop();
+    est.stop();
+    logger.stop();
+    assert_domain_clean(&dom);
+    assert!(err.contains("went away") && err.contains("back:"), "{err}");
+    let s = read_json(&o.join("ingest.json"));
+    assert_eq!(s["iio"]["reopened"], 1, "{s}");
+    assert_eq!(s["samples_published"], 200, "{s}");
+    let (_, rows) = read_csv(&o.join("attitude_afcf-plus.csv"));
+    let stale = margbus_msg::attitude_flags::INPUT_STALE;
+    let restart = margbus_msg::attitude_flags::STREAM_RESTART;
+    let flags: Vec<u32> = rows.iter().map(|r| r[7] as u32).collect();
+    let first_stale = flags
+        .iter()
+        .position(|f| f & stale != 0)
+        .expect("stale reported");
+    assert!(first_stale >= 100, "stale only after the unplug");
+    let fresh_after = flags[first_stale..]
+        .iter()
+        .filter(|f| *f & stale == 0)
+        .count();
+    assert_eq!(
+        fresh_after, 100,
+        "every sample after the return is answered"
+    );
+    assert!(
+        flags[first_stale..].iter().any(|f| f & restart != 0),
+        "the returned device starts a new stream"
+    );
+    let gaps = read_json(&o.join("logger.json"))["sequence_gaps"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(gaps, 0);
+    let _ = std::fs::remove_dir_all(&out);
+}
