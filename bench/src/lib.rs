@@ -3,6 +3,7 @@
 
 pub mod accuracy;
 pub mod eval;
+pub mod iio;
 pub mod latency;
 pub mod peers;
 pub mod plot;

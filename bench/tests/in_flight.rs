@@ -277,7 +277,10 @@ fn a_field_on_every_tenth_sample_keeps_afcf_plus_within_a_tenth_of_a_degree() {
         assert_eq!(dec.rows.len(), rec.rows.len());
         assert!(dec.rows[0].mag_ut.x.is_finite() && dec.rows[10].mag_ut.x.is_finite());
         assert!(dec.rows[1..10].iter().all(|r| r.mag_ut.x.is_nan()));
-        assert_eq!(dec.rows[5].t_s, rec.rows[5].t_s, "no crop: the recording's own times");
+        assert_eq!(
+            dec.rows[5].t_s, rec.rows[5].t_s,
+            "no crop: the recording's own times"
+        );
         let full = eval::evaluate(&mut AfcfPlus::new(Params::default()).unwrap(), &rec).0;
         let part = eval::evaluate(&mut AfcfPlus::new(Params::default()).unwrap(), &dec).0;
         let d = part.total_rmse_deg - full.total_rmse_deg;

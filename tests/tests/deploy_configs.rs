@@ -8,6 +8,7 @@ fn every_example_config_is_accepted() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/config");
     for (file, process) in [
         ("ingest.toml", "margbus-ingest"),
+        ("ingest-icm42688.toml", "margbus-ingest"),
         ("estimator.toml", "margbus-estimator"),
         ("logger.toml", "margbus-logger"),
         ("controller.toml", "margbus-controller"),

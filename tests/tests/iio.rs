@@ -481,3 +481,49 @@ fn a_removed_device_makes_the_estimate_stale_and_the_ingest_recovers_when_it_ret
     assert_eq!(gaps, 0);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn a_simulated_magnetometer_at_100_hz_gives_every_twentieth_sample_a_field() {
+    let (dom, out) = (domain("simmag"), scratch("simmag"));
+    let o = out.to_str().unwrap();
+    let (logger, est) = consumers(&dom, o);
+    let ingest = start(
+        "margbus-ingest",
+        &[
+            "--domain",
+            &dom,
+            "--wait-subscribers",
+            "2",
+            "--seconds",
+            "2",
+            "sim",
+            "--mag-rate-hz",
+            "100",
+        ],
+    );
+    ingest.wait_clean(Duration::from_secs(20));
+    std::thread::sleep(Duration::from_millis(200));
+    est.stop();
+    logger.stop();
+    assert_domain_clean(&dom);
+    let (_, marg) = read_csv_strict(&out.join("marg.csv"));
+    assert!(marg.len() > 3000, "{} samples", marg.len());
+    let with: Vec<usize> = (0..marg.len())
+        .filter(|&k| marg[k][7].is_finite())
+        .collect();
+    assert_eq!(with.len(), (marg.len() - 1) / 20 + 1);
+    assert!(
+        with.windows(2).all(|w| w[1] - w[0] == 20),
+        "one field every 20 samples"
+    );
+    // an absent field is not an invalid one, and the heading is found from the fields there are
+    let att = attitudes(&out.join("attitude_afcf-plus.csv"));
+    let invalid = margbus_filters::Flags::MAG_INVALID.0;
+    assert!(
+        att.iter().all(|a| a.2 & invalid == 0),
+        "MAG_INVALID on an absent field"
+    );
+    let heading = margbus_msg::attitude_flags::HEADING_VALID;
+    assert!(att.last().unwrap().2 & heading != 0);
+    let _ = std::fs::remove_dir_all(&out);
+}

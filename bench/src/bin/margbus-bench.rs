@@ -1,4 +1,4 @@
-//! `margbus-bench latency | accuracy`: the pipeline-latency and accuracy benchmarks (the
+//! `margbus-bench latency | accuracy | iio`: the pipeline-latency and accuracy benchmarks (the
 //! per-update cost is `cargo bench -p margbus-bench --bench filters`). The `floor` and
 //! `sock-*` subcommands are the processes `latency` starts.
 
@@ -44,6 +44,16 @@ enum Cmd {
         #[arg(long)]
         mlockall: bool,
         #[arg(long, default_value = "target/bench-latency")]
+        out: PathBuf,
+    },
+    /// The IIO ingest on a fake ICM-42688 tree at a flight computer's rate: every scan
+    /// published once, and the ingest's added latency (scan written → published).
+    Iio {
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 2000.0)]
+        rate_hz: f64,
+        #[arg(long, default_value = "target/bench-iio")]
         out: PathBuf,
     },
     /// Every BROAD recording through margbus's filters and the peer crates.
@@ -199,6 +209,18 @@ fn main() -> ExitCode {
                 println!("accuracy.json in {}", out.display());
             })
         }
+        Cmd::Iio {
+            seconds,
+            rate_hz,
+            out,
+        } => margbus_bench::iio::run(seconds, rate_hz, &out).and_then(|r| {
+            println!("{}", serde_json::to_string_pretty(&r).expect("json"));
+            if r["exactly_once"] == true {
+                Ok(())
+            } else {
+                Err("not every scan was published exactly once".into())
+            }
+        }),
         Cmd::Soak { seconds, kill, out } => match margbus_bench::soak::run(seconds, &kill, &out) {
             Ok((report, closed)) => {
                 println!("{}", serde_json::to_string_pretty(&report).expect("json"));

@@ -674,6 +674,9 @@ impl Drop for Capture {
 pub struct HrTimer {
     pub name: String,
     dir: PathBuf,
+    /// Made by this process (removed on drop); false when it was there already (made at boot
+    /// by root, for a service user that may not write configfs).
+    created: bool,
 }
 
 impl HrTimer {
@@ -689,11 +692,20 @@ impl HrTimer {
             ));
         }
         let dir = parent.join(name);
-        fs::create_dir(&dir)
-            .map_err(|e| IioError::new(&dir, format!("cannot create the trigger: {e}")))?;
+        let created = match fs::create_dir(&dir) {
+            Ok(()) => true,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => false,
+            Err(e) => {
+                return Err(IioError::new(
+                    &dir,
+                    format!("cannot create the trigger: {e}"),
+                ))
+            }
+        };
         let t = HrTimer {
             name: name.to_string(),
             dir,
+            created,
         };
         let t0 = std::time::Instant::now();
         loop {
@@ -714,7 +726,9 @@ impl HrTimer {
 
 impl Drop for HrTimer {
     fn drop(&mut self) {
-        let _ = fs::remove_dir(&self.dir);
+        if self.created {
+            let _ = fs::remove_dir(&self.dir);
+        }
     }
 }
 

@@ -80,7 +80,7 @@ pub struct IioArgs {
     pub magn_trigger: Option<String>,
     /// Create an hrtimer trigger `NAME` ticking at `HZ` through configfs before the set-up,
     /// and remove it on exit (then pass `--magn-trigger NAME`).
-    #[arg(long, value_name = "NAME@HZ")]
+    #[arg(long, value_name = "NAME@HZ", value_delimiter = ',')]
     pub hrtimer: Vec<String>,
     /// The body axes (FRD) in the board's axes after the mount matrix: `x,y,z` is the
     /// identity, `y,x,-z` a board whose x points right, y forward and z up.
