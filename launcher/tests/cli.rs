@@ -20,3 +20,37 @@ fn a_bad_duration_is_refused() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--seconds"));
 }
+
+#[test]
+fn iio_list_shows_each_device_with_its_channels_scales_and_rate() {
+    use margbus_publisher::iio::fake::{Family, FakeTree};
+    let root = std::env::temp_dir().join(format!("margbus-iio-list-{}", std::process::id()));
+    let tree = FakeTree::build(&root, Family::Lsm6dsoLis3mdl).unwrap();
+    let out = Command::new(BIN)
+        .args(["iio", "list", "--sysfs", tree.sysfs().to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for want in [
+        "iio:device0 (lsm6dso_accel, st,lsm6dso)",
+        "iio:device2 (lis3mdl, label magnetometer, st,lis3mdl-magn)",
+        "in_accel_x       le:s16/16>>0 scale 0.004785645",
+        "in_magn_z        le:s16/16>>0 scale 0.000146",
+        "[3] in_timestamp     le:s64/64>>0",
+        "rate 104.000000 Hz (available: 12.500000",
+        "trigger `lis3mdl-trigger`",
+        "timestamp clock realtime",
+        "buffer enabled 0",
+    ] {
+        assert!(text.contains(want), "missing `{want}` in:\n{text}");
+    }
+    // a tree that is not there: exit 2 and the directory named
+    let out = Command::new(BIN)
+        .args(["iio", "list", "--sysfs", "/nonexistent/iio"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/iio"));
+    let _ = std::fs::remove_dir_all(&root);
+}
