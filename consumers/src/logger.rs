@@ -14,7 +14,7 @@
 
 use clap::Parser;
 use margbus_filters::quat::{Quat, Q_NED_TO_ENU};
-use margbus_msg::{validity, Attitude, MargSample, Validator};
+use margbus_msg::{validity, Attitude, MargSample, Validator, WriterCheck};
 use margbus_runtime::stats::write_json;
 use margbus_runtime::{now_ns, termination_requested};
 use serde_json::json;
@@ -175,7 +175,15 @@ pub fn run(cli: Cli) -> Result<(), String> {
         let path = cli.out.join(format!("attitude_{n}.csv"));
         let mut w = LineFile::create(&path)?;
         writeln!(w.buf, "seq,source_seq,t_s,qw,qx,qy,qz,flags").map_err(|e| e.to_string())?;
-        atts.push((n.clone(), t, sub, w, Validator::default(), 0u64));
+        atts.push((
+            n.clone(),
+            t,
+            sub,
+            w,
+            Validator::default(),
+            0u64,
+            WriterCheck::default(),
+        ));
     }
     let marg_path = cli.out.join("marg.csv");
     let mut marg_csv = LineFile::create(&marg_path)?;
@@ -192,6 +200,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
     println!("READY");
 
     let mut marg_v = Validator::default();
+    let mut marg_w = WriterCheck::default();
     let mut marg_rows = 0u64;
     let mut t0: Option<u64> = None;
     let mut last_flush = now_ns();
@@ -199,8 +208,14 @@ pub fn run(cli: Cli) -> Result<(), String> {
     loop {
         let stop = termination_requested();
         let _ = listener.timed_wait(|_| {}, Duration::from_millis(5));
-        while let Ok(Some(s)) = marg_sub.receive() {
-            let s: MargSample = *s.payload();
+        while let Ok(Some(sample)) = marg_sub.receive() {
+            let s: MargSample = *sample.payload();
+            let start = s.validity & validity::STREAM_START != 0;
+            let writer = sample.header().publisher_id();
+            drop(sample);
+            if !marg_w.check("margbus-logger", &marg, writer, start) {
+                continue;
+            }
             if marg_v.marg(&s).is_err() {
                 continue;
             }
@@ -230,9 +245,14 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 }))?;
             }
         }
-        for (name, _, sub, w, v, rows) in atts.iter_mut() {
-            while let Ok(Some(a)) = sub.receive() {
-                let a: Attitude = *a.payload();
+        for (name, topic, sub, w, v, rows, wc) in atts.iter_mut() {
+            while let Ok(Some(sample)) = sub.receive() {
+                let a: Attitude = *sample.payload();
+                let writer = sample.header().publisher_id();
+                drop(sample);
+                if !wc.check("margbus-logger", topic, writer, false) {
+                    continue;
+                }
                 if v.attitude(&a).is_err() {
                     continue;
                 }
@@ -259,7 +279,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         let now = now_ns();
         if stop || now - last_flush >= cli.flush_ms * 1_000_000 {
             marg_csv.commit().map_err(io)?;
-            for (_, _, _, w, _, _) in atts.iter_mut() {
+            for (_, _, _, w, _, _, _) in atts.iter_mut() {
                 w.commit().map_err(io)?;
             }
             last_flush = now;
@@ -273,8 +293,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
     }
     let mut per = serde_json::Map::new();
     let mut gaps = marg_v.gaps;
-    for (name, _, _, _, v, rows) in &atts {
-        per.insert(name.clone(), json!({ "rows": rows, "sequence_gaps": v.gaps, "rejected": v.rejected(), "restarts": v.restarts }));
+    for (name, _, _, _, v, rows, wc) in &atts {
+        per.insert(name.clone(), json!({ "rows": rows, "sequence_gaps": v.gaps, "rejected": v.rejected(), "restarts": v.restarts, "foreign_writer_samples": wc.foreign }));
         gaps += v.gaps;
     }
     let summary = json!({
@@ -282,6 +302,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "marg_rows": marg_rows,
         "marg_sequence_gaps": marg_v.gaps,
         "marg_restarts": marg_v.restarts,
+        "marg_foreign_writer_samples": marg_w.foreign,
         "attitude": per,
         "sequence_gaps": gaps,
     });

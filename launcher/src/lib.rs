@@ -1,6 +1,13 @@
 //! `margbus demo`: starts the real processes (ingest sim, estimator(s), logger, controller) as
 //! children, runs for `--seconds`, stops them with SIGTERM and merges their summaries into
 //! `summary.json`. It holds no filter or transport logic of its own.
+//!
+//! **No orphans.** SIGTERM, SIGINT or SIGHUP to the launcher ends the run early: the children
+//! are stopped in the usual order and the domain is cleaned, as at the end of `--seconds`.
+//! The children run in their own process group (a terminal's Ctrl-C reaches the launcher
+//! only, which then stops them in order) with `PR_SET_PDEATHSIG` = SIGTERM, so a SIGKILLed
+//! launcher takes them with it; the last of them to exit cleans the domain
+//! ([`SUPERVISOR_PID`]).
 
 use clap::{Parser, Subcommand};
 use serde_json::{json, Value};
@@ -124,6 +131,101 @@ fn rt_args(cpu: Option<usize>, d: &Demo) -> Vec<String> {
     .to_args()
 }
 
+/// Set in a child's environment: the launcher's pid. A `margbus <process>` that finds its
+/// parent is no longer this pid when it ends was orphaned (the launcher was killed): it then
+/// cleans the domain in [`SUPERVISOR_DOMAIN`] once it is the last process there.
+pub const SUPERVISOR_PID: &str = "MARGBUS_SUPERVISOR_PID";
+/// Set in a child's environment: the demo's domain.
+pub const SUPERVISOR_DOMAIN: &str = "MARGBUS_SUPERVISOR_DOMAIN";
+
+static STOP: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+extern "C" fn on_signal(sig: libc::c_int) {
+    STOP.store(sig, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// SIGTERM, SIGINT and SIGHUP set a flag the demo loop reads (the default would end the
+/// launcher at once and leave its children running).
+fn catch_stop_signals() {
+    for sig in [libc::SIGTERM, libc::SIGINT, libc::SIGHUP] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe {
+            libc::signal(
+                sig,
+                on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t,
+            );
+        }
+    }
+}
+
+/// The signal that asked the demo to stop, if any.
+fn stop_signal() -> Option<i32> {
+    match STOP.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => None,
+        s => Some(s),
+    }
+}
+
+/// A child of the launcher: its own process group, SIGTERM when the launcher dies, and the
+/// launcher's pid and domain in its environment.
+fn supervise(c: &mut Command, domain: &str) {
+    use std::os::unix::process::CommandExt;
+    let parent = std::process::id() as libc::pid_t;
+    c.env(SUPERVISOR_PID, parent.to_string())
+        .env(SUPERVISOR_DOMAIN, domain);
+    // SAFETY: between fork and exec only async-signal-safe calls: setpgid, prctl, getppid,
+    // _exit.
+    unsafe {
+        c.pre_exec(move || {
+            libc::setpgid(0, 0);
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // the launcher may have died before the prctl: then no signal would ever come
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
+            Ok(())
+        });
+    }
+}
+
+/// What a `margbus <process>` does when it ends: if it was a demo's child and the demo's
+/// launcher is gone (killed), and no other process of the domain is left, it removes the
+/// domain's remaining files, as the launcher would have. Serialised between the children
+/// by a lock on the executable, so that only the last one out cleans.
+pub fn clean_up_if_orphaned() {
+    let (Ok(pid), Ok(domain)) = (
+        std::env::var(SUPERVISOR_PID),
+        std::env::var(SUPERVISOR_DOMAIN),
+    ) else {
+        return;
+    };
+    // SAFETY: getppid has no preconditions.
+    if pid.parse::<libc::pid_t>().ok() == Some(unsafe { libc::getppid() }) {
+        return; // the launcher is there and cleans up itself
+    }
+    let Ok(exe) = std::fs::File::open("/proc/self/exe") else {
+        return;
+    };
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(3) {
+        use std::os::fd::AsRawFd;
+        // SAFETY: flock on a file we hold open; released below or at exit.
+        unsafe { libc::flock(exe.as_raw_fd(), libc::LOCK_EX) };
+        let alive = margbus_runtime::alive_nodes(&domain).unwrap_or(0);
+        if alive == 0 {
+            let _ = margbus_runtime::cleanup_domain(&domain);
+        }
+        // SAFETY: as above.
+        unsafe { libc::flock(exe.as_raw_fd(), libc::LOCK_UN) };
+        if alive == 0 {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 struct Proc {
     name: String,
     child: Child,
@@ -178,9 +280,12 @@ fn command(name: &str) -> Result<Command, String> {
     Ok(c)
 }
 
-/// Spawns `name args…` and waits for its `READY` line (10 s at most).
-fn spawn(name: &str, args: &[String]) -> Result<Proc, String> {
-    let mut child = command(name)?
+/// Spawns `name args…` as a supervised child of the demo on `domain` and waits for its
+/// `READY` line (10 s at most, less if the demo is asked to stop).
+fn spawn(name: &str, args: &[String], domain: &str) -> Result<Proc, String> {
+    let mut c = command(name)?;
+    supervise(&mut c, domain);
+    let mut child = c
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -200,7 +305,16 @@ fn spawn(name: &str, args: &[String]) -> Result<Proc, String> {
             }
         }
     });
-    match rx.recv_timeout(Duration::from_secs(10)) {
+    let t = Instant::now();
+    let ready = loop {
+        match rx.recv_timeout(Duration::from_millis(20)) {
+            Ok(()) => break Ok(()),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout)
+                if t.elapsed() < Duration::from_secs(10) && stop_signal().is_none() => {}
+            Err(e) => break Err(e),
+        }
+    };
+    match ready {
         Ok(()) => Ok(Proc {
             name: name.to_string(),
             child,
@@ -213,9 +327,10 @@ fn spawn(name: &str, args: &[String]) -> Result<Proc, String> {
         Err(_) => {
             let _ = child.kill();
             let status = child.wait().map(|s| s.to_string()).unwrap_or_default();
-            Err(format!(
-                "{name} did not become ready within 10 s ({status})"
-            ))
+            Err(match stop_signal() {
+                Some(sig) => format!("stopped by signal {sig} while starting {name}"),
+                None => format!("{name} did not become ready within 10 s ({status})"),
+            })
         }
     }
 }
@@ -267,7 +382,11 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         .clone()
         .unwrap_or_else(|| format!("demo{}", std::process::id()));
     let s = |v: &str| v.to_string();
+    catch_stop_signals();
+    let dom = domain.clone();
+    let spawn = |name: &str, args: &[String]| spawn(name, args, &dom);
     let mut procs: Vec<Proc> = Vec::new();
+    let mut stopped_by: Option<(i32, f64)> = None;
     let result = (|| -> Result<(), String> {
         procs.push(spawn(
             "margbus-controller",
@@ -361,6 +480,14 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         let t = Instant::now();
         let mut kills = kills.into_iter().peekable();
         while t.elapsed() < Duration::from_secs_f64(d.seconds) {
+            if let Some(sig) = stop_signal() {
+                eprintln!(
+                    "margbus demo: signal {sig} after {:.1} s: stopping the processes",
+                    t.elapsed().as_secs_f64()
+                );
+                stopped_by = Some((sig, t.elapsed().as_secs_f64()));
+                break;
+            }
             while let Some((name, at)) = kills.peek() {
                 if t.elapsed().as_secs_f64() < *at {
                     break;
@@ -509,6 +636,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "restarts": restarts,
         "compare": compare,
         "kills": d.kill,
+        "stopped_by_signal": stopped_by.map(|(sig, t)| json!({ "signal": sig, "after_s": t })),
         "filters": d.filters,
         "mode": d.mode,
         "seconds": d.seconds,

@@ -28,6 +28,8 @@ fn main() -> ExitCode {
             .chain(args[2..].iter().cloned())
             .collect();
         if let Some(r) = process(&name, argv) {
+            // a demo's child whose launcher was killed: the last one out cleans the domain
+            margbus::clean_up_if_orphaned();
             return match r {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {

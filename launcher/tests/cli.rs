@@ -23,7 +23,7 @@ fn a_bad_duration_is_refused() {
 
 #[test]
 fn iio_list_shows_each_device_with_its_channels_scales_and_rate() {
-    use margbus_publisher::iio::fake::{Family, FakeTree};
+    use margbus_publisher::iio::fake::{FakeTree, Family};
     let root = std::env::temp_dir().join(format!("margbus-iio-list-{}", std::process::id()));
     let tree = FakeTree::build(&root, Family::Lsm6dsoLis3mdl).unwrap();
     let out = Command::new(BIN)
@@ -31,7 +31,11 @@ fn iio_list_shows_each_device_with_its_channels_scales_and_rate() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     for want in [
         "iio:device0 (lsm6dso_accel, st,lsm6dso)",
         "iio:device2 (lis3mdl, label magnetometer, st,lis3mdl-magn)",

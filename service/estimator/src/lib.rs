@@ -395,6 +395,7 @@ pub fn run_with(
     let mut next_report = start + (cli.report_every_s.max(0.0) * 1e9) as u64;
     let mut last_wake: Option<u64> = None;
     let (mut published, mut send_errors, mut receive_errors) = (0u64, 0u64, 0u64);
+    let mut writers = margbus_msg::WriterCheck::default();
     let input_timeout_ns = (cli.input_timeout_ms * 1e6) as u64;
     let event_wait = if input_timeout_ns > 0 {
         Duration::from_nanos(input_timeout_ns.min(50_000_000) / 2)
@@ -427,9 +428,14 @@ pub fn run_with(
             };
             got = true;
             let t_recv = now_ns();
-            last_input_ns = t_recv;
             let s = *sample.payload();
+            let writer = sample.header().publisher_id();
             drop(sample);
+            let start = s.validity & margbus_msg::validity::STREAM_START != 0;
+            if !writers.check("margbus-estimator", &marg, writer, start) {
+                continue;
+            }
+            last_input_ns = t_recv;
             if cli.require_calibrated && s.validity & margbus_msg::validity::CALIBRATED == 0 {
                 uncalibrated += 1;
                 continue;
@@ -521,6 +527,7 @@ pub fn run_with(
         "rejected_samples": v.rejected(),
         "send_errors": send_errors,
         "receive_errors": receive_errors,
+        "foreign_writer_samples": writers.foreign,
         "deadline_misses": waiter.deadline_misses(),
         "realtime": rt,
         "latency_ns": lat,

@@ -115,8 +115,10 @@ pub const EVENT_SAMPLE: usize = 1;
 pub const SUBSCRIBER_BUFFER: usize = 2000;
 /// Subscribers (and event listeners) a margbus service admits.
 pub const MAX_SUBSCRIBERS: usize = 16;
-/// Publishers (and event notifiers) a margbus service admits.
-pub const MAX_PUBLISHERS: usize = 2;
+/// Publishers (and event notifiers) a margbus service admits: one. A topic has one writer, so
+/// a second ingest, or a second estimator of the same name, is refused at its start
+/// ([`Topic::publisher`] names the process already writing).
+pub const MAX_PUBLISHERS: usize = 1;
 /// Nodes (processes) that may open one margbus service.
 pub const MAX_NODES: usize = 32;
 

@@ -124,6 +124,8 @@ pub struct Topic<T: core::fmt::Debug + ZeroCopySend + 'static> {
     pub event: event::PortFactory<ipc::Service>,
     /// The service name (`margbus/marg`, `margbus/attitude/<name>`, …).
     pub name: String,
+    /// The domain's configuration (to name the process that writes the topic).
+    cfg: Config,
 }
 
 type Port<P> = Result<P, OpenError>;
@@ -149,12 +151,74 @@ impl<T: core::fmt::Debug + ZeroCopySend + 'static> Topic<T> {
             .map_err(|e| OpenError(format!("cannot subscribe to {}: {e:?}", self.name)))
     }
 
-    /// A publisher (a topic has one writer; see `MAX_PUBLISHERS`).
+    /// The topic's publisher. A topic has one writer ([`MAX_PUBLISHERS`]): while another
+    /// process writes it, this is refused with an error that names that process. A writer
+    /// that died (SIGKILL) is no obstacle: [`node`] removed what it left on the way in.
     pub fn publisher(&self) -> Port<iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>> {
-        self.pubsub
-            .publisher_builder()
-            .create()
-            .map_err(|e| OpenError(format!("cannot publish on {}: {e:?}", self.name)))
+        use iceoryx2::port::publisher::PublisherCreateError;
+        self.pubsub.publisher_builder().create().map_err(|e| {
+            if matches!(e, PublisherCreateError::ExceedsMaxSupportedPublishers) {
+                OpenError(format!(
+                    "{} already has its writer: {}. A topic has one writer (a second ingest, \
+                     or a second estimator of the same name, in this domain?): stop that \
+                     process first, or use another --domain",
+                    self.name,
+                    self.writers().join(", ")
+                ))
+            } else {
+                OpenError(format!("cannot publish on {}: {e:?}", self.name))
+            }
+        })
+    }
+
+    /// The publisher `id` is connected to this topic.
+    pub fn has_publisher(&self, id: iceoryx2::identifiers::UniquePublisherId) -> bool {
+        use iceoryx2::service::port_factory::PortFactory;
+        let mut found = false;
+        self.pubsub.dynamic_config().list_publishers(|d| {
+            found = d.publisher_id == id;
+            if found {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        found
+    }
+
+    /// The processes that write this topic now, as `margbus-ingest (pid 1234)`.
+    pub fn writers(&self) -> Vec<String> {
+        use iceoryx2::node::NodeView;
+        use iceoryx2::service::port_factory::PortFactory;
+        let mut ids = Vec::new();
+        self.pubsub.dynamic_config().list_publishers(|d| {
+            ids.push(d.node_id);
+            CallbackProgression::Continue
+        });
+        let mut found = Vec::new();
+        let _ = Node::<ipc::Service>::list(&self.cfg, |state| {
+            let (view_id, details, alive) = match &state {
+                NodeState::Alive(v) => (*v.id(), v.details().clone(), true),
+                NodeState::Dead(v) => (*v.id(), v.details().clone(), false),
+                _ => return CallbackProgression::Continue,
+            };
+            if ids.contains(&view_id) {
+                let who = details.map_or_else(
+                    || "a process".to_string(),
+                    |d| format!("{} (pid {})", d.name().as_str(), d.process_id().value()),
+                );
+                found.push(if alive {
+                    who
+                } else {
+                    format!("{who}, dead, not yet cleaned up")
+                });
+            }
+            CallbackProgression::Continue
+        });
+        if found.is_empty() {
+            found.push("a process of another margbus build".into());
+        }
+        found
     }
 
     /// A listener on the topic's sample event.
@@ -211,6 +275,7 @@ fn open_topic<T: core::fmt::Debug + ZeroCopySend + 'static>(
         pubsub,
         event,
         name: name.to_string(),
+        cfg: node.config().clone(),
     })
 }
 
@@ -230,4 +295,50 @@ pub fn open_attitude(
 /// The event id every publisher notifies after a sample.
 pub fn sample_event() -> EventId {
     EventId::new(EVENT_SAMPLE)
+}
+
+/// What a reader does about a second writer on its topic, which the one-writer rule prevents
+/// but an old build or a plug-in that ignores it can still cause: the samples of a publisher
+/// other than the stream's own are counted (and said once on stderr). A new publisher
+/// becomes the stream's own when it starts a stream (`STREAM_START`) or when the old one is
+/// no longer connected to the topic (a writer that died and was restarted: the dead node was
+/// cleaned up before its successor could publish).
+#[derive(Debug, Default)]
+pub struct WriterCheck {
+    current: Option<iceoryx2::identifiers::UniquePublisherId>,
+    /// Samples from a publisher that is not the stream's.
+    pub foreign: u64,
+    warned: bool,
+}
+
+impl WriterCheck {
+    /// `true` when the sample, sent by `publisher` on `topic`, is from the stream's writer.
+    pub fn check<T: core::fmt::Debug + ZeroCopySend + 'static>(
+        &mut self,
+        who: &str,
+        topic: &Topic<T>,
+        publisher: iceoryx2::identifiers::UniquePublisherId,
+        stream_start: bool,
+    ) -> bool {
+        match self.current {
+            Some(p) if p == publisher => true,
+            Some(p) if !stream_start && topic.has_publisher(p) => {
+                self.foreign += 1;
+                if !self.warned {
+                    self.warned = true;
+                    eprintln!(
+                        "{who}: two writers on {}: samples of a second publisher are \
+                         interleaved with the stream (skipped and counted; a topic has one \
+                         writer)",
+                        topic.name
+                    );
+                }
+                false
+            }
+            _ => {
+                self.current = Some(publisher);
+                true
+            }
+        }
+    }
 }

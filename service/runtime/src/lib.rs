@@ -99,6 +99,20 @@ pub fn domain_resources(domain: &str) -> Vec<std::path::PathBuf> {
     found
 }
 
+/// The live nodes (processes) of `domain` now.
+pub fn alive_nodes(domain: &str) -> Result<usize, OpenError> {
+    let cfg = config_for_domain(domain)?;
+    let mut n = 0;
+    Node::<ipc::Service>::list(&cfg, |info| {
+        if let NodeState::Alive(_) = info {
+            n += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| OpenError(format!("cannot list the nodes of `{domain}`: {e:?}")))?;
+    Ok(n)
+}
+
 /// After every process of `domain` has exited: removes what crashed (SIGKILLed) processes
 /// left behind (iceoryx2's dead-node cleanup) and the domain's persistent node counter (the
 /// `…node.<version>.global_mgmt` segment iceoryx2 keeps by design), so nothing of the domain

@@ -1,0 +1,173 @@
+//! One writer per topic (issue 16): a second ingest, or a second estimator of the same name,
+//! in a running domain is refused at its start, and the running pipeline does not notice.
+
+use margbus_tests::*;
+use std::process::Command;
+use std::time::Duration;
+
+fn refused(dom: &str, process: &str, args: &[&str]) -> String {
+    let o = Command::new(bin(process))
+        .args(["--domain", dom])
+        .args(args)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(2), "{process} was not refused: {err}");
+    err
+}
+
+#[test]
+fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
+    let (dom, out) = (domain("onewriter"), scratch("onewriter"));
+    let o = out.to_str().unwrap();
+    let logger = start(
+        "margbus-logger",
+        &[
+            "--domain",
+            &dom,
+            "--attitude",
+            DEFAULT_FILTER,
+            "--out",
+            o,
+            "--no-mcap",
+        ],
+    );
+    let est = start(
+        "margbus-estimator",
+        &["--domain", &dom, "--out", o, "--report-every-s", "0"],
+    );
+    let ingest = start(
+        "margbus-ingest",
+        &["--domain", &dom, "--wait-subscribers", "2", "sim"],
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let err = refused(&dom, "margbus-ingest", &["--seconds", "2", "sim"]);
+    eprintln!("second ingest: {err}");
+    assert!(
+        err.contains("margbus/marg already has its writer")
+            && err.contains(&format!("margbus-ingest (pid {})", ingest.pid())),
+        "{err}"
+    );
+    let err = refused(
+        &dom,
+        "margbus-estimator",
+        &["--seconds", "2", "--out", o, "--report-every-s", "0"],
+    );
+    eprintln!("second estimator: {err}");
+    assert!(
+        err.contains(&format!(
+            "margbus/attitude/{DEFAULT_FILTER} already has its writer"
+        )) && err.contains(&format!("(pid {})", est.pid())),
+        "{err}"
+    );
+    // a crashed estimator's successor is let in: the dead node's publisher is cleaned up
+    est.kill9();
+    let est2 = start(
+        "margbus-estimator",
+        &["--domain", &dom, "--out", o, "--report-every-s", "0"],
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    ingest.stop();
+    std::thread::sleep(Duration::from_millis(200));
+    est2.stop();
+    logger.stop();
+    assert_domain_clean(&dom);
+    let l = read_json(&out.join("logger.json"));
+    assert_eq!(l["marg_sequence_gaps"], 0, "{l}");
+    assert_eq!(l["marg_foreign_writer_samples"], 0, "{l}");
+    assert_eq!(
+        l["attitude"][DEFAULT_FILTER]["foreign_writer_samples"], 0,
+        "{l}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A plug-in that ignores the rule (opens the service allowing two publishers before the
+/// ingest does): the estimator says so once, skips and counts the second stream.
+#[test]
+fn a_reader_counts_and_skips_a_second_writer_that_slipped_in() {
+    use iceoryx2::prelude::*;
+    let (dom, out) = (domain("twowriters"), scratch("twowriters"));
+    let o = out.to_str().unwrap();
+    // the rogue creates margbus/marg with room for two publishers
+    let cfg = margbus_msg::config_for_domain(&dom).unwrap();
+    let node = NodeBuilder::new()
+        .config(&cfg)
+        .create::<ipc::Service>()
+        .unwrap();
+    use iceoryx2::service::attribute::{AttributeKey, AttributeSpecifier, AttributeValue};
+    let mut spec = AttributeSpecifier::new();
+    for (k, v) in [
+        (
+            margbus_msg::ATTR_PAYLOAD_VERSION,
+            margbus_msg::PAYLOAD_VERSION.to_string(),
+        ),
+        (margbus_msg::ATTR_FRAME, margbus_msg::FRAME.to_string()),
+    ] {
+        spec = spec
+            .define(
+                &AttributeKey::try_from(k).unwrap(),
+                &AttributeValue::try_from(v.as_str()).unwrap(),
+            )
+            .unwrap();
+    }
+    let name: ServiceName = margbus_msg::MARG_SERVICE.try_into().unwrap();
+    let svc = node
+        .service_builder(&name)
+        .publish_subscribe::<margbus_msg::MargSample>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
+        .history_size(margbus_msg::MARG_HISTORY)
+        .max_subscribers(margbus_msg::MAX_SUBSCRIBERS)
+        .max_publishers(2)
+        .max_nodes(margbus_msg::MAX_NODES)
+        .create_with_attributes(&spec)
+        .unwrap();
+    let rogue = svc.publisher_builder().create().unwrap();
+    let est = start(
+        "margbus-estimator",
+        &["--domain", &dom, "--out", o, "--report-every-s", "0"],
+    );
+    let ingest = start(
+        "margbus-ingest",
+        &["--domain", &dom, "--seconds", "1", "sim"],
+    );
+    // the rogue's stream, interleaved with the ingest's
+    let t0 = margbus_runtime::now_ns();
+    for k in 0..200u64 {
+        let s = margbus_msg::MargSample {
+            seq: k,
+            t_sample_ns: t0 + k * 500_000,
+            t_publish_ns: margbus_runtime::now_ns(),
+            period_ns: 500_000,
+            gyro_rad_s: [0.0; 3],
+            specific_force_m_s2: [0.0, 0.0, -9.81],
+            mag_ut: [20.0, 0.0, 40.0],
+            truth_q_body_to_ned: [f64::NAN; 4],
+            validity: 0b111,
+            reserved: 0,
+        };
+        rogue
+            .loan_uninit()
+            .unwrap()
+            .write_payload(s)
+            .send()
+            .unwrap();
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    ingest.wait_clean(Duration::from_secs(20));
+    let err = est.stop();
+    drop(rogue);
+    drop(svc);
+    drop(node);
+    assert_domain_clean(&dom);
+    assert_eq!(
+        err.matches("two writers on margbus/marg").count(),
+        1,
+        "said once: {err}"
+    );
+    let s = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
+    let foreign = s["foreign_writer_samples"].as_u64().unwrap();
+    assert!(foreign > 0 && foreign <= 200, "{s}");
+    let _ = std::fs::remove_dir_all(&out);
+}
