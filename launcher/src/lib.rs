@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 #[derive(Parser, Debug)]
 #[command(
     name = "margbus",
+    version,
     about = "margbus: real-time attitude over shared memory"
 )]
 pub struct Cli {
