@@ -15,7 +15,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 PACKAGES=(rustc-web cargo-web qemu-user-static gcc-aarch64-linux-gnu libc6-dev-arm64-cross
-    libstd-rust-web-dev:arm64 gcc-arm-linux-gnueabihf libc6-dev-armhf-cross
+    libc6:arm64 libc6:armhf libstd-rust-web-dev:arm64 gcc-arm-linux-gnueabihf libc6-dev-armhf-cross
     libstd-rust-web-dev:armhf rust-web-src lld-22 qemu-system-arm)
 
 setup() {
@@ -43,10 +43,12 @@ setup() {
             grep -v '^#' "/usr/lib/binfmt.d/qemu-$arch.conf" > /proc/sys/fs/binfmt_misc/register
         fi
     done
-    # the binfmt interpreter looks for the target's dynamic loader and libc here
+    # the binfmt interpreter looks for the target's dynamic loader and libc under
+    # /etc/qemu-binfmt/<arch>: the multiarch ones in / (libc6:arm64, libc6:armhf). The cross
+    # packages' copy in /usr/<triple> hangs in the first pthread_create under qemu-user.
     mkdir -p /etc/qemu-binfmt
-    ln -sfn /usr/aarch64-linux-gnu /etc/qemu-binfmt/aarch64
-    ln -sfn /usr/arm-linux-gnueabihf /etc/qemu-binfmt/arm
+    ln -sfn / /etc/qemu-binfmt/aarch64
+    ln -sfn / /etc/qemu-binfmt/arm
 }
 
 cargo_debian() {
@@ -57,8 +59,8 @@ what=${1:-}
 action=${2:-build}
 case "$what" in
     setup) setup; exit 0 ;;
-    aarch64) triple=aarch64-unknown-linux-gnu; export QEMU_LD_PREFIX=/usr/aarch64-linux-gnu ;;
-    armv7) triple=armv7-unknown-linux-gnueabihf; export QEMU_LD_PREFIX=/usr/arm-linux-gnueabihf ;;
+    aarch64) triple=aarch64-unknown-linux-gnu; export QEMU_LD_PREFIX=/ ;;
+    armv7) triple=armv7-unknown-linux-gnueabihf; export QEMU_LD_PREFIX=/ ;;
     *) echo "usage: deploy/cross.sh aarch64|armv7 build|test [cargo args] | setup" >&2; exit 2 ;;
 esac
 shift 2 || shift $#

@@ -19,12 +19,21 @@ fn run(cmd: &mut Command) -> String {
 fn the_deb_carries_the_binary_units_configs_and_udev_rule_and_runs_from_a_scratch_root() {
     let out = scratch("deb");
     let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    // the package of the machine the tests run on (arm64 under the aarch64 CI run)
+    let arch = match std::env::consts::ARCH {
+        "aarch64" => "arm64",
+        _ => "amd64",
+    };
     let deb = run(Command::new("bash")
         .arg(repo.join("deploy/deb.sh"))
-        .args(["amd64", out.to_str().unwrap()])
+        .args([arch, out.to_str().unwrap()])
         .env("MARGBUS_BIN", bin("margbus")));
     let deb = PathBuf::from(deb.trim());
-    assert!(deb.ends_with("margbus_0.1.0_amd64.deb"), "{}", deb.display());
+    assert!(
+        deb.ends_with(format!("margbus_0.1.0_{arch}.deb")),
+        "{}",
+        deb.display()
+    );
     let list = run(Command::new("dpkg-deb").arg("-c").arg(&deb));
     for f in [
         "./usr/bin/margbus",
@@ -42,10 +51,16 @@ fn the_deb_carries_the_binary_units_configs_and_udev_rule_and_runs_from_a_scratc
     }
     let field = |f: &str| run(Command::new("dpkg-deb").args(["-f"]).arg(&deb).arg(f));
     assert_eq!(field("Package").trim(), "margbus");
-    assert_eq!(field("Architecture").trim(), "amd64");
+    assert_eq!(field("Architecture").trim(), arch);
     let info = run(Command::new("dpkg-deb").args(["-I"]).arg(&deb));
-    assert!(info.contains("conffiles") && info.contains("postinst"), "{info}");
-    let postinst = run(Command::new("dpkg-deb").args(["-I"]).arg(&deb).arg("postinst"));
+    assert!(
+        info.contains("conffiles") && info.contains("postinst"),
+        "{info}"
+    );
+    let postinst = run(Command::new("dpkg-deb")
+        .args(["-I"])
+        .arg(&deb)
+        .arg("postinst"));
     assert!(postinst.contains("adduser --system") && postinst.contains("margbus"));
 
     // unpacked by dpkg into a root of its own (configure would run postinst: not here)
@@ -55,7 +70,8 @@ fn the_deb_carries_the_binary_units_configs_and_udev_rule_and_runs_from_a_scratc
     std::fs::write(root.join("var/lib/dpkg/status"), "").unwrap();
     run(Command::new("dpkg")
         .arg(format!("--root={}", root.display()))
-        .args(["--force-depends", "--unpack"])
+        // the host's dpkg under the aarch64 run: the scratch root takes the arm64 package
+        .args(["--force-depends", "--force-architecture", "--unpack"])
         .arg(&deb));
     let st = run(Command::new("dpkg")
         .arg(format!("--root={}", root.display()))
@@ -65,12 +81,14 @@ fn the_deb_carries_the_binary_units_configs_and_udev_rule_and_runs_from_a_scratc
     assert_eq!(v.trim(), "margbus 0.1.0");
     // every unit runs the packaged binary with a packaged configuration
     for u in ["ingest", "estimator", "logger", "controller"] {
-        let unit = std::fs::read_to_string(root.join(format!(
-            "lib/systemd/system/margbus-{u}.service"
-        )))
-        .unwrap();
+        let unit =
+            std::fs::read_to_string(root.join(format!("lib/systemd/system/margbus-{u}.service")))
+                .unwrap();
         let exec = format!("ExecStart=/usr/bin/margbus {u} --config /etc/margbus/{u}.toml");
-        assert!(unit.contains(&exec) && unit.contains("User=margbus"), "{unit}");
+        assert!(
+            unit.contains(&exec) && unit.contains("User=margbus"),
+            "{unit}"
+        );
         assert!(root.join(format!("etc/margbus/{u}.toml.dpkg-new")).exists());
     }
     let _ = std::fs::remove_dir_all(&out);

@@ -236,9 +236,7 @@ impl Iio {
         Ok(me)
     }
 
-    /// The devices by role, grouped where one device serves several; magnetometer first, then
-    /// accelerometer, then gyro, the order they are read in (a field or accelerometer scan
-    /// written before its gyro scan is read first).
+    /// The devices by role, grouped where one device serves several.
     fn open_devices(&mut self) -> Result<(), IioError> {
         let a = &self.args;
         let roles: Vec<(&str, Kind, Option<f64>, Option<String>)> = [
@@ -368,9 +366,9 @@ impl Iio {
             }
         }
         for (i, pfd) in fds.iter().enumerate() {
-            if pfd.revents & libc::POLLIN != 0 {
-                self.read_dev(i)?;
-            } else if pfd.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0 {
+            if pfd.revents & libc::POLLIN == 0
+                && pfd.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0
+            {
                 let d = &self.devs[i].cap;
                 return Err(IioError {
                     missing: true,
@@ -379,6 +377,25 @@ impl Iio {
                         format!("{} went away (hang-up)", d.info.describe()),
                     )
                 });
+            }
+        }
+        if fds.iter().any(|p| p.revents & libc::POLLIN != 0) {
+            // the gyro device first, then every other one whether poll saw it or not: a
+            // field or accelerometer scan that reached its buffer before the gyro scans
+            // just read is then read too, so the pairing below never decides without it
+            // (read the other way round, a reader that lags the devices, as under
+            // emulation, gave a field to the sample after its own)
+            let g = self
+                .devs
+                .iter()
+                .position(|d| d.kinds.contains(&Kind::AnglVel));
+            if let Some(g) = g.filter(|&g| fds[g].revents & libc::POLLIN != 0) {
+                self.read_dev(g)?;
+            }
+            for i in 0..self.devs.len() {
+                if Some(i) != g {
+                    self.read_dev(i)?;
+                }
             }
         }
         if n == 0 {
