@@ -77,7 +77,7 @@ fn the_deb_carries_the_binary_units_configs_and_udev_rule_and_runs_from_a_scratc
         .arg(format!("--root={}", root.display()))
         .args(["-s", "margbus"]));
     assert!(st.contains("Status: install ok unpacked"), "{st}");
-    let v = run(&mut Command::new(root.join("usr/bin/margbus")).arg("--version"));
+    let v = run(Command::new(root.join("usr/bin/margbus")).arg("--version"));
     assert_eq!(v.trim(), "margbus 0.1.0");
     // every unit runs the packaged binary with a packaged configuration
     for u in ["ingest", "estimator", "logger", "controller"] {
