@@ -80,6 +80,28 @@ fn consumers(dom: &str, out: &str) -> (Proc, Proc) {
     (logger, est)
 }
 
+/// `margbus-ingest iio` on `tree` for a logger and an estimator on `dom`, its summary in
+/// `out`, with `extra` iio options.
+fn start_ingest(dom: &str, out: &str, tree: &FakeTree, extra: &[&str]) -> Proc {
+    let mut c = Command::new(bin("margbus-ingest"));
+    c.args(["--domain", dom, "--wait-subscribers", "2", "--summary"])
+        .arg(format!("{out}/ingest.json"))
+        .args(tree.ingest_args())
+        .args(extra);
+    start_cmd("margbus-ingest", c)
+}
+
+/// Gyro scan `k` into device `ig`, every 7th in two writes (the reader keeps the partial scan).
+fn write_gyro(w: &mut Writer, ig: usize, s: &[u8], k: usize) {
+    if k % 7 == 3 {
+        w.write(ig, &s[..5]).unwrap();
+        std::thread::sleep(Duration::from_micros(300));
+        w.write(ig, &s[5..]).unwrap();
+    } else {
+        w.write(ig, s).unwrap();
+    }
+}
+
 /// A BROAD recording quantized to the family's formats and played through the fake devices
 /// gives the same samples and estimates as the CSV replay of the same quantized data.
 fn replay_through(family: Family, mag_every: usize) {
@@ -128,19 +150,7 @@ fn replay_through(family: Family, mag_every: usize) {
     let os = o.to_str().unwrap();
     std::fs::create_dir_all(&o).unwrap();
     let (logger, est) = consumers(&dom, os);
-    let mut args: Vec<String> = vec![
-        "--domain".into(),
-        dom.clone(),
-        "--wait-subscribers".into(),
-        "2".into(),
-        "--summary".into(),
-        format!("{os}/ingest.json"),
-    ];
-    args.extend(tree.ingest_args());
-    args.extend(["--rate-hz".into(), "285.714286".into()]);
-    let mut c = Command::new(bin("margbus-ingest"));
-    c.args(&args);
-    let ingest = start_cmd("margbus-ingest", c);
+    let ingest = start_ingest(&dom, os, &tree, &["--rate-hz", "285.714286"]);
     let mut w = Writer::open(&tree, Duration::from_secs(10)).unwrap();
     let separate_magn = im != ig;
     let separate_accel = ia != ig;
@@ -161,14 +171,7 @@ fn replay_through(family: Family, mag_every: usize) {
             let s = w.scan(ia, &[(Kind::Accel, ra)], t);
             w.write(ia, &s).unwrap();
             let s = w.scan(ig, &[(Kind::AnglVel, rg)], t);
-            if k % 7 == 3 {
-                // a scan in two writes: the reader keeps the partial scan
-                w.write(ig, &s[..5]).unwrap();
-                std::thread::sleep(Duration::from_micros(300));
-                w.write(ig, &s[5..]).unwrap();
-            } else {
-                w.write(ig, &s).unwrap();
-            }
+            write_gyro(&mut w, ig, &s, k);
         } else {
             // one device, one scan; its field every scan (MPU-9250: the AK8963's last)
             let s = w.scan(
@@ -176,13 +179,7 @@ fn replay_through(family: Family, mag_every: usize) {
                 &[(Kind::Accel, ra), (Kind::AnglVel, rg), (Kind::Magn, rm)],
                 t,
             );
-            if k % 7 == 3 {
-                w.write(ig, &s[..5]).unwrap();
-                std::thread::sleep(Duration::from_micros(300));
-                w.write(ig, &s[5..]).unwrap();
-            } else {
-                w.write(ig, &s).unwrap();
-            }
+            write_gyro(&mut w, ig, &s, k);
         }
         std::thread::sleep(Duration::from_micros(400));
     }
@@ -403,19 +400,7 @@ fn a_removed_device_makes_the_estimate_stale_and_the_ingest_recovers_when_it_ret
             "50",
         ],
     );
-    let mut args: Vec<String> = vec![
-        "--domain".into(),
-        dom.clone(),
-        "--wait-subscribers".into(),
-        "2".into(),
-        "--summary".into(),
-        format!("{os}/ingest.json"),
-    ];
-    args.extend(tree.ingest_args());
-    args.push("--reopen".into());
-    let mut c = Command::new(bin("margbus-ingest"));
-    c.args(&args);
-    let ingest = start_cmd("margbus-ingest", c);
+    let ingest = start_ingest(&dom, os, &tree, &["--reopen"]);
     let mut w = Writer::open(&tree, Duration::from_secs(10)).unwrap();
     let level = |k: i64| {
         // level and still: gravity on −z of the body is +z up for the accelerometer

@@ -180,19 +180,24 @@ fn calibration_ticks() -> u32 {
     t0.wrapping_sub(t1) & 0x00FF_FFFF
 }
 
+/// One update of `f` with a golden row's gyro, specific force and field.
+#[cfg_attr(not(any(feature = "afcf", feature = "plus")), allow(dead_code))]
+fn update(f: &mut dyn AttitudeFilter, r: &[f64; COLS], dt: f64) -> margbus_filters::Estimate {
+    f.update(
+        &Vec3::new(r[0], r[1], r[2]),
+        &Vec3::new(r[3], r[4], r[5]),
+        &Vec3::new(r[6], r[7], r[8]),
+        dt,
+    )
+}
+
 /// SysTick ticks for 256 updates of `f` over the first 16 golden rows at interval `dt`,
 /// after 64 updates that take it past its start.
 #[cfg_attr(not(any(feature = "afcf", feature = "plus")), allow(dead_code))]
 fn cost(f: &mut dyn AttitudeFilter, dt: f64) -> u32 {
     let rows: [[f64; COLS]; 16] = core::array::from_fn(row);
     let mut step = |k: usize| {
-        let r = &rows[k % 16];
-        core::hint::black_box(f.update(
-            &Vec3::new(r[0], r[1], r[2]),
-            &Vec3::new(r[3], r[4], r[5]),
-            &Vec3::new(r[6], r[7], r[8]),
-            dt,
-        ));
+        core::hint::black_box(update(f, &rows[k % 16], dt));
     };
     for k in 0..64 {
         step(k);
@@ -226,12 +231,7 @@ fn main() -> ! {
         let mut worst = 0.0f64;
         for k in 0..n {
             let r = row(k);
-            let e = f.update(
-                &Vec3::new(r[0], r[1], r[2]),
-                &Vec3::new(r[3], r[4], r[5]),
-                &Vec3::new(r[6], r[7], r[8]),
-                0.01,
-            );
+            let e = update(&mut f, &r, 0.01);
             let q = e.q.to_array();
             for i in 0..4 {
                 let d = q[i] - r[9 + i];
@@ -252,12 +252,7 @@ fn main() -> ! {
         let mut valid = true;
         for k in 0..n {
             let r = row(k);
-            let e = f.update(
-                &Vec3::new(r[0], r[1], r[2]),
-                &Vec3::new(r[3], r[4], r[5]),
-                &Vec3::new(r[6], r[7], r[8]),
-                0.01,
-            );
+            let e = update(&mut f, &r, 0.01);
             let q = e.q.to_array();
             let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
             valid &= (n2 - 1.0) * (n2 - 1.0) < 1e-18;
