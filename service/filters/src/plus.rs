@@ -49,9 +49,11 @@
 //! 1e-12. The magnetometer stage, the rest detector, the start-up schedule and the bias in
 //! motion run once per `slow_period_s` (20 ms), because the field, the bias and the
 //! settling change over seconds, not milliseconds; their gains are worked out once per
-//! interval length. The in-flight mechanisms add two additions per sample (the tilt
-//! corrections summed for the bias): 522 instructions per update on x86-64 against 512
-//! before them (`bench/callgrind.sh`), 0.19 of VQF's.
+//! interval length. The heading stage keeps its own clock, so a magnetometer slower than the
+//! gyro is used at each fresh reading (a sample without a field leaves the heading alone).
+//! The in-flight mechanisms add two additions per sample (the tilt corrections summed for
+//! the bias), the heading's clock one more and a compare: 527 instructions per update on
+//! x86-64 against 512 before them (`bench/callgrind.sh`), 0.19 of VQF's.
 
 use crate::afcf::{self, Afcf};
 use crate::flags::Flags;
@@ -681,18 +683,6 @@ impl AfcfPlus {
         // moves it to the next sample that has one)
         s.mag_t += dt;
         let heading_now = mag_ok && s.mag_t + 0.25 * dt >= p.slow_period_s;
-        let dtm = s.mag_t;
-        let mg = if heading_now && !(slow && dtm == dts) {
-            if !((dtm - self.mag_gains.dts).abs() <= 1e-9 * dtm) {
-                self.mag_gains = SlowGains::new(dtm, c);
-            }
-            &self.mag_gains
-        } else {
-            sg
-        };
-        if heading_now {
-            s.mag_t = 0.0;
-        }
         // gyro: the exact rotation of the bias-corrected rate over dt, q1 = q ⊗ exp(θ/2)
         let th = if w_ok {
             Vec3::new(
@@ -750,6 +740,18 @@ impl AfcfPlus {
             fl.insert(Flags::MAG_REJECTED);
         }
         if heading_now {
+            let dtm = s.mag_t;
+            s.mag_t = 0.0;
+            // its gains: the slow stage's when it runs on the same sample over the same
+            // interval (a full-rate field), else worked out for this interval once
+            let mg = if slow && dtm == dts {
+                sg
+            } else {
+                if !((dtm - self.mag_gains.dts).abs() <= 1e-9 * dtm) {
+                    self.mag_gains = SlowGains::new(dtm, c);
+                }
+                &self.mag_gains
+            };
             let iramp = c.inv_tau[7];
             let k_mag = if s.settle_mag >= 1.0 {
                 mg.mag
@@ -853,8 +855,8 @@ impl AfcfPlus {
                     s.dip_ref_ok = s.settle_acc >= 1.0;
                 }
             }
+            s.heading_sum += corr.z;
         }
-        s.heading_sum += corr.z;
         let q = exp_half(&corr).mul(&q);
         // gyro bias: at rest the estimate follows the mean gyro reading
         if w_ok && acc_ok && slow {
