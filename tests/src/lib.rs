@@ -217,3 +217,24 @@ pub fn read_csv_strict(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     }
     (h, rows)
 }
+
+/// Runs `name --domain DOM ARGS…` to its end: (exit code, -1 if killed by a signal; stderr).
+pub fn run_to_end<S: AsRef<std::ffi::OsStr>>(name: &str, dom: &str, args: &[S]) -> (i32, String) {
+    let o = Command::new(bin(name))
+        .args(["--domain", dom])
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+    )
+}
+
+/// The largest component difference of two quaternions, taken as the same rotation
+/// (`q` and `−q`).
+pub fn same_rotation(a: &margbus_filters::Quat, b: &margbus_filters::Quat) -> f64 {
+    let s = if a.dot(b) < 0.0 { -1.0 } else { 1.0 };
+    let (a, b) = (a.to_array(), b.scale(s).to_array());
+    (0..4).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
+}

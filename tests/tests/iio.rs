@@ -19,12 +19,6 @@ fn attitudes(p: &Path) -> Vec<(u64, Quat, u32)> {
         .collect()
 }
 
-fn max_diff(a: &Quat, b: &Quat) -> f64 {
-    let s = if a.dot(b) < 0.0 { -1.0 } else { 1.0 };
-    let (a, b) = (a.to_array(), b.scale(s).to_array());
-    (0..4).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
-}
-
 /// The rows of BROAD trial 07 from 20 s to 50 s: rest, then fast rotation.
 fn broad_part() -> Vec<margbus_publisher::Row> {
     let rec = margbus_publisher::read_recording(
@@ -238,7 +232,7 @@ fn replay_through(family: Family, mag_every: usize) {
     let mut worst: f64 = 0.0;
     for (k, (x, y)) in a.iter().zip(&b).enumerate() {
         assert_eq!(x.0, k as u64, "{tag}: source_seq");
-        worst = worst.max(max_diff(&x.1, &y.1));
+        worst = worst.max(same_rotation(&x.1, &y.1));
     }
     // the samples themselves, as the logger wrote them
     let (_, ma) = read_csv_strict(&o.join("marg.csv"));
@@ -292,20 +286,6 @@ fn a_broad_trial_through_a_fake_lsm6dso_and_lis3mdl_gives_the_csv_replays_estima
     replay_through(Family::Lsm6dsoLis3mdl, 1);
 }
 
-/// Runs `margbus-ingest ARGS` to its end; (exit code, stderr).
-fn ingest_fails(dom: &str, extra: &[String]) -> (i32, String) {
-    let mut args = vec!["--domain".to_string(), dom.to_string()];
-    args.extend_from_slice(extra);
-    let o = Command::new(bin("margbus-ingest"))
-        .args(&args)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stderr).to_string(),
-    )
-}
-
 #[test]
 fn a_missing_a_busy_and_a_malformed_device_each_exit_2_naming_the_file() {
     let out = scratch("iio-errors");
@@ -315,7 +295,7 @@ fn a_missing_a_busy_and_a_malformed_device_each_exit_2_naming_the_file() {
     // a device that does not exist
     let k = base.iter().position(|a| a == "--gyro").unwrap();
     base[k + 1] = "icm42688-gyro".into();
-    let (code, err) = ingest_fails(&dom, &base);
+    let (code, err) = run_to_end("margbus-ingest", &dom, &base);
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("no IIO device `icm42688-gyro`") && err.contains("/sys:"),
@@ -326,7 +306,7 @@ fn a_missing_a_busy_and_a_malformed_device_each_exit_2_naming_the_file() {
     let good = tree.ingest_args();
     let enable = tree.dir(1).join("buffer/enable");
     std::fs::write(&enable, "1\n").unwrap();
-    let (code, err) = ingest_fails(&dom, &good);
+    let (code, err) = run_to_end("margbus-ingest", &dom, &good);
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains(&enable.display().to_string()) && err.contains("busy"),
@@ -341,7 +321,7 @@ fn a_missing_a_busy_and_a_malformed_device_each_exit_2_naming_the_file() {
     // a malformed _type
     let ty = tree.dir(2).join("scan_elements/in_magn_y_type");
     std::fs::write(&ty, "le:s16/12>>0\n").unwrap();
-    let (code, err) = ingest_fails(&dom, &good);
+    let (code, err) = run_to_end("margbus-ingest", &dom, &good);
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains(&ty.display().to_string()) && err.contains("le:s16/12>>0"),
@@ -358,7 +338,7 @@ fn a_missing_a_busy_and_a_malformed_device_each_exit_2_naming_the_file() {
     for spec in ["magnetometer", "st,lis3mdl-magn", "iio:device2"] {
         let mut a = vec!["--seconds".to_string(), "0.2".into()];
         a.extend(tree_args(spec));
-        let (code, err) = ingest_fails(&dom, &a);
+        let (code, err) = run_to_end("margbus-ingest", &dom, &a);
         assert_eq!(code, 0, "{spec}: {err}");
     }
     assert_domain_clean(&dom);

@@ -2,17 +2,11 @@
 //! in a running domain is refused at its start, and the running pipeline does not notice.
 
 use margbus_tests::*;
-use std::process::Command;
 use std::time::Duration;
 
 fn refused(dom: &str, process: &str, args: &[&str]) -> String {
-    let o = Command::new(bin(process))
-        .args(["--domain", dom])
-        .args(args)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert_eq!(o.status.code(), Some(2), "{process} was not refused: {err}");
+    let (code, err) = run_to_end(process, dom, args);
+    assert_eq!(code, 2, "{process} was not refused: {err}");
     err
 }
 

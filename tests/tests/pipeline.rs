@@ -21,12 +21,6 @@ fn attitudes(p: &std::path::Path) -> Vec<(u64, u64, Quat)> {
         .collect()
 }
 
-fn same_rotation(a: &Quat, b: &Quat) -> f64 {
-    let s = if a.dot(b) < 0.0 { -1.0 } else { 1.0 };
-    let (a, b) = (a.to_array(), b.scale(s).to_array());
-    (0..4).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
-}
-
 #[test]
 fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     let (dom, out) = (domain("oto"), scratch("oto"));

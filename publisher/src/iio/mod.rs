@@ -348,15 +348,17 @@ impl Iio {
         timeout_ms: i32,
         publish: &mut dyn FnMut(MargSample) -> Result<u64, String>,
     ) -> Result<(), IioError> {
-        let mut fds: Vec<libc::pollfd> = self
-            .devs
-            .iter()
-            .map(|d| libc::pollfd {
-                fd: d.cap.file.as_raw_fd(),
-                events: libc::POLLIN,
-                revents: 0,
-            })
-            .collect();
+        // at most three devices (accelerometer, gyro, magnetometer): on the stack, so a wake at
+        // 2 kHz allocates nothing
+        let mut all = [libc::pollfd {
+            fd: -1,
+            events: 0,
+            revents: 0,
+        }; 3];
+        let fds = &mut all[..self.devs.len()];
+        for (p, d) in fds.iter_mut().zip(&self.devs) {
+            (p.fd, p.events) = (d.cap.file.as_raw_fd(), libc::POLLIN);
+        }
         // SAFETY: `fds` is a valid array of pollfd for the duration of the call.
         let n = unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, timeout_ms) };
         if n < 0 {
