@@ -22,7 +22,12 @@ use std::time::{Duration, Instant};
 /// What `margbus-bench latency` was asked for.
 #[derive(Clone, Debug)]
 pub struct Opts {
+    /// Seconds per run (split over the rounds).
     pub seconds: f64,
+    /// Interleaved rounds per run, merged.
+    pub rounds: usize,
+    /// Hold /dev/cpu_dma_latency at 0 during the run.
+    pub pm_qos: bool,
     pub rate_hz: f64,
     pub modes: Vec<String>,
     pub estimator_cpu: Option<usize>,
@@ -69,6 +74,9 @@ pub fn environment(o: &Opts) -> Value {
         "build_profile": if cfg!(debug_assertions) { "debug" } else { "release" },
         "rate_hz": o.rate_hz,
         "seconds": o.seconds,
+        "rounds": o.rounds.max(1),
+        "pm_qos_cpu_dma_latency_0": o.pm_qos,
+        "cpuidle_driver": read_trim("/sys/devices/system/cpu/cpuidle/current_driver"),
     })
 }
 
@@ -439,11 +447,11 @@ fn stages_of(ingest: &Value, est: &Value, ctl: &Value) -> Map<String, Value> {
     m
 }
 
-fn run_floor(o: &Opts, exe: &Path) -> Result<Value, String> {
-    let dir = o.out.join("floor");
+fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, String> {
+    let dir = o.out.join(rel);
     let mut c = Command::new(exe);
     c.arg("floor")
-        .args(["--seconds", &o.seconds.to_string()])
+        .args(["--seconds", &seconds.to_string()])
         .args(["--rate-hz", &o.rate_hz.to_string()])
         .args(rt_args(o.estimator_cpu, o.rt_priority, o.mlockall))
         .arg("--out")
@@ -456,7 +464,7 @@ fn run_floor(o: &Opts, exe: &Path) -> Result<Value, String> {
     finish(
         child,
         "floor probe",
-        Duration::from_secs_f64(o.seconds + 30.0),
+        Duration::from_secs_f64(seconds + 30.0),
     )?;
     let busy = cpu_busy(&t0, &cpu_times());
     let v = read_json(&dir.join("floor.json"))?;
@@ -467,7 +475,7 @@ fn run_floor(o: &Opts, exe: &Path) -> Result<Value, String> {
         "deadline_misses": { "estimator": v["deadline_misses"] },
         "realtime": { "estimator": v["realtime"] },
         "cpu_busy_pct": busy,
-        "dir": "floor",
+        "dir": rel,
     }))
 }
 
@@ -480,14 +488,14 @@ fn estimator_json() -> String {
     )
 }
 
-fn run_iceoryx2(o: &Opts, mode: &str) -> Result<Value, String> {
+fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, String> {
     let margbus = sibling("margbus")?;
-    let dir = o.out.join(format!("iceoryx2-{mode}"));
+    let dir = o.out.join(rel);
     let _ = std::fs::remove_dir_all(&dir);
     let mut c = Command::new(&margbus);
     c.arg("demo")
         .args(["--mode", mode])
-        .args(["--seconds", &o.seconds.to_string()])
+        .args(["--seconds", &seconds.to_string()])
         .args(["--rate-hz", &o.rate_hz.to_string()])
         .args([
             "--domain",
@@ -517,7 +525,7 @@ fn run_iceoryx2(o: &Opts, mode: &str) -> Result<Value, String> {
     finish(
         child,
         &format!("margbus demo --mode {mode}"),
-        Duration::from_secs_f64(o.seconds + 60.0),
+        Duration::from_secs_f64(seconds + 60.0),
     )?;
     let busy = cpu_busy(&t0, &cpu_times());
     let summary = read_json(&dir.join("summary.json"))?;
@@ -539,12 +547,13 @@ fn run_iceoryx2(o: &Opts, mode: &str) -> Result<Value, String> {
         },
         "realtime": { "ingest": ingest["realtime"], "estimator": est["realtime"] },
         "cpu_busy_pct": busy,
-        "dir": format!("iceoryx2-{mode}"),
+        "wait": { "estimator": est["wait"], "controller": ctl["wait"] },
+        "dir": rel,
     }))
 }
 
-fn run_socket(o: &Opts, exe: &Path) -> Result<Value, String> {
-    let dir = o.out.join("socket");
+fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, String> {
+    let dir = o.out.join(rel);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
     let sock_dir = std::env::temp_dir().join(format!("margbus-bench-{}", std::process::id()));
@@ -594,7 +603,7 @@ fn run_socket(o: &Opts, exe: &Path) -> Result<Value, String> {
                 "--socket".into(),
                 s(&marg),
                 "--seconds".into(),
-                o.seconds.to_string(),
+                seconds.to_string(),
                 "--rate-hz".into(),
                 o.rate_hz.to_string(),
                 "--out".into(),
@@ -605,7 +614,7 @@ fn run_socket(o: &Opts, exe: &Path) -> Result<Value, String> {
         .concat(),
         "sock-ingest",
     )?;
-    let limit = Duration::from_secs_f64(o.seconds + 30.0);
+    let limit = Duration::from_secs_f64(seconds + 30.0);
     let r = finish(ingest, "sock-ingest", limit)
         .and(finish(estimator, "sock-estimator", limit))
         .and(finish(consumer, "sock-consumer", limit));
@@ -628,7 +637,151 @@ fn run_socket(o: &Opts, exe: &Path) -> Result<Value, String> {
         "deadline_misses": { "ingest": ingest["deadline_misses"], "estimator": 0 },
         "realtime": { "ingest": ingest["realtime"], "estimator": est["realtime"] },
         "cpu_busy_pct": busy,
-        "dir": "socket",
+        "dir": rel,
+    }))
+}
+
+/// Asks for a CPU wake-up latency of 0 (PM QoS, /dev/cpu_dma_latency), as cyclictest
+/// does; the request lasts while the returned file is open.
+fn hold_pm_qos() -> Result<std::fs::File, String> {
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .map_err(|e| format!("--pm-qos: cannot open /dev/cpu_dma_latency: {e} (root?)"))?;
+    f.write_all(&0i32.to_ne_bytes())
+        .map_err(|e| format!("--pm-qos: cannot write /dev/cpu_dma_latency: {e}"))?;
+    Ok(f)
+}
+
+/// The stage key of a `.counts` file: its stem without the default estimator's prefix.
+fn stage_key(stem: &str) -> String {
+    let est = format!("{}_", margbus_estimator::FilterKind::default().name());
+    stem.strip_prefix(&est).unwrap_or(stem).to_string()
+}
+
+/// One run from its rounds: every stage merged exactly from the rounds' `.counts` files
+/// (and written as `.hgrm` into the run's own directory, for the plot), counts summed,
+/// CPU averaged.
+fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, String> {
+    let dir = out.join(kind);
+    let mut merged: std::collections::BTreeMap<String, Stage> = Default::default();
+    for r in &rounds {
+        let rd = out.join(r["dir"].as_str().unwrap_or(""));
+        let entries = std::fs::read_dir(&rd).map_err(|e| format!("{}: {e}", rd.display()))?;
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.extension().and_then(|x| x.to_str()) != Some("counts") {
+                continue;
+            }
+            let stem = p
+                .file_stem()
+                .and_then(|x| x.to_str())
+                .unwrap_or("")
+                .to_string();
+            let st = Stage::read_counts("merged", &p).map_err(|e| e.to_string())?;
+            merged
+                .entry(stem)
+                .or_insert_with(|| Stage::new("merged"))
+                .merge(&st);
+        }
+    }
+    let mut stages = Map::new();
+    for (stem, st) in &merged {
+        st.write_hgrm(&dir.join(format!("{stem}.hgrm")))
+            .map_err(|e| e.to_string())?;
+        stages.insert(stage_key(stem), st.summary());
+    }
+    let first = &rounds[0];
+    let sum = |path: &[&str]| -> Value {
+        let mut t = 0u64;
+        for r in &rounds {
+            let mut v = r;
+            for k in path {
+                v = &v[*k];
+            }
+            match v.as_u64() {
+                Some(x) => t += x,
+                None => return Value::Null,
+            }
+        }
+        json!(t)
+    };
+    let cores = first["cpu_busy_pct"].as_array().map_or(0, |a| a.len());
+    let cpu: Vec<f64> = (0..cores)
+        .map(|c| {
+            let m = rounds
+                .iter()
+                .map(|r| r["cpu_busy_pct"][c].as_f64().unwrap_or(0.0))
+                .sum::<f64>()
+                / rounds.len() as f64;
+            (m * 10.0).round() / 10.0
+        })
+        .collect();
+    let mut wait = Map::new();
+    for who in ["estimator", "controller"] {
+        let ws: Vec<&Value> = rounds.iter().map(|r| &r["wait"][who]).collect();
+        if ws.iter().any(|w| w.is_null()) {
+            continue;
+        }
+        let mut w = ws
+            .last()
+            .expect("rounds")
+            .as_object()
+            .cloned()
+            .unwrap_or_default();
+        for k in [
+            "arrivals",
+            "acquisitions",
+            "missing",
+            "timed_wakes",
+            "on_time",
+            "late",
+            "fallbacks",
+            "event_waits",
+        ] {
+            w.insert(
+                k.into(),
+                json!(ws.iter().map(|x| x[k].as_u64().unwrap_or(0)).sum::<u64>()),
+            );
+        }
+        let prefix = if who == "controller" {
+            "controller_"
+        } else {
+            ""
+        };
+        let mut dist = Map::new();
+        for (k, v) in &stages {
+            if let Some(rest) = k.strip_prefix(prefix).filter(|r| r.starts_with("hybrid_")) {
+                if who == "estimator" && k.starts_with("controller_") {
+                    continue;
+                }
+                dist.insert(rest.to_string(), v.clone());
+            }
+        }
+        w.insert("distributions_ns".into(), Value::Object(dist));
+        w.insert("rounds".into(), json!(ws.len()));
+        wait.insert(who.into(), Value::Object(w));
+    }
+    Ok(json!({
+        "transport": first["transport"],
+        "mode": first["mode"],
+        "stages": stages,
+        "samples_published": sum(&["samples_published"]),
+        "attitudes_published": sum(&["attitudes_published"]),
+        "consumer_received": sum(&["consumer_received"]),
+        "logger_rows": sum(&["logger_rows"]),
+        "sequence_gaps": sum(&["sequence_gaps"]),
+        "deadline_misses": {
+            "ingest": sum(&["deadline_misses", "ingest"]),
+            "estimator": sum(&["deadline_misses", "estimator"]),
+        },
+        "realtime": first["realtime"],
+        "cpu_busy_pct": cpu,
+        "cpu_busy_pct_rounds": rounds.iter().map(|r| r["cpu_busy_pct"].clone()).collect::<Vec<_>>(),
+        "wait": wait,
+        "rounds": rounds.len(),
+        "dir": kind,
     }))
 }
 
@@ -644,8 +797,11 @@ fn ratio(a: Option<f64>, b: Option<f64>) -> Value {
 }
 
 /// The stages a table shows, in pipeline order.
-pub const STAGES: [&str; 9] = [
+pub const STAGES: [&str; 12] = [
     "ingest_deadline_to_publish",
+    "publish_loan",
+    "publish_write_and_send",
+    "publish_notify",
     "publish_to_estimator_receive",
     "filter_compute",
     "ingest_publish_to_attitude",
@@ -698,9 +854,32 @@ pub fn table(results: &Value) -> String {
             }
             s += &format!(" {:>8}\n", v["count"]);
         }
+        for (who, w) in run["wait"].as_object().into_iter().flatten() {
+            if w.is_null() {
+                continue;
+            }
+            let d = &w["distributions_ns"];
+            let us = |k: &str, q: &str| d[k][q].as_f64().unwrap_or(f64::NAN) / 1000.0;
+            s += &format!(
+                "hybrid {who}: period {:.1} µs, lead {:.1} µs, {} timed wakes: {} polled until arrival (poll p50/p99 {:.1}/{:.1} µs), {} found it waiting, {} fell back to the event; wake lateness p50/p99 {:.1}/{:.1} µs; arrival phase late p99 {:.1} µs, early p99 {:.1} µs; {} acquisitions\n",
+                w["period_ns"].as_f64().unwrap_or(f64::NAN) / 1000.0,
+                w["lead_ns"].as_f64().unwrap_or(f64::NAN) / 1000.0,
+                w["timed_wakes"],
+                w["on_time"],
+                us("hybrid_poll_before_arrival", "p50"),
+                us("hybrid_poll_before_arrival", "p99"),
+                w["late"],
+                w["fallbacks"],
+                us("hybrid_wake_lateness", "p50"),
+                us("hybrid_wake_lateness", "p99"),
+                us("hybrid_arrival_late", "p99"),
+                us("hybrid_arrival_early", "p99"),
+                w["acquisitions"],
+            );
+        }
         s += "\n";
     }
-    s += "ratios (p99):\n";
+    s += "ratios (p99 unless named):\n";
     for (k, v) in results["ratios"].as_object().into_iter().flatten() {
         s += &format!("  {k:<44} {v}\n");
     }
@@ -714,28 +893,51 @@ pub fn run(o: &Opts) -> Result<Value, String> {
         return Err(format!("--seconds {}: must be > 0", o.seconds));
     }
     for m in &o.modes {
-        if !["event", "timer", "poll"].contains(&m.as_str()) {
-            return Err(format!("--modes: `{m}` is not one of event, timer, poll"));
+        if !["event", "timer", "poll", "hybrid"].contains(&m.as_str()) {
+            return Err(format!(
+                "--modes: `{m}` is not one of event, timer, poll, hybrid"
+            ));
         }
     }
     std::fs::create_dir_all(&o.out)
         .map_err(|e| format!("cannot create {}: {e}", o.out.display()))?;
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    let mut runs = Vec::new();
-    eprintln!("margbus-bench latency: floor probe, {} s", o.seconds);
-    runs.push(run_floor(o, &exe)?);
-    for m in &o.modes {
-        eprintln!(
-            "margbus-bench latency: iceoryx2 pipeline, {m} mode, {} s",
-            o.seconds
-        );
-        runs.push(run_iceoryx2(o, m)?);
+    let _qos = if o.pm_qos { Some(hold_pm_qos()?) } else { None };
+    let rounds = o.rounds.max(1);
+    let seg = o.seconds / rounds as f64;
+    let kinds: Vec<String> = std::iter::once("floor".to_string())
+        .chain(o.modes.iter().map(|m| format!("iceoryx2-{m}")))
+        .chain(std::iter::once("socket".to_string()))
+        .collect();
+    let mut per_kind: Vec<Vec<Value>> = vec![Vec::new(); kinds.len()];
+    for r in 0..rounds {
+        for (i, kind) in kinds.iter().enumerate() {
+            let rel = if rounds == 1 {
+                kind.clone()
+            } else {
+                format!("{kind}/round{r}")
+            };
+            eprintln!(
+                "margbus-bench latency: round {}/{rounds}: {kind}, {seg} s",
+                r + 1
+            );
+            let v = match kind.strip_prefix("iceoryx2-") {
+                _ if kind == "floor" => run_floor(o, &exe, seg, &rel)?,
+                _ if kind == "socket" => run_socket(o, &exe, seg, &rel)?,
+                Some(mode) => run_iceoryx2(o, mode, seg, &rel)?,
+                None => unreachable!("the kinds above"),
+            };
+            per_kind[i].push(v);
+        }
     }
-    eprintln!(
-        "margbus-bench latency: unix-socket pipeline, {} s",
-        o.seconds
-    );
-    runs.push(run_socket(o, &exe)?);
+    let mut runs = Vec::new();
+    for (kind, vs) in kinds.iter().zip(per_kind) {
+        runs.push(if rounds == 1 {
+            vs.into_iter().next().expect("one round")
+        } else {
+            merge_rounds(&o.out, kind, vs)?
+        });
+    }
 
     let find = |t: &str, m: &str| {
         runs.iter()
@@ -756,6 +958,34 @@ pub fn run(o: &Opts) -> Result<Value, String> {
             );
         }
     }
+    // hybrid mode's acceptance, each against a run of this same command
+    if let Some(h) = find("iceoryx2", "hybrid") {
+        let e2e = "end_to_end";
+        if let Some(sk) = &sock {
+            ratios.insert(
+                "iceoryx2 hybrid e2e / socket e2e (p99)".into(),
+                ratio(get(&h, e2e, "p99"), get(sk, e2e, "p99")),
+            );
+        }
+        if let Some(ev) = find("iceoryx2", "event") {
+            ratios.insert(
+                "iceoryx2 hybrid e2e / event e2e (p99)".into(),
+                ratio(get(&h, e2e, "p99"), get(&ev, e2e, "p99")),
+            );
+        }
+        if let Some(po) = find("iceoryx2", "poll") {
+            ratios.insert(
+                "iceoryx2 hybrid hop / poll hop (p99)".into(),
+                ratio(get(&h, hop, "p99"), get(&po, hop, "p99")),
+            );
+        }
+        if let Some(f) = &floor {
+            ratios.insert(
+                "iceoryx2 hybrid e2e / floor wake lateness (p50)".into(),
+                ratio(get(&h, e2e, "p50"), get(f, "timer_wake_lateness", "p50")),
+            );
+        }
+    }
     if let (Some(t), Some(f)) = (find("iceoryx2", "timer"), &floor) {
         ratios.insert(
             "estimator timer wake / floor".into(),
@@ -773,6 +1003,10 @@ pub fn run(o: &Opts) -> Result<Value, String> {
             "socket hop / iceoryx2 hop (p99)": ">= 5",
             "estimator timer wake / floor (p99)": "<= 1.2",
             "timer-mode missed deadlines over 60 s, pinned": "0",
+            "iceoryx2 hybrid e2e / socket e2e and / event e2e (p99)": "<= 0.5",
+            "iceoryx2 hybrid hop / poll hop (p99)": "<= 2",
+            "iceoryx2 hybrid e2e / floor wake lateness (p50)": "<= 1.5",
+            "hybrid CPU busy per core": "<= 25 %",
         },
     });
     write_json(&o.out.join("results.json"), &results).map_err(|e| e.to_string())?;

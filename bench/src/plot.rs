@@ -59,6 +59,10 @@ pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), St
                 format!("{est}_timer_wake_lateness.hgrm"),
                 "estimator wake lateness",
             ),
+            (
+                format!("{est}_hybrid_wake_lateness.hgrm"),
+                "estimator wake lateness",
+            ),
             (format!("{est}_publish_to_estimator_receive.hgrm"), "hop"),
             ("end_to_end.hgrm".to_string(), "end to end"),
         ] {

@@ -11,6 +11,8 @@ use clap::Parser;
 use margbus_filters::Quat;
 use margbus_msg::{ActuatorCommand, Attitude, Validator};
 use margbus_runtime::stats::{write_json, Stage};
+pub use margbus_runtime::wait::Mode;
+use margbus_runtime::wait::Waiter;
 use margbus_runtime::{now_ns, termination_requested};
 use serde_json::json;
 use std::path::PathBuf;
@@ -42,6 +44,12 @@ pub struct Cli {
     pub kp: f64,
     #[arg(long, default_value_t = 0.5)]
     pub kd: f64,
+    /// How to wait for the next attitude (`margbus_runtime::wait`).
+    #[arg(long, value_enum, default_value_t = Mode::Event)]
+    pub mode: Mode,
+    /// Loop rate of `timer` mode.
+    #[arg(long, default_value_t = 2000.0)]
+    pub rate_hz: f64,
     /// Directory for the JSON summary and .hgrm files.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -105,6 +113,9 @@ pub fn run(cli: Cli) -> Result<(), String> {
     if cli.setpoint_rpy_deg.len() != 3 {
         return Err("--setpoint-rpy-deg takes three values: roll,pitch,yaw".into());
     }
+    if !(cli.rate_hz > 0.0 && cli.rate_hz <= 100_000.0) {
+        return Err(format!("--rate-hz {}: must be in (0, 100000]", cli.rate_hz));
+    }
     if !(cli.stale_ms > 0.0 && cli.stale_ms.is_finite()) {
         return Err(format!("--stale-ms {}: must be > 0", cli.stale_ms));
     }
@@ -133,12 +144,14 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let mut hop = Stage::new("attitude publish -> controller");
     let mut e2e = Stage::new("end to end");
     let mut cmd_seq = 0u64;
+    let mut waiter = Waiter::new(cli.mode, cli.rate_hz, now_ns(), poll);
     while !termination_requested() {
-        let _ = listener.timed_wait(|_| {}, poll);
+        waiter.wait(&listener, || sub.has_samples().unwrap_or(true));
         let mut newest: Option<Attitude> = None;
         while let Ok(Some(a)) = sub.receive() {
             let a: Attitude = *a.payload();
             let now = now_ns();
+            waiter.observe(a.t_publish_ns, a.seq);
             if v.attitude(&a).is_err() {
                 continue;
             }
@@ -205,6 +218,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "failsafe_ms": failsafe_ns as f64 / 1e6,
         "failsafe_entries": failsafe_entries,
         "final_state": format!("{state:?}").to_lowercase(),
+        "mode": cli.mode.name(),
+        "wait": waiter.summary(),
         "latency_ns": {
             "attitude_publish_to_controller": hop.summary(),
             "end_to_end": e2e.summary(),
@@ -225,6 +240,10 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 s.write_hgrm(&dir.join(format!("{f}.hgrm")))
                     .map_err(|e| e.to_string())?;
             }
+        }
+        for s in waiter.stages().into_iter().filter(|s| s.count() > 0) {
+            s.write_hgrm(&dir.join(format!("controller_{}.hgrm", s.key())))
+                .map_err(|e| e.to_string())?;
         }
         write_json(&dir.join("controller.json"), &summary).map_err(|e| e.to_string())?;
     }

@@ -167,7 +167,6 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let node = margbus_msg::node(&cli.domain, "margbus-logger").map_err(|e| e.to_string())?;
     let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
     let marg_sub = marg.subscriber().map_err(|e| e.to_string())?;
-    let listener = marg.listener().map_err(|e| e.to_string())?;
     let mut atts = Vec::new();
     for n in &cli.attitude {
         let t = margbus_msg::open_attitude(&node, n).map_err(|e| e.to_string())?;
@@ -207,7 +206,9 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let io = |e: std::io::Error| format!("write failed: {e}");
     loop {
         let stop = termination_requested();
-        let _ = listener.timed_wait(|_| {}, Duration::from_millis(5));
+        // in batches: the logger's latency does not matter, and without a listener of its
+        // own it neither wakes 2000 times a second nor costs the ingest a notification
+        std::thread::sleep(Duration::from_millis(5));
         while let Ok(Some(sample)) = marg_sub.receive() {
             let s: MargSample = *sample.payload();
             let start = s.validity & validity::STREAM_START != 0;

@@ -10,6 +10,7 @@
 //! ([`SUPERVISOR_PID`]).
 
 use clap::{Parser, Subcommand};
+use margbus_runtime::wait::Mode;
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -74,9 +75,13 @@ pub struct Demo {
     /// iceoryx2 domain (default: one of this process's own, so demos never collide).
     #[arg(long)]
     pub domain: Option<String>,
-    /// Estimator loop mode.
-    #[arg(long, default_value = "event")]
-    pub mode: String,
+    /// How the estimator(s) wait for a sample (`docs/latency.md` says which to use).
+    #[arg(long, value_enum, default_value_t = Mode::Event)]
+    pub mode: Mode,
+    /// How the controller waits for an attitude (default: `hybrid` when `--mode` is, else
+    /// `event`; a spinning or own-timer controller on a shared core only slows the rest).
+    #[arg(long, value_enum)]
+    pub controller_mode: Option<Mode>,
     /// Sample rate of the simulator.
     #[arg(long, default_value_t = 2000.0)]
     pub rate_hz: f64,
@@ -120,6 +125,15 @@ fn parse_kill(s: &str) -> Result<(String, f64), String> {
         return Err(format!("--kill `{s}`: the time must be >= 0"));
     }
     Ok((format!("margbus-{name}"), t))
+}
+
+/// The controller's wait: `--controller-mode`, else hybrid with a hybrid estimator, else
+/// event.
+fn controller_mode(d: &Demo) -> Mode {
+    d.controller_mode.unwrap_or(match d.mode {
+        Mode::Hybrid => Mode::Hybrid,
+        _ => Mode::Event,
+    })
 }
 
 /// `--cpu N --rt-priority P --mlockall` for a hot-path process.
@@ -396,6 +410,10 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 domain.clone(),
                 s("--attitude"),
                 d.filters[0].clone(),
+                s("--mode"),
+                s(controller_mode(&d).name()),
+                s("--rate-hz"),
+                d.rate_hz.to_string(),
                 s("--out"),
                 out.clone(),
             ],
@@ -448,7 +466,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                         s("--filter"),
                         f.clone(),
                         s("--mode"),
-                        d.mode.clone(),
+                        s(d.mode.name()),
                         s("--out"),
                         out.clone(),
                         s("--report-every-s"),
@@ -639,7 +657,8 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "kills": d.kill,
         "stopped_by_signal": stopped_by.map(|(sig, t)| json!({ "signal": sig, "after_s": t })),
         "filters": d.filters,
-        "mode": d.mode,
+        "mode": d.mode.name(),
+        "controller_mode": controller_mode(&d).name(),
         "seconds": d.seconds,
         "latency_ns": latency,
         "estimators": estimators,

@@ -166,6 +166,28 @@ struct Outlet {
     notifier: iceoryx2::port::notifier::Notifier<iceoryx2::service::ipc::Service>,
     calibration: Option<margbus_runtime::calfile::CalibrationFile>,
     seq: u64,
+    /// What a publish costs the ingest, step by step.
+    cost: PublishCost,
+}
+
+/// The writer's side of a publish: the loan, the write and send, and the notification
+/// (which iceoryx2 makes a `sendto` only when the listener has no notification pending).
+struct PublishCost {
+    loan: Stage,
+    send: Stage,
+    notify: Stage,
+}
+
+impl PublishCost {
+    fn stages(&self) -> [&Stage; 3] {
+        [&self.loan, &self.send, &self.notify]
+    }
+
+    fn summary(&self, into: &mut serde_json::Value) {
+        for s in self.stages() {
+            into[s.key()] = s.summary();
+        }
+    }
 }
 
 impl Outlet {
@@ -186,6 +208,11 @@ impl Outlet {
             notifier,
             calibration,
             seq: 0,
+            cost: PublishCost {
+                loan: Stage::new("publish loan"),
+                send: Stage::new("publish write and send"),
+                notify: Stage::new("publish notify"),
+            },
         })
     }
 
@@ -218,6 +245,7 @@ impl Outlet {
             (sample.gyro_rad_s, sample.specific_force_m_s2, sample.mag_ut) = (g, a, m);
             sample.validity |= validity::CALIBRATED;
         }
+        let t_loan = now_ns();
         let loan = self
             .publisher
             .loan_uninit()
@@ -227,21 +255,21 @@ impl Outlet {
         loan.write_payload(sample)
             .send()
             .map_err(|e| format!("send failed after {} samples: {e:?}", self.seq))?;
+        let t_sent = now_ns();
         let _ = self
             .notifier
             .notify_with_custom_event_id(margbus_msg::sample_event());
+        let t_notified = now_ns();
+        self.cost.loan.record(t_pub - t_loan);
+        self.cost.send.record(t_sent - t_pub);
+        self.cost.notify.record(t_notified - t_sent);
         self.seq += 1;
         Ok(t_pub)
     }
 }
 
 /// Writes the summary JSON (and the histograms beside it) when `--summary` asks for it.
-fn write_summary(
-    cli: &Cli,
-    summary: &serde_json::Value,
-    stages: &[&Stage],
-    names: &[&str],
-) -> Result<(), String> {
+fn write_summary(cli: &Cli, summary: &serde_json::Value, stages: &[&Stage]) -> Result<(), String> {
     let Some(p) = &cli.summary else {
         return Ok(());
     };
@@ -251,8 +279,8 @@ fn write_summary(
     }
     write_json(p, summary).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
     if let Some(dir) = p.parent() {
-        for (s, n) in stages.iter().zip(names) {
-            let _ = s.write_hgrm(&dir.join(format!("{n}.hgrm")));
+        for s in stages {
+            let _ = s.write_hgrm(&dir.join(format!("{}.hgrm", s.key())));
         }
     }
     Ok(())
@@ -273,7 +301,7 @@ fn run_iio(cli: &Cli, args: &crate::iio::IioArgs) -> Result<(), String> {
         "margbus-ingest: published {published} samples from {} gyro scans ({} without the accelerometer, {} with a field)",
         c.gyro_scans, c.accel_missing, c.magn_published
     );
-    let summary = json!({
+    let mut summary = json!({
         "process": "ingest",
         "source": "iio",
         "samples_published": published,
@@ -283,11 +311,11 @@ fn run_iio(cli: &Cli, args: &crate::iio::IioArgs) -> Result<(), String> {
         "calibrated": out.calibration.is_some(),
         "latency_ns": { "iio_timestamp_to_publish": iio.added_latency.summary() },
     });
+    out.cost.summary(&mut summary["latency_ns"]);
     write_summary(
         cli,
         &summary,
-        &[&iio.added_latency],
-        &["iio_timestamp_to_publish"],
+        &[&[&iio.added_latency][..], &out.cost.stages()].concat(),
     )?;
     result
 }
@@ -495,7 +523,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         lateness.record(t_pub.saturating_sub(deadline));
         published += 1;
     }
-    let summary = json!({
+    let mut summary = json!({
         "process": "ingest",
         "samples_published": published,
         "deadline_misses": deadline_misses,
@@ -505,11 +533,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "latency_ns": { "ingest_deadline_to_publish": lateness.summary() },
     });
     eprintln!("margbus-ingest: published {published} samples, {deadline_misses} deadlines missed by more than a period");
+    out.cost.summary(&mut summary["latency_ns"]);
     write_summary(
         &cli,
         &summary,
-        &[&lateness],
-        &["ingest_deadline_to_publish"],
+        &[&[&lateness][..], &out.cost.stages()].concat(),
     )?;
     Ok(())
 }

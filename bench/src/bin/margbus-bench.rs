@@ -32,7 +32,7 @@ enum Cmd {
         #[arg(long, default_value_t = 2000.0)]
         rate_hz: f64,
         /// Estimator modes to run.
-        #[arg(long, value_delimiter = ',', default_value = "event,timer,poll")]
+        #[arg(long, value_delimiter = ',', default_value = "event,timer,poll,hybrid")]
         modes: Vec<String>,
         /// CPU pinning: `--cpus INGEST,ESTIMATOR` (e.g. `0,1`); `none` leaves both unpinned.
         #[arg(long, default_value = "0,1")]
@@ -43,6 +43,15 @@ enum Cmd {
         /// mlockall in the hot-path processes.
         #[arg(long)]
         mlockall: bool,
+        /// Split each run into this many rounds, interleaved (floor, each mode, socket,
+        /// then again), and merge them: the VM's minute-to-minute drift then falls on
+        /// every run alike.
+        #[arg(long, default_value_t = 6)]
+        rounds: usize,
+        /// Hold /dev/cpu_dma_latency at 0 for the whole run, as cyclictest does: idle CPUs
+        /// poll instead of halting (on a VM, a halted vCPU wakes tens of µs late).
+        #[arg(long)]
+        pm_qos: bool,
         #[arg(long, default_value = "target/bench-latency")]
         out: PathBuf,
     },
@@ -167,6 +176,8 @@ fn main() -> ExitCode {
             cpus,
             rt_priority,
             mlockall,
+            rounds,
+            pm_qos,
             out,
         } => parse_cpus(&cpus).and_then(|(ingest_cpu, estimator_cpu)| {
             if !(0..=99).contains(&rt_priority) {
@@ -174,6 +185,8 @@ fn main() -> ExitCode {
             }
             let o = latency::Opts {
                 seconds: if smoke { 3.0 } else { seconds },
+                rounds: if smoke { 1 } else { rounds },
+                pm_qos,
                 rate_hz,
                 modes,
                 estimator_cpu,

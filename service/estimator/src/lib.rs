@@ -2,8 +2,10 @@
 //! `Attitude` on `margbus/attitude/<name>` and notifies its event. Latency of every stage is
 //! recorded in HdrHistograms and written as `.hgrm` files and a JSON summary on exit.
 //!
-//! Loop modes: `event` (sleep on the sample event, wake per sample), `timer` (own ABSTIME
-//! deadline loop at `--rate-hz`, drains what arrived), `poll` (spin; only on an isolated core).
+//! Loop modes (`margbus_runtime::wait`): `event` (sleep on the sample event, wake per
+//! sample), `timer` (own ABSTIME deadline loop at `--rate-hz`, drains what arrived), `poll`
+//! (spin; only on an isolated core), `hybrid` (sleep until just before the predicted arrival,
+//! then poll; fall back to the event).
 
 // Doc comments of clap arguments are also the --help text, where `<name>` is a placeholder.
 #![allow(rustdoc::invalid_html_tags)]
@@ -412,7 +414,7 @@ pub fn run_with(
         if termination_requested() || end.is_some_and(|e| now_ns() >= e) {
             break;
         }
-        if let Some(late) = waiter.wait(&listener) {
+        if let Some(late) = waiter.wait(&listener, || subscriber.has_samples().unwrap_or(true)) {
             st.wake_late.record(late);
         }
         let wake = now_ns();
@@ -435,6 +437,10 @@ pub fn run_with(
             if !writers.check("margbus-estimator", &marg, writer, start) {
                 continue;
             }
+            if start {
+                waiter.restart();
+            }
+            waiter.observe(s.t_publish_ns, s.seq);
             last_input_ns = t_recv;
             if cli.require_calibrated && s.validity & margbus_msg::validity::CALIBRATED == 0 {
                 uncalibrated += 1;
@@ -516,7 +522,7 @@ pub fn run_with(
         "process": "estimator",
         "name": name,
         "filter": label,
-        "mode": format!("{:?}", cli.mode).to_lowercase(),
+        "mode": cli.mode.name(),
         "samples_received": v.received,
         "attitudes_published": published,
         "stale_published": stale_published,
@@ -529,6 +535,7 @@ pub fn run_with(
         "receive_errors": receive_errors,
         "foreign_writer_samples": writers.foreign,
         "deadline_misses": waiter.deadline_misses(),
+        "wait": waiter.summary(),
         "realtime": rt,
         "latency_ns": lat,
     });
@@ -539,7 +546,7 @@ pub fn run_with(
     if let Some(dir) = &cli.out {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        for s in st.all() {
+        for s in st.all().into_iter().chain(waiter.stages()) {
             if s.count() > 0 {
                 let p = dir.join(format!("{name}_{}.hgrm", s.key()));
                 s.write_hgrm(&p)

@@ -75,8 +75,47 @@ impl Stage {
         )
     }
 
-    /// HdrHistogram percentile-distribution text, values in µs.
+    /// Adds another stage's values (e.g. the same stage of another run).
+    pub fn merge(&mut self, other: &Stage) {
+        let _ = self.hist.add(&other.hist);
+        self.clipped += other.clipped;
+    }
+
+    /// The recorded values as `value count` lines (ns): what [`Stage::read_counts`] reads
+    /// back, so runs can be merged exactly. [`Stage::write_hgrm`] writes it beside the
+    /// `.hgrm` file, as `<name>.counts`.
+    pub fn write_counts(&self, path: &Path) -> std::io::Result<()> {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+        for v in self.hist.iter_recorded() {
+            writeln!(w, "{} {}", v.value_iterated_to(), v.count_at_value())?;
+        }
+        w.flush()
+    }
+
+    /// A stage from a file [`Stage::write_counts`] wrote.
+    pub fn read_counts(name: &'static str, path: &Path) -> std::io::Result<Stage> {
+        let mut s = Stage::new(name);
+        let bad = |l: &str| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("{}: `{l}` is not `value count`", path.display()),
+            )
+        };
+        for l in std::fs::read_to_string(path)?.lines() {
+            let (v, c) = l.split_once(' ').ok_or_else(|| bad(l))?;
+            let v: u64 = v.parse().map_err(|_| bad(l))?;
+            let c: u64 = c.parse().map_err(|_| bad(l))?;
+            if s.hist.record_n(v.max(1), c).is_err() {
+                s.clipped += c;
+            }
+        }
+        Ok(s)
+    }
+
+    /// HdrHistogram percentile-distribution text, values in µs, and the exact counts beside
+    /// it (`.counts`, see [`Stage::write_counts`]).
     pub fn write_hgrm(&self, path: &Path) -> std::io::Result<()> {
+        self.write_counts(&path.with_extension("counts"))?;
         let h = &self.hist;
         let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
         writeln!(
@@ -140,4 +179,33 @@ pub fn write_json(path: &Path, value: &Value) -> std::io::Result<()> {
         path,
         serde_json::to_string_pretty(value).expect("json") + "\n",
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_files_merge_to_the_histogram_of_all_values() {
+        let dir = std::env::temp_dir().join(format!("margbus-stats-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (mut a, mut b, mut all) = (Stage::new("x"), Stage::new("x"), Stage::new("x"));
+        for v in 1..5000u64 {
+            let ns = v * v * 37 % 9_000_000 + 1;
+            if v % 3 == 0 {
+                a.record(ns)
+            } else {
+                b.record(ns)
+            }
+            all.record(ns);
+        }
+        a.write_hgrm(&dir.join("a.hgrm")).unwrap();
+        b.write_hgrm(&dir.join("b.hgrm")).unwrap();
+        let mut merged = Stage::read_counts("x", &dir.join("a.counts")).unwrap();
+        merged.merge(&Stage::read_counts("x", &dir.join("b.counts")).unwrap());
+        assert_eq!(merged.summary(), all.summary());
+        std::fs::write(dir.join("bad.counts"), "12 x\n").unwrap();
+        assert!(Stage::read_counts("x", &dir.join("bad.counts")).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

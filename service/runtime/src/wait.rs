@@ -1,38 +1,381 @@
-//! How a reader waits for its next sample: the estimator's `--mode` (and any reader built on
-//! this crate). On a 2-core machine none of the three wins everywhere; `docs/benchmarks.md`
-//! has the measured hop and end-to-end latency of each.
+//! How a reader waits for its next sample: the estimator's and the controller's `--mode` (and
+//! any reader built on this crate). `docs/latency.md` has the measured hop, end-to-end latency
+//! and CPU of each on a 2-core machine, and when to use which.
+//!
+//! * `event`: sleep on the sample's iceoryx2 event. Every hop is a kernel wake-up (tens of µs
+//!   on a VM), and the writer pays a `sendto` per sample.
+//! * `timer`: the reader's own ABSTIME loop at `--rate-hz`; a hop waits for the next tick.
+//! * `poll`: spin on the subscriber. A 1 µs hop for a whole core.
+//! * `hybrid`: deadline-aligned polling. A periodic stream's next arrival is predictable, so
+//!   the reader sleeps (clock_nanosleep, ABSTIME) until just before it is due and then polls
+//!   the subscriber, which is a few atomic loads and no syscall. The hop is polling's, and the
+//!   CPU is the lead plus the poll, not the period. The [`Predictor`] below says how the
+//!   arrival is predicted and how the lead adapts.
+//!
+//! **What hybrid costs the writer.** iceoryx2 0.10 coalesces notifications. A notifier sends
+//! its datagram only when the listener's notification state is idle. Once one is pending, a
+//! further `notify` only sets a bit in shared memory. A hybrid reader drains its listener
+//! only before it falls back to an event wait. So while it keeps up, the writer's notify
+//! makes no syscall and wakes nobody. That is the skipped notification, and it is safe. A
+//! reader that does go to sleep first drains, then checks the subscriber, then waits. Any
+//! sample sent after that check notifies an idle state, so it wakes the reader. No wake-up is
+//! lost.
 
+use crate::stats::Stage;
 use crate::{now_ns, sleep_until_ns};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::ipc;
+use serde_json::{json, Value};
 use std::time::Duration;
 
 /// A reader's wait strategy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Mode {
-    /// Sleep on the sample event; wake for each sample (lowest latency without spinning).
+    /// Sleep on the sample event; wake for each sample (a kernel wake-up per hop).
     Event,
     /// Own periodic loop (clock_nanosleep ABSTIME at --rate-hz); drain what arrived.
     Timer,
     /// Spin on the subscriber (use only on an isolated core).
     Poll,
+    /// Sleep until just before the predicted arrival, then poll; fall back to the event
+    /// when nothing comes (polling's hop at a sleeping reader's CPU).
+    Hybrid,
 }
 
-/// One reader's wait: call [`Waiter::wait`] before draining the subscriber.
-#[derive(Debug)]
+impl Mode {
+    /// The name on the command line and in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Event => "event",
+            Mode::Timer => "timer",
+            Mode::Poll => "poll",
+            Mode::Hybrid => "hybrid",
+        }
+    }
+}
+
+/// Tuning of `hybrid` mode. The defaults are the ones `margbus-bench latency` measures.
+#[derive(Clone, Copy, Debug)]
+pub struct HybridParams {
+    /// ε, the fraction of timed wakes allowed to find their sample already waiting. The lead
+    /// is tracked to that quantile. Smaller means fewer late hops and more polling. Default
+    /// 0.02.
+    pub late_fraction: f64,
+    /// The lead is never more than this fraction of the period. This caps the polling CPU on
+    /// a machine whose wake-ups have a long tail. Default 0.2.
+    pub max_lead_fraction: f64,
+    /// How long after the predicted arrival the reader keeps polling, as a fraction of the
+    /// period, before it falls back to the event. Default 0.25.
+    pub give_up_fraction: f64,
+    /// Half the window of arrivals that acquires (or re-acquires) the period: it takes
+    /// `2n + 1` arrivals, 33 by default (16 ms at 2 kHz, 0.33 s at 100 Hz). At most 32.
+    pub acquire_intervals: usize,
+    /// Consecutive arrivals more than a quarter period off the prediction that make the
+    /// predictor re-acquire: a restarted stream or a changed rate. Default 4.
+    pub relock_after: u32,
+}
+
+impl Default for HybridParams {
+    fn default() -> Self {
+        HybridParams {
+            late_fraction: 0.02,
+            max_lead_fraction: 0.2,
+            give_up_fraction: 0.25,
+            acquire_intervals: 16,
+            relock_after: 4,
+        }
+    }
+}
+
+const MAX_ACQUIRE: usize = 32;
+
+/// Predicts a periodic stream's next arrival from the arrivals themselves (the writer's
+/// publish times, on the shared CLOCK_MONOTONIC), and the lead to wake with.
+///
+/// * **Acquire.** Collect `2n + 1` arrivals (`n = acquire_intervals`, 16) with their
+///   sequence numbers. The period is the median of the slopes across `n` samples. The phase
+///   is the median of the arrivals' phases on that grid. So a writer's jitter shrinks by `n`,
+///   and a stall or a late sample does not matter. Until then the reader waits on the event.
+/// * **Track.** A second-order phase-locked loop on the grid `next`, the predicted publish
+///   time of the coming sample. The writer's sequence number says which grid point an
+///   arrival belongs to, so a missing sample moves the grid by whole periods and a late one
+///   is never mistaken for the next. The phase error `e = A - next` is clipped to ±P/8, so
+///   one late wake-up of the writer cannot drag the grid. The loop does `next += P + e/8` and
+///   `P += e/256`. It follows a rate that drifts (an IIO device's clock) without a bias.
+/// * **Re-acquire.** The predictor measures the period again after any of these: a
+///   sequence number that goes back (a restarted writer), a gap of more than 64 samples,
+///   `relock_after` arrivals in a row more than P/4 off the grid (a new rate), or an
+///   explicit [`Predictor::restart`] (`STREAM_START`).
+/// * **The lead** (the margin). Let `late` be the reader's own wake lateness (actual minus
+///   asked) and `e` the arrival's phase. The sample is already waiting at the wake exactly
+///   when `e - late < -lead`. So `-lead` is tracked as the ε-quantile of `e - late`, by
+///   stochastic approximation: after each timed wake, `lead += η(1 - ε)` if the sample was
+///   already there, else `lead -= ηε`, with `η = P/64`. It is clamped to
+///   `[0, max_lead_fraction·P]`. The lead thus grows with the reader's wake-up tail and the
+///   writer's jitter, and shrinks when both are tight.
+/// * **Giving up.** Polling stops at `next + give_up_fraction·P`. The reader then waits on
+///   the event, and a stopped source costs nothing. Once `next` is that far in the past,
+///   the reader waits on the event without polling until a sample comes.
+#[derive(Clone, Debug)]
+pub struct Predictor {
+    p: HybridParams,
+    locked: bool,
+    last: Option<(u64, u64)>,
+    window: [(u64, u64); 2 * MAX_ACQUIRE + 1],
+    n_intervals: usize,
+    period: f64,
+    next: f64,
+    lead: f64,
+    outliers: u32,
+    /// Arrivals observed.
+    pub arrivals: u64,
+    /// Times the period was (re-)acquired.
+    pub acquisitions: u64,
+    /// Grid points skipped: samples that never came.
+    pub missing: u64,
+}
+
+impl Predictor {
+    pub fn new(p: HybridParams) -> Predictor {
+        Predictor {
+            p: HybridParams {
+                acquire_intervals: p.acquire_intervals.clamp(1, MAX_ACQUIRE),
+                ..p
+            },
+            locked: false,
+            last: None,
+            window: [(0, 0); 2 * MAX_ACQUIRE + 1],
+            n_intervals: 0,
+            period: 0.0,
+            next: 0.0,
+            lead: 0.0,
+            outliers: 0,
+            arrivals: 0,
+            acquisitions: 0,
+            missing: 0,
+        }
+    }
+
+    /// Forget the stream (it restarted): measure the period again from the next arrivals.
+    pub fn restart(&mut self) {
+        self.locked = false;
+        self.n_intervals = 0;
+        self.outliers = 0;
+    }
+
+    /// Whether the period is known and the next arrival predicted.
+    pub fn locked(&self) -> bool {
+        self.locked
+    }
+
+    /// The period, ns (0 before the first acquisition).
+    pub fn period_ns(&self) -> f64 {
+        self.period
+    }
+
+    /// The predicted publish time of the next sample, ns.
+    pub fn next_ns(&self) -> f64 {
+        self.next
+    }
+
+    /// How long before the predicted arrival the reader wakes, ns.
+    pub fn lead_ns(&self) -> f64 {
+        self.lead
+    }
+
+    /// `(wake at, poll until)` for the next sample, ns, once locked.
+    pub fn window(&self) -> Option<(u64, u64)> {
+        if !self.locked {
+            return None;
+        }
+        let wake = (self.next - self.lead).max(0.0) as u64;
+        let give_up = (self.next + self.p.give_up_fraction * self.period).max(0.0) as u64;
+        Some((wake, give_up))
+    }
+
+    /// One timed wake's outcome: whether its sample was already waiting when the reader woke.
+    /// Moves the lead toward the ε-quantile.
+    pub fn wake_outcome(&mut self, sample_was_waiting: bool) {
+        if !self.locked {
+            return;
+        }
+        let eta = self.period / 64.0;
+        let eps = self.p.late_fraction;
+        if sample_was_waiting {
+            self.lead += eta * (1.0 - eps);
+        } else {
+            self.lead -= eta * eps;
+        }
+        self.lead = self.lead.clamp(0.0, self.p.max_lead_fraction * self.period);
+    }
+
+    /// The sample `seq` (the writer's sequence number), published at `t_ns`, arrived.
+    /// Returns its phase error against the prediction (ns) when locked.
+    pub fn observe(&mut self, t_ns: u64, seq: u64) -> Option<f64> {
+        self.arrivals += 1;
+        let step = match self.last {
+            Some((lt, ls)) if seq > ls && seq - ls <= 64 && t_ns > lt => Some(seq - ls),
+            _ => None,
+        };
+        let phase = match step {
+            None => {
+                // the first sample, a restarted writer (its sequence went back), or a long
+                // silence: the old phase says nothing about the next sample
+                if self.last.is_some() {
+                    self.restart();
+                }
+                None
+            }
+            Some(k) if self.locked => self.track(t_ns, k),
+            Some(k) => {
+                self.acquire_step(t_ns, k);
+                None
+            }
+        };
+        self.last = Some((t_ns, seq));
+        phase
+    }
+
+    /// Acquisition: collect `2·acquire_intervals + 1` arrivals with their sequence numbers
+    /// (relative, gaps allowed), then fit.
+    fn acquire_step(&mut self, t: u64, k: u64) {
+        if self.n_intervals == 0 {
+            let (lt, _) = self.last.expect("a step follows an arrival");
+            self.window[0] = (lt, 0);
+            self.n_intervals = 1;
+        }
+        let (_, s_prev) = self.window[self.n_intervals - 1];
+        self.window[self.n_intervals] = (t, s_prev + k);
+        self.n_intervals += 1;
+        self.acquire();
+    }
+
+    fn acquire(&mut self) {
+        let need = 2 * self.p.acquire_intervals + 1;
+        if self.n_intervals < need {
+            return;
+        }
+        // the period: the median, over the window, of the slope across half of it. Each
+        // slope averages `acquire_intervals` intervals, so a writer's wake-up jitter
+        // shrinks by that factor, and the median ignores a stall or two.
+        let lag = self.p.acquire_intervals;
+        let mut slopes = [0f64; MAX_ACQUIRE + 1];
+        for (i, sl) in slopes.iter_mut().enumerate().take(need - lag) {
+            let (t0, s0) = self.window[i];
+            let (t1, s1) = self.window[i + lag];
+            *sl = (t1 - t0) as f64 / (s1 - s0) as f64;
+        }
+        let v = &mut slopes[..need - lag];
+        v.sort_unstable_by(f64::total_cmp);
+        self.period = v[v.len() / 2];
+        // the grid through the window's median phase
+        let mut phases = [0f64; 2 * MAX_ACQUIRE + 1];
+        let (tl, sl) = self.window[need - 1];
+        for (ph, &(ti, si)) in phases.iter_mut().zip(&self.window[..need]) {
+            *ph = ti as f64 + (sl - si) as f64 * self.period - tl as f64;
+        }
+        let ph = &mut phases[..need];
+        ph.sort_unstable_by(f64::total_cmp);
+        self.next = tl as f64 + ph[need / 2] + self.period;
+        if self.acquisitions == 0 {
+            self.lead = self.p.max_lead_fraction * self.period / 2.0;
+        } else {
+            self.lead = self.lead.min(self.p.max_lead_fraction * self.period);
+        }
+        self.locked = true;
+        self.outliers = 0;
+        self.acquisitions += 1;
+        self.n_intervals = 0;
+    }
+
+    fn track(&mut self, t: u64, k: u64) -> Option<f64> {
+        let p = self.period;
+        // the grid point of this sample: `k - 1` samples never came
+        self.missing += k - 1;
+        self.next += (k - 1) as f64 * p;
+        let e = t as f64 - self.next;
+        if e.abs() > p / 4.0 {
+            self.outliers += 1;
+            if self.outliers >= self.p.relock_after {
+                self.restart();
+                return None;
+            }
+        } else {
+            self.outliers = 0;
+        }
+        let ec = e.clamp(-p / 8.0, p / 8.0);
+        self.next += p + ec / 8.0;
+        self.period += ec / 256.0;
+        Some(e)
+    }
+}
+
+/// Hybrid mode's counters and distributions, for the reader's summary.
+struct HybridStats {
+    wake_late: Stage,
+    spin: Stage,
+    waiting: Stage,
+    phase_early: Stage,
+    phase_late: Stage,
+    timed_wakes: u64,
+    on_time: u64,
+    late: u64,
+    fallbacks: u64,
+    event_waits: u64,
+}
+
+/// The wake of the current hybrid wait, until its sample is observed.
+#[derive(Clone, Copy, Debug)]
+struct Pending {
+    woke: u64,
+    found: u64,
+    was_waiting: bool,
+}
+
+/// One reader's wait: call [`Waiter::wait`] before draining the subscriber, and in `hybrid`
+/// mode [`Waiter::observe`] with each drained sample's publish time.
 pub struct Waiter {
     mode: Mode,
     period_ns: u64,
     next_tick: u64,
     event_wait: Duration,
     deadline_misses: u64,
+    predictor: Predictor,
+    pending: Option<Pending>,
+    hybrid: HybridStats,
+}
+
+impl std::fmt::Debug for Waiter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Waiter")
+            .field("mode", &self.mode)
+            .field("predictor", &self.predictor)
+            .finish()
+    }
 }
 
 impl Waiter {
     /// `rate_hz` paces `timer` mode, whose first tick is one period after `start_ns`;
-    /// `event_wait` bounds an `event` wait (so a reader without samples still looks at its
-    /// clock).
+    /// `event_wait` bounds an event wait (so a reader without samples still looks at its
+    /// clock). `hybrid` mode takes its period from the stream, not from `rate_hz`.
     pub fn new(mode: Mode, rate_hz: f64, start_ns: u64, event_wait: Duration) -> Waiter {
+        Waiter::with_params(mode, rate_hz, start_ns, event_wait, HybridParams::default())
+    }
+
+    /// [`Waiter::new`] with hybrid mode's tuning.
+    pub fn with_params(
+        mode: Mode,
+        rate_hz: f64,
+        start_ns: u64,
+        event_wait: Duration,
+        params: HybridParams,
+    ) -> Waiter {
+        if mode == Mode::Hybrid {
+            // SCHED_OTHER threads get 50 µs of timer slack by default: a wake-up that may
+            // come 50 µs late defeats a lead of a few tens of µs
+            // SAFETY: prctl(PR_SET_TIMERSLACK) takes a plain integer, for this thread.
+            unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
+        }
         let period_ns = (1e9 / rate_hz) as u64;
         Waiter {
             mode,
@@ -40,11 +383,31 @@ impl Waiter {
             next_tick: start_ns + period_ns,
             event_wait,
             deadline_misses: 0,
+            predictor: Predictor::new(params),
+            pending: None,
+            hybrid: HybridStats {
+                wake_late: Stage::new("hybrid wake lateness"),
+                spin: Stage::new("hybrid poll before arrival"),
+                waiting: Stage::new("hybrid sample waited"),
+                phase_early: Stage::new("hybrid arrival early"),
+                phase_late: Stage::new("hybrid arrival late"),
+                timed_wakes: 0,
+                on_time: 0,
+                late: 0,
+                fallbacks: 0,
+                event_waits: 0,
+            },
         }
     }
 
-    /// Waits as the mode says. In `timer` mode returns how late the wake was, ns.
-    pub fn wait(&mut self, listener: &Listener<ipc::Service>) -> Option<u64> {
+    /// Waits as the mode says. `ready` tells whether a sample is waiting (the subscriber's
+    /// `has_samples`; polled in `hybrid` mode, never a syscall). In `timer` mode returns how
+    /// late the wake was, ns.
+    pub fn wait(
+        &mut self,
+        listener: &Listener<ipc::Service>,
+        mut ready: impl FnMut() -> bool,
+    ) -> Option<u64> {
         match self.mode {
             Mode::Event => {
                 let _ = listener.timed_wait(|_| {}, self.event_wait);
@@ -67,7 +430,94 @@ impl Waiter {
                 std::hint::spin_loop();
                 None
             }
+            Mode::Hybrid => {
+                self.wait_hybrid(listener, &mut ready);
+                None
+            }
         }
+    }
+
+    fn wait_hybrid(&mut self, listener: &Listener<ipc::Service>, ready: &mut dyn FnMut() -> bool) {
+        self.pending = None;
+        let now = now_ns();
+        if let Some((wake, give_up)) = self.predictor.window().filter(|w| now < w.1) {
+            let woke = if now < wake {
+                sleep_until_ns(wake);
+                let w = now_ns();
+                self.hybrid.wake_late.record(w.saturating_sub(wake));
+                self.hybrid.timed_wakes += 1;
+                Some(w)
+            } else {
+                None
+            };
+            let mut t = now_ns();
+            let waiting = ready();
+            if !waiting {
+                while t < give_up {
+                    std::hint::spin_loop();
+                    t = now_ns();
+                    if ready() {
+                        break;
+                    }
+                }
+            }
+            if waiting || t < give_up {
+                if let Some(woke) = woke {
+                    self.pending = Some(Pending {
+                        woke,
+                        found: t,
+                        was_waiting: waiting,
+                    });
+                }
+                return;
+            }
+            self.hybrid.fallbacks += 1;
+        }
+        // the event: drop notifications already pending (hybrid leaves them while it keeps
+        // up), look once more, then sleep until the next one
+        self.hybrid.event_waits += 1;
+        let _ = listener.try_wait(|_| {});
+        if ready() {
+            return;
+        }
+        let _ = listener.timed_wait(|_| {}, self.event_wait);
+    }
+
+    /// `hybrid` mode: a drained sample, the writer's `seq`, was published at
+    /// `t_publish_ns`. Call it for every sample, in order; other modes ignore it.
+    pub fn observe(&mut self, t_publish_ns: u64, seq: u64) {
+        if self.mode != Mode::Hybrid {
+            return;
+        }
+        let phase = self.predictor.observe(t_publish_ns, seq);
+        if let Some(e) = phase {
+            if e < 0.0 {
+                self.hybrid.phase_early.record(-e as u64);
+            } else {
+                self.hybrid.phase_late.record(e as u64);
+            }
+        }
+        // the first sample after a timed wake decides whether the lead was enough
+        if let Some(p) = self.pending.take() {
+            if phase.is_some() {
+                if p.was_waiting {
+                    self.hybrid.late += 1;
+                    self.hybrid
+                        .waiting
+                        .record(p.woke.saturating_sub(t_publish_ns));
+                } else {
+                    self.hybrid.on_time += 1;
+                    self.hybrid.spin.record(p.found - p.woke);
+                }
+                self.predictor.wake_outcome(p.was_waiting);
+            }
+        }
+    }
+
+    /// `hybrid` mode: the stream restarted (`STREAM_START`); re-acquire its period.
+    pub fn restart(&mut self) {
+        self.predictor.restart();
+        self.pending = None;
     }
 
     /// `timer` mode: wakes later than one period.
@@ -78,5 +528,226 @@ impl Waiter {
     /// The strategy.
     pub fn mode(&self) -> Mode {
         self.mode
+    }
+
+    /// The predictor (`hybrid` mode).
+    pub fn predictor(&self) -> &Predictor {
+        &self.predictor
+    }
+
+    /// `hybrid` mode's distributions, for `.hgrm` files.
+    pub fn stages(&self) -> [&Stage; 5] {
+        let h = &self.hybrid;
+        [
+            &h.wake_late,
+            &h.spin,
+            &h.waiting,
+            &h.phase_early,
+            &h.phase_late,
+        ]
+    }
+
+    /// `hybrid` mode's summary: what it predicted, the lead it settled on, and how its wakes
+    /// went (`null` in the other modes).
+    pub fn summary(&self) -> Value {
+        if self.mode != Mode::Hybrid {
+            return Value::Null;
+        }
+        let h = &self.hybrid;
+        let p = &self.predictor;
+        let mut dist = serde_json::Map::new();
+        for s in self.stages() {
+            if s.count() > 0 {
+                dist.insert(s.key(), s.summary());
+            }
+        }
+        json!({
+            "period_ns": p.period_ns().round(),
+            "lead_ns": p.lead_ns().round(),
+            "locked": p.locked(),
+            "arrivals": p.arrivals,
+            "acquisitions": p.acquisitions,
+            "missing": p.missing,
+            "timed_wakes": h.timed_wakes,
+            "on_time": h.on_time,
+            "late": h.late,
+            "fallbacks": h.fallbacks,
+            "event_waits": h.event_waits,
+            "late_fraction_target": p.p.late_fraction,
+            "distributions_ns": dist,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: u64 = 500_000;
+
+    /// A deterministic one-sided jitter (0..80 µs), like a writer's wake-ups.
+    fn jitter(k: u64) -> u64 {
+        let mut x = k.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        (x ^ (x >> 31)) % 80_000
+    }
+
+    fn locked_at_2khz() -> Predictor {
+        let mut p = Predictor::new(HybridParams::default());
+        for k in 0..40 {
+            p.observe(k * P, k);
+        }
+        assert!(p.locked());
+        p
+    }
+
+    #[test]
+    fn predicts_a_jittery_2khz_stream_within_its_jitter() {
+        let mut p = Predictor::new(HybridParams::default());
+        assert!(p.window().is_none());
+        let t0 = 1_000_000_000u64;
+        for k in 0..2000 {
+            p.observe(t0 + k * P + jitter(k), k);
+        }
+        assert!(p.locked());
+        assert!(
+            (p.period_ns() - P as f64).abs() < 500.0,
+            "{}",
+            p.period_ns()
+        );
+        let due = t0 + 2000 * P;
+        assert!(
+            (p.next_ns() - due as f64).abs() < 80_000.0,
+            "{}",
+            p.next_ns()
+        );
+        let (wake, give_up) = p.window().unwrap();
+        assert!(wake <= p.next_ns() as u64 && give_up > p.next_ns() as u64);
+    }
+
+    #[test]
+    fn missing_samples_are_skipped_without_losing_the_phase() {
+        let mut p = Predictor::new(HybridParams::default());
+        let t0 = 5_000_000u64;
+        for k in (0..400).filter(|k| k % 7 != 3 && !(100..103).contains(k)) {
+            p.observe(t0 + k * P, k);
+        }
+        assert!(p.locked());
+        assert_eq!(p.acquisitions, 1);
+        assert!(p.missing >= 50, "{}", p.missing);
+        assert!((p.next_ns() - (t0 + 400 * P) as f64).abs() < 5_000.0);
+    }
+
+    #[test]
+    fn a_late_sample_is_not_taken_for_the_next_one() {
+        let mut p = Predictor::new(HybridParams::default());
+        for k in 0..100 {
+            // every tenth sample 300 µs late: more than half a period
+            let late = if k % 10 == 5 { 300_000 } else { 0 };
+            p.observe(k * P + late, k);
+        }
+        assert_eq!(p.acquisitions, 1);
+        assert_eq!(p.missing, 0);
+        assert!((p.next_ns() - (100 * P) as f64).abs() < 20_000.0);
+    }
+
+    #[test]
+    fn a_restarted_writer_is_reacquired_at_its_new_phase() {
+        let mut p = Predictor::new(HybridParams::default());
+        for k in 0..100 {
+            p.observe(10_000_000 + k * P, k);
+        }
+        // a new ingest: its sequence starts again, 0.34 periods off the old grid
+        let t1 = 10_000_000 + 100 * P + 170_000;
+        for k in 0..100 {
+            p.observe(t1 + k * P, k);
+        }
+        assert_eq!(p.acquisitions, 2);
+        assert!((p.next_ns() - (t1 + 100 * P) as f64).abs() < 5_000.0);
+    }
+
+    #[test]
+    fn a_phase_jump_within_one_sequence_is_reacquired() {
+        let mut p = Predictor::new(HybridParams::default());
+        for k in 0..100 {
+            p.observe(10_000_000 + k * P, k);
+        }
+        // the same writer, its clock stepped by 200 µs (more than P/4)
+        for k in 100..200 {
+            p.observe(10_000_000 + k * P + 200_000, k);
+        }
+        assert_eq!(p.acquisitions, 2);
+        let due = 10_000_000 + 200 * P + 200_000;
+        assert!((p.next_ns() - due as f64).abs() < 5_000.0);
+    }
+
+    #[test]
+    fn a_100hz_replay_after_a_2khz_stream_gets_its_own_period() {
+        let mut p = locked_at_2khz();
+        let q = 10_000_000u64;
+        let t1 = 100 * P + 3 * q;
+        for k in 0..50 {
+            p.observe(t1 + k * q, k);
+        }
+        assert!(
+            (p.period_ns() - q as f64).abs() < 100.0,
+            "{}",
+            p.period_ns()
+        );
+        let (wake, give_up) = p.window().unwrap();
+        assert!(wake < t1 + 50 * q && give_up > t1 + 50 * q);
+    }
+
+    #[test]
+    fn a_drifting_device_clock_is_followed() {
+        // an IIO device 1 % slow that drifts a further 0.5 % over 20 s
+        let mut p = Predictor::new(HybridParams::default());
+        let mut t = 0f64;
+        let mut worst: f64 = 0.0;
+        for k in 0..40_000u64 {
+            let period = P as f64 * (1.01 + 0.005 * k as f64 / 40_000.0);
+            t += period;
+            if let Some(e) = p.observe(t as u64 + jitter(k) / 4, k) {
+                if k > 1000 {
+                    worst = worst.max(e.abs());
+                }
+            }
+        }
+        assert_eq!(p.acquisitions, 1);
+        assert!(worst < 40_000.0, "phase error {worst} ns");
+    }
+
+    #[test]
+    fn the_lead_grows_when_wakes_are_late_and_stays_capped() {
+        let mut p = locked_at_2khz();
+        let start = p.lead_ns();
+        for _ in 0..50 {
+            p.wake_outcome(true);
+        }
+        assert!(p.lead_ns() > start);
+        assert!(p.lead_ns() <= 0.2 * P as f64 + 1.0);
+        for _ in 0..100_000 {
+            p.wake_outcome(false);
+        }
+        assert_eq!(p.lead_ns(), 0.0);
+    }
+
+    #[test]
+    fn the_lead_settles_at_the_late_fraction() {
+        // wake lateness uniform in 0..100 µs, arrivals on time: with ε = 2 % the lead
+        // settles near the 98th percentile of the lateness (the cap is 100 µs)
+        let mut p = locked_at_2khz();
+        let mut late_wakes = 0;
+        for k in 0..200_000u64 {
+            let late = jitter(k) as f64 * 100_000.0 / 80_000.0;
+            let waiting = late > p.lead_ns();
+            if k >= 100_000 && waiting {
+                late_wakes += 1;
+            }
+            p.wake_outcome(waiting);
+        }
+        let frac = late_wakes as f64 / 100_000.0;
+        assert!((0.01..0.04).contains(&frac), "{frac}");
     }
 }
