@@ -32,6 +32,8 @@ pub struct Opts {
     pub modes: Vec<String>,
     pub estimator_cpu: Option<usize>,
     pub ingest_cpu: Option<usize>,
+    /// The controller's (and the socket consumer's) CPU.
+    pub controller_cpu: Option<usize>,
     pub rt_priority: Option<i32>,
     pub mlockall: bool,
     pub out: PathBuf,
@@ -68,6 +70,7 @@ pub fn environment(o: &Opts) -> Value {
         "online_cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
         "estimator_cpu": o.estimator_cpu,
         "ingest_cpu": o.ingest_cpu,
+        "controller_cpu": o.controller_cpu,
         "rt_priority_requested": o.rt_priority,
         "mlockall_requested": o.mlockall,
         "iceoryx2_version": margbus_msg::ICEORYX2_VERSION,
@@ -244,6 +247,7 @@ pub fn sock_ingest(
     out: &Path,
 ) -> Result<(), String> {
     let granted = margbus_runtime::rt::setup("margbus-bench sock-ingest", rt);
+    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let tx = UnixDatagram::unbound().map_err(|e| e.to_string())?;
     tx.connect(socket)
         .map_err(|e| format!("cannot connect to {}: {e}", socket.display()))?;
@@ -287,6 +291,7 @@ pub fn sock_ingest(
         &out.join("ingest.json"),
         &json!({
             "process": "sock-ingest",
+            "cpu": margbus_runtime::cpu_since(cpu0, wall0),
             "samples_published": published,
             "deadline_misses": misses,
             "send_errors": send_errors,
@@ -306,6 +311,7 @@ pub fn sock_estimator(
     out: &Path,
 ) -> Result<(), String> {
     let granted = margbus_runtime::rt::setup("margbus-bench sock-estimator", rt);
+    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let _ = std::fs::remove_file(listen);
     let rx =
         UnixDatagram::bind(listen).map_err(|e| format!("cannot bind {}: {e}", listen.display()))?;
@@ -367,6 +373,7 @@ pub fn sock_estimator(
         &out.join(estimator_json()),
         &json!({
             "process": "sock-estimator",
+            "cpu": margbus_runtime::cpu_since(cpu0, wall0),
             "samples_received": received,
             "attitudes_published": published,
             "sequence_gaps": v.gaps,
@@ -381,7 +388,13 @@ pub fn sock_estimator(
 }
 
 /// `margbus-bench sock-consumer`: the controller's receive side over a socket.
-pub fn sock_consumer(listen: &Path, out: &Path) -> Result<(), String> {
+pub fn sock_consumer(
+    listen: &Path,
+    rt: margbus_runtime::rt::Request,
+    out: &Path,
+) -> Result<(), String> {
+    margbus_runtime::rt::setup("margbus-bench sock-consumer", rt);
+    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let _ = std::fs::remove_file(listen);
     let rx =
         UnixDatagram::bind(listen).map_err(|e| format!("cannot bind {}: {e}", listen.display()))?;
@@ -425,6 +438,7 @@ pub fn sock_consumer(listen: &Path, out: &Path) -> Result<(), String> {
         &out.join("controller.json"),
         &json!({
             "process": "sock-consumer",
+            "cpu": margbus_runtime::cpu_since(cpu0, wall0),
             "attitudes_received": received,
             "sequence_gaps": gaps,
             "malformed": malformed,
@@ -445,6 +459,15 @@ fn stages_of(ingest: &Value, est: &Value, ctl: &Value) -> Map<String, Value> {
         }
     }
     m
+}
+
+/// Each hot-path process's own CPU, % of one core (its exact run time over its wall time).
+fn process_cpu(ingest: &Value, est: &Value, ctl: &Value) -> Value {
+    json!({
+        "ingest": ingest["cpu"]["pct"],
+        "estimator": est["cpu"]["pct"],
+        "controller": ctl["cpu"]["pct"],
+    })
 }
 
 fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, String> {
@@ -509,6 +532,9 @@ fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, 
     if let Some(cpu) = o.ingest_cpu {
         c.args(["--ingest-cpu", &cpu.to_string()]);
     }
+    if let Some(cpu) = o.controller_cpu {
+        c.args(["--controller-cpu", &cpu.to_string()]);
+    }
     // poll mode spins: at SCHED_FIFO on a non-isolated core RT throttling stalls it for
     // tens of ms every second, so it runs SCHED_OTHER (recorded in the results)
     if let Some(p) = o.rt_priority.filter(|_| mode != "poll") {
@@ -547,6 +573,7 @@ fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, 
         },
         "realtime": { "ingest": ingest["realtime"], "estimator": est["realtime"] },
         "cpu_busy_pct": busy,
+        "process_cpu_pct": process_cpu(&ingest, &est, &ctl),
         "wait": { "estimator": est["wait"], "controller": ctl["wait"] },
         "dir": rel,
     }))
@@ -571,13 +598,17 @@ fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, St
     let s = |v: &Path| v.display().to_string();
     let t0 = cpu_times();
     let consumer = spawn(
-        vec![
-            "sock-consumer".into(),
-            "--listen".into(),
-            s(&att),
-            "--out".into(),
-            s(&dir),
-        ],
+        [
+            vec![
+                "sock-consumer".into(),
+                "--listen".into(),
+                s(&att),
+                "--out".into(),
+                s(&dir),
+            ],
+            rt_args(o.controller_cpu, None, false),
+        ]
+        .concat(),
         "sock-consumer",
     )?;
     let estimator = spawn(
@@ -637,6 +668,7 @@ fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, St
         "deadline_misses": { "ingest": ingest["deadline_misses"], "estimator": 0 },
         "realtime": { "ingest": ingest["realtime"], "estimator": est["realtime"] },
         "cpu_busy_pct": busy,
+        "process_cpu_pct": process_cpu(&ingest, &est, &ctl),
         "dir": rel,
     }))
 }
@@ -718,6 +750,17 @@ fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, Str
             (m * 10.0).round() / 10.0
         })
         .collect();
+    let mut pcpu = Map::new();
+    for who in ["ingest", "estimator", "controller"] {
+        let v: Vec<f64> = rounds
+            .iter()
+            .filter_map(|r| r["process_cpu_pct"][who].as_f64())
+            .collect();
+        if !v.is_empty() {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            pcpu.insert(who.into(), json!((m * 10.0).round() / 10.0));
+        }
+    }
     let mut wait = Map::new();
     for who in ["estimator", "controller"] {
         let ws: Vec<&Value> = rounds.iter().map(|r| &r["wait"][who]).collect();
@@ -739,6 +782,7 @@ fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, Str
             "late",
             "fallbacks",
             "event_waits",
+            "backoffs",
         ] {
             w.insert(
                 k.into(),
@@ -779,6 +823,7 @@ fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, Str
         "realtime": first["realtime"],
         "cpu_busy_pct": cpu,
         "cpu_busy_pct_rounds": rounds.iter().map(|r| r["cpu_busy_pct"].clone()).collect::<Vec<_>>(),
+        "process_cpu_pct": pcpu,
         "wait": wait,
         "rounds": rounds.len(),
         "dir": kind,
@@ -828,7 +873,7 @@ pub fn table(results: &Value) -> String {
     );
     for run in results["runs"].as_array().into_iter().flatten() {
         s += &format!(
-            "## {} / {}   published {} · attitudes {} · consumer {} · gaps {} · missed deadlines ingest {} estimator {} · CPU busy % {}\n",
+            "## {} / {}   published {} · attitudes {} · consumer {} · gaps {} · missed deadlines ingest {} estimator {} · CPU busy % per core (/proc/stat, tick-sampled) {} · process CPU % {}\n",
             run["transport"].as_str().unwrap_or(""),
             run["mode"].as_str().unwrap_or(""),
             run["samples_published"],
@@ -838,6 +883,7 @@ pub fn table(results: &Value) -> String {
             run["deadline_misses"]["ingest"],
             run["deadline_misses"]["estimator"],
             run["cpu_busy_pct"],
+            run.get("process_cpu_pct").unwrap_or(&Value::Null),
         );
         s += &format!("{:<32}", "stage (µs)");
         for (label, _) in QUANTILES {
@@ -861,7 +907,7 @@ pub fn table(results: &Value) -> String {
             let d = &w["distributions_ns"];
             let us = |k: &str, q: &str| d[k][q].as_f64().unwrap_or(f64::NAN) / 1000.0;
             s += &format!(
-                "hybrid {who}: period {:.1} µs, lead {:.1} µs, {} timed wakes: {} polled until arrival (poll p50/p99 {:.1}/{:.1} µs), {} found it waiting, {} fell back to the event; wake lateness p50/p99 {:.1}/{:.1} µs; arrival phase late p99 {:.1} µs, early p99 {:.1} µs; {} acquisitions\n",
+                "hybrid {who}: period {:.1} µs, lead {:.1} µs, {} timed wakes: {} polled until arrival (poll p50/p99 {:.1}/{:.1} µs), {} found it waiting, {} fell back to the event, {} back-offs; wake lateness p50/p99 {:.1}/{:.1} µs; arrival phase late p99 {:.1} µs, early p99 {:.1} µs; {} acquisitions\n",
                 w["period_ns"].as_f64().unwrap_or(f64::NAN) / 1000.0,
                 w["lead_ns"].as_f64().unwrap_or(f64::NAN) / 1000.0,
                 w["timed_wakes"],
@@ -870,6 +916,7 @@ pub fn table(results: &Value) -> String {
                 us("hybrid_poll_before_arrival", "p99"),
                 w["late"],
                 w["fallbacks"],
+                w["backoffs"],
                 us("hybrid_wake_lateness", "p50"),
                 us("hybrid_wake_lateness", "p99"),
                 us("hybrid_arrival_late", "p99"),

@@ -50,6 +50,9 @@ pub struct Cli {
     /// Loop rate of `timer` mode.
     #[arg(long, default_value_t = 2000.0)]
     pub rate_hz: f64,
+    /// Pin to this CPU id (keep a polling controller off the estimator's core).
+    #[arg(long)]
+    pub cpu: Option<usize>,
     /// Directory for the JSON summary and .hgrm files.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -126,6 +129,13 @@ pub fn run(cli: Cli) -> Result<(), String> {
         cli.setpoint_rpy_deg[2] * d,
     )
     .to_array();
+    let rt = margbus_runtime::rt::setup(
+        "margbus-controller",
+        margbus_runtime::rt::Request {
+            cpu: cli.cpu,
+            ..Default::default()
+        },
+    );
     let node = margbus_msg::node(&cli.domain, "margbus-controller").map_err(|e| e.to_string())?;
     let att = margbus_msg::open_attitude(&node, &cli.attitude).map_err(|e| e.to_string())?;
     let sub = att.subscriber().map_err(|e| e.to_string())?;
@@ -145,6 +155,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let mut e2e = Stage::new("end to end");
     let mut cmd_seq = 0u64;
     let mut waiter = Waiter::new(cli.mode, cli.rate_hz, now_ns(), poll);
+    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     while !termination_requested() {
         waiter.wait(&listener, || sub.has_samples().unwrap_or(true));
         let mut newest: Option<Attitude> = None;
@@ -220,6 +231,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "final_state": format!("{state:?}").to_lowercase(),
         "mode": cli.mode.name(),
         "wait": waiter.summary(),
+        "cpu": margbus_runtime::cpu_since(cpu0, wall0),
+        "realtime": rt,
         "latency_ns": {
             "attitude_publish_to_controller": hop.summary(),
             "end_to_end": e2e.summary(),

@@ -437,6 +437,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
     out.wait_subscribers(cli.wait_subscribers)?;
 
     let mut lateness = Stage::new("ingest deadline -> publish");
+    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let t0 = now_ns() + 2_000_000;
     let end_ns = cli.seconds.map(|s| t0 + (s * 1e9) as u64);
     let mut published = 0u64;
@@ -528,6 +529,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "samples_published": published,
         "deadline_misses": deadline_misses,
         "period_ns": period_ns,
+        "cpu": margbus_runtime::cpu_since(cpu0, wall0),
         "realtime": rt,
         "calibrated": out.calibration.is_some(),
         "latency_ns": { "ingest_deadline_to_publish": lateness.summary() },

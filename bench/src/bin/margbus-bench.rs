@@ -34,8 +34,10 @@ enum Cmd {
         /// Estimator modes to run.
         #[arg(long, value_delimiter = ',', default_value = "event,timer,poll,hybrid")]
         modes: Vec<String>,
-        /// CPU pinning: `--cpus INGEST,ESTIMATOR` (e.g. `0,1`); `none` leaves both unpinned.
-        #[arg(long, default_value = "0,1")]
+        /// CPU pinning: `--cpus INGEST,ESTIMATOR[,CONTROLLER]`; the controller (and the
+        /// socket consumer) is pinned only when named, off the estimator's core by
+        /// default; `none` leaves all unpinned.
+        #[arg(long, default_value = "0,1,0")]
         cpus: String,
         /// SCHED_FIFO priority of the ingest and estimator (not in poll mode); `0` for none.
         #[arg(long, default_value_t = 80)]
@@ -142,26 +144,27 @@ enum Cmd {
     SockConsumer {
         #[arg(long)]
         listen: PathBuf,
+        #[command(flatten)]
+        rt: Request,
         #[arg(long)]
         out: PathBuf,
     },
 }
 
-fn parse_cpus(s: &str) -> Result<(Option<usize>, Option<usize>), String> {
+/// `--cpus INGEST,ESTIMATOR[,CONTROLLER]` or `none`.
+fn parse_cpus(s: &str) -> Result<[Option<usize>; 3], String> {
     if s == "none" {
-        return Ok((None, None));
+        return Ok([None; 3]);
     }
-    let v: Vec<&str> = s.split(',').collect();
-    let n = |x: &str| {
-        x.trim()
-            .parse::<usize>()
-            .map_err(|_| format!("--cpus `{s}`: expected INGEST,ESTIMATOR CPU ids or `none`"))
-    };
+    let err = || format!("--cpus `{s}`: expected INGEST,ESTIMATOR[,CONTROLLER] CPU ids or `none`");
+    let v: Vec<usize> = s
+        .split(',')
+        .map(|x| x.trim().parse::<usize>().map_err(|_| err()))
+        .collect::<Result<_, _>>()?;
     match v.as_slice() {
-        [i, e] => Ok((Some(n(i)?), Some(n(e)?))),
-        _ => Err(format!(
-            "--cpus `{s}`: expected INGEST,ESTIMATOR CPU ids or `none`"
-        )),
+        [i, e] => Ok([Some(*i), Some(*e), None]),
+        [i, e, c] => Ok([Some(*i), Some(*e), Some(*c)]),
+        _ => Err(err()),
     }
 }
 
@@ -179,7 +182,7 @@ fn main() -> ExitCode {
             rounds,
             pm_qos,
             out,
-        } => parse_cpus(&cpus).and_then(|(ingest_cpu, estimator_cpu)| {
+        } => parse_cpus(&cpus).and_then(|[ingest_cpu, estimator_cpu, controller_cpu]| {
             if !(0..=99).contains(&rt_priority) {
                 return Err(format!("--rt-priority {rt_priority}: must be in 0..=99"));
             }
@@ -191,6 +194,7 @@ fn main() -> ExitCode {
                 modes,
                 estimator_cpu,
                 ingest_cpu,
+                controller_cpu,
                 rt_priority: (rt_priority > 0).then_some(rt_priority),
                 mlockall,
                 out: out.clone(),
@@ -265,7 +269,7 @@ fn main() -> ExitCode {
             rt,
             out,
         } => latency::sock_estimator(&listen, &forward, rt, &out),
-        Cmd::SockConsumer { listen, out } => latency::sock_consumer(&listen, &out),
+        Cmd::SockConsumer { listen, rt, out } => latency::sock_consumer(&listen, rt, &out),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -393,6 +393,7 @@ pub fn run_with(
     proc.set_connected(connected);
     let mut st = Stages::new();
     let start = now_ns();
+    let cpu0 = margbus_runtime::process_cpu_ns();
     let end = cli.seconds.map(|s| start + (s * 1e9) as u64);
     let mut next_report = start + (cli.report_every_s.max(0.0) * 1e9) as u64;
     let mut last_wake: Option<u64> = None;
@@ -536,6 +537,7 @@ pub fn run_with(
         "foreign_writer_samples": writers.foreign,
         "deadline_misses": waiter.deadline_misses(),
         "wait": waiter.summary(),
+        "cpu": margbus_runtime::cpu_since(cpu0, start),
         "realtime": rt,
         "latency_ns": lat,
     });

@@ -32,6 +32,30 @@ pub fn now_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// CPU time this process has used, ns (CLOCK_PROCESS_CPUTIME_ID: the scheduler's exact
+/// run time, not tick samples, so a loop phase-locked to the tick is still counted).
+pub fn process_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// A process's CPU use since `(cpu_ns, wall_ns)` were read, for its summary:
+/// `{busy_ns, wall_ns, pct}` (pct of one core).
+pub fn cpu_since(cpu_ns: u64, wall_ns: u64) -> serde_json::Value {
+    let busy = process_cpu_ns().saturating_sub(cpu_ns);
+    let wall = now_ns().saturating_sub(wall_ns).max(1);
+    serde_json::json!({
+        "busy_ns": busy,
+        "wall_ns": wall,
+        "pct": (busy as f64 / wall as f64 * 1000.0).round() / 10.0,
+    })
+}
+
 /// Sleeps until the CLOCK_MONOTONIC instant `t_ns` (absolute: drift-free periodic loops).
 pub fn sleep_until_ns(t_ns: u64) {
     let ts = libc::timespec {

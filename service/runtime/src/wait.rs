@@ -59,10 +59,11 @@ impl Mode {
 pub struct HybridParams {
     /// ε, the fraction of timed wakes allowed to find their sample already waiting. The lead
     /// is tracked to that quantile. Smaller means fewer late hops and more polling. Default
-    /// 0.02.
+    /// 0.1: on a VM whose wake-ups are tens of µs late with a long tail, 0.02 cost 28 % of
+    /// a core for the same end-to-end p50 (docs/latency.md).
     pub late_fraction: f64,
     /// The lead is never more than this fraction of the period. This caps the polling CPU on
-    /// a machine whose wake-ups have a long tail. Default 0.2.
+    /// a machine whose wake-ups have a long tail. Default 0.25.
     pub max_lead_fraction: f64,
     /// How long after the predicted arrival the reader keeps polling, as a fraction of the
     /// period, before it falls back to the event. Default 0.25.
@@ -70,19 +71,20 @@ pub struct HybridParams {
     /// Half the window of arrivals that acquires (or re-acquires) the period: it takes
     /// `2n + 1` arrivals, 33 by default (16 ms at 2 kHz, 0.33 s at 100 Hz). At most 32.
     pub acquire_intervals: usize,
-    /// Consecutive arrivals more than a quarter period off the prediction that make the
-    /// predictor re-acquire: a restarted stream or a changed rate. Default 4.
+    /// Consecutive arrivals more than a quarter period off the prediction, by the same
+    /// offset, that make the predictor re-acquire: a stepped clock or a changed rate.
+    /// Default 6.
     pub relock_after: u32,
 }
 
 impl Default for HybridParams {
     fn default() -> Self {
         HybridParams {
-            late_fraction: 0.02,
-            max_lead_fraction: 0.2,
+            late_fraction: 0.1,
+            max_lead_fraction: 0.25,
             give_up_fraction: 0.25,
             acquire_intervals: 16,
-            relock_after: 4,
+            relock_after: 6,
         }
     }
 }
@@ -102,10 +104,13 @@ const MAX_ACQUIRE: usize = 32;
 ///   is never mistaken for the next. The phase error `e = A - next` is clipped to ±P/8, so
 ///   one late wake-up of the writer cannot drag the grid. The loop does `next += P + e/8` and
 ///   `P += e/256`. It follows a rate that drifts (an IIO device's clock) without a bias.
+///   An arrival more than P/4 off the grid (a stall, the backlog after it) does not move
+///   the grid at all.
 /// * **Re-acquire.** The predictor measures the period again after any of these: a
 ///   sequence number that goes back (a restarted writer), a gap of more than 64 samples,
-///   `relock_after` arrivals in a row more than P/4 off the grid (a new rate), or an
-///   explicit [`Predictor::restart`] (`STREAM_START`).
+///   `relock_after` arrivals in a row more than P/4 off the grid by the same offset
+///   (within P/8: a stepped clock or a new rate, not a stall's backlog, whose offsets fall
+///   by a period per sample), or an explicit [`Predictor::restart`] (`STREAM_START`).
 /// * **The lead** (the margin). Let `late` be the reader's own wake lateness (actual minus
 ///   asked) and `e` the arrival's phase. The sample is already waiting at the wake exactly
 ///   when `e - late < -lead`. So `-lead` is tracked as the ε-quantile of `e - late`, by
@@ -116,6 +121,10 @@ const MAX_ACQUIRE: usize = 32;
 /// * **Giving up.** Polling stops at `next + give_up_fraction·P`. The reader then waits on
 ///   the event, and a stopped source costs nothing. Once `next` is that far in the past,
 ///   the reader waits on the event without polling until a sample comes.
+/// * **Backing off** ([`Waiter`]). When fewer than 16 of the last 64 timed wakes polled
+///   until their sample, the reader waits on the event for the next 2048 samples. The
+///   polling of an overloaded machine's readers would otherwise delay the writer they wait
+///   for. While it polls, it yields the core rather than spinning, for the same reason.
 #[derive(Clone, Debug)]
 pub struct Predictor {
     p: HybridParams,
@@ -127,6 +136,7 @@ pub struct Predictor {
     next: f64,
     lead: f64,
     outliers: u32,
+    last_outlier: f64,
     /// Arrivals observed.
     pub arrivals: u64,
     /// Times the period was (re-)acquired.
@@ -150,6 +160,7 @@ impl Predictor {
             next: 0.0,
             lead: 0.0,
             outliers: 0,
+            last_outlier: 0.0,
             arrivals: 0,
             acquisitions: 0,
             missing: 0,
@@ -295,14 +306,20 @@ impl Predictor {
         self.next += (k - 1) as f64 * p;
         let e = t as f64 - self.next;
         if e.abs() > p / 4.0 {
-            self.outliers += 1;
+            // a new phase shows the same offset sample after sample; the backlog after a
+            // stall does not (each overdue sample goes out at once, a period less late
+            // than the one before), and neither moves the grid
+            let steady = self.outliers > 0 && (e - self.last_outlier).abs() < p / 8.0;
+            self.outliers = if steady { self.outliers + 1 } else { 1 };
+            self.last_outlier = e;
             if self.outliers >= self.p.relock_after {
                 self.restart();
                 return None;
             }
-        } else {
-            self.outliers = 0;
+            self.next += p;
+            return Some(e);
         }
+        self.outliers = 0;
         let ec = e.clamp(-p / 8.0, p / 8.0);
         self.next += p + ec / 8.0;
         self.period += ec / 256.0;
@@ -322,6 +339,7 @@ struct HybridStats {
     late: u64,
     fallbacks: u64,
     event_waits: u64,
+    backoffs: u64,
 }
 
 /// The wake of the current hybrid wait, until its sample is observed.
@@ -343,6 +361,9 @@ pub struct Waiter {
     predictor: Predictor,
     pending: Option<Pending>,
     hybrid: HybridStats,
+    window_wakes: u32,
+    window_on_time: u32,
+    backoff_until: u64,
 }
 
 impl std::fmt::Debug for Waiter {
@@ -385,6 +406,9 @@ impl Waiter {
             deadline_misses: 0,
             predictor: Predictor::new(params),
             pending: None,
+            window_wakes: 0,
+            window_on_time: 0,
+            backoff_until: 0,
             hybrid: HybridStats {
                 wake_late: Stage::new("hybrid wake lateness"),
                 spin: Stage::new("hybrid poll before arrival"),
@@ -396,6 +420,7 @@ impl Waiter {
                 late: 0,
                 fallbacks: 0,
                 event_waits: 0,
+                backoffs: 0,
             },
         }
     }
@@ -440,7 +465,12 @@ impl Waiter {
     fn wait_hybrid(&mut self, listener: &Listener<ipc::Service>, ready: &mut dyn FnMut() -> bool) {
         self.pending = None;
         let now = now_ns();
-        if let Some((wake, give_up)) = self.predictor.window().filter(|w| now < w.1) {
+        let backing_off = self.predictor.arrivals < self.backoff_until;
+        if let Some((wake, give_up)) = self
+            .predictor
+            .window()
+            .filter(|w| now < w.1 && !backing_off)
+        {
             let woke = if now < wake {
                 sleep_until_ns(wake);
                 let w = now_ns();
@@ -452,16 +482,16 @@ impl Waiter {
             };
             let mut t = now_ns();
             let waiting = ready();
-            if !waiting {
-                while t < give_up {
-                    std::hint::spin_loop();
-                    t = now_ns();
-                    if ready() {
-                        break;
-                    }
-                }
+            let mut arrived = waiting;
+            while !arrived && t < give_up {
+                // yield, not spin: a writer (or anyone) runnable on this core at our
+                // priority gets it; alone on the core, this returns at once
+                // SAFETY: sched_yield has no arguments and cannot fail.
+                unsafe { libc::sched_yield() };
+                arrived = ready();
+                t = now_ns();
             }
-            if waiting || t < give_up {
+            if arrived {
                 if let Some(woke) = woke {
                     self.pending = Some(Pending {
                         woke,
@@ -472,6 +502,7 @@ impl Waiter {
                 return;
             }
             self.hybrid.fallbacks += 1;
+            self.judge(false);
         }
         // the event: drop notifications already pending (hybrid leaves them while it keeps
         // up), look once more, then sleep until the next one
@@ -510,8 +541,27 @@ impl Waiter {
                     self.hybrid.spin.record(p.found - p.woke);
                 }
                 self.predictor.wake_outcome(p.was_waiting);
+                self.judge(!p.was_waiting);
             }
         }
+    }
+
+    /// Backs off to the event when polling does not pay: fewer than a quarter of the last
+    /// 64 timed wakes polled until their sample (the rest found it waiting or gave up).
+    /// That is a machine too loaded, or wake-ups too late, for the lead to cover. The
+    /// reader then waits on the event for the next 2048 samples and tries again.
+    fn judge(&mut self, on_time: bool) {
+        self.window_wakes += 1;
+        self.window_on_time += u32::from(on_time);
+        if self.window_wakes < 64 {
+            return;
+        }
+        if self.window_on_time < 16 {
+            self.backoff_until = self.predictor.arrivals + 2048;
+            self.hybrid.backoffs += 1;
+        }
+        self.window_wakes = 0;
+        self.window_on_time = 0;
     }
 
     /// `hybrid` mode: the stream restarted (`STREAM_START`); re-acquire its period.
@@ -573,6 +623,7 @@ impl Waiter {
             "late": h.late,
             "fallbacks": h.fallbacks,
             "event_waits": h.event_waits,
+            "backoffs": h.backoffs,
             "late_fraction_target": p.p.late_fraction,
             "distributions_ns": dist,
         })
@@ -653,6 +704,21 @@ mod tests {
     }
 
     #[test]
+    fn the_backlog_after_a_stall_keeps_the_lock() {
+        let mut p = locked_at_2khz();
+        // a 5 ms stall: samples 40..=50 all go out at its end, then the grid resumes
+        let end = 50 * P + 20_000;
+        for k in 40..=50 {
+            p.observe(end + (k - 40) * 2_000, k);
+        }
+        for k in 51..100 {
+            p.observe(k * P + jitter(k) / 8, k);
+        }
+        assert_eq!(p.acquisitions, 1);
+        assert!((p.next_ns() - (100 * P) as f64).abs() < 20_000.0);
+    }
+
+    #[test]
     fn a_restarted_writer_is_reacquired_at_its_new_phase() {
         let mut p = Predictor::new(HybridParams::default());
         for k in 0..100 {
@@ -726,7 +792,8 @@ mod tests {
             p.wake_outcome(true);
         }
         assert!(p.lead_ns() > start);
-        assert!(p.lead_ns() <= 0.2 * P as f64 + 1.0);
+        let cap = HybridParams::default().max_lead_fraction * P as f64;
+        assert!(p.lead_ns() <= cap + 1.0);
         for _ in 0..100_000 {
             p.wake_outcome(false);
         }
@@ -736,8 +803,14 @@ mod tests {
     #[test]
     fn the_lead_settles_at_the_late_fraction() {
         // wake lateness uniform in 0..100 µs, arrivals on time: with ε = 2 % the lead
-        // settles near the 98th percentile of the lateness (the cap is 100 µs)
-        let mut p = locked_at_2khz();
+        // settles near the 98th percentile of the lateness (under the cap, 125 µs)
+        let mut p = Predictor::new(HybridParams {
+            late_fraction: 0.02,
+            ..HybridParams::default()
+        });
+        for k in 0..40 {
+            p.observe(k * P, k);
+        }
         let mut late_wakes = 0;
         for k in 0..200_000u64 {
             let late = jitter(k) as f64 * 100_000.0 / 80_000.0;

@@ -1,0 +1,91 @@
+//! The `hybrid` wait mode in real processes: it locks onto the ingest's stream, falls back to
+//! the event (and stops costing CPU) when the ingest stops, and locks again onto a new ingest.
+//! What it costs and gains in latency is `margbus-bench latency`'s job, not a test's.
+
+use margbus_tests::*;
+use std::time::Duration;
+
+/// CPU time of process `pid` so far, s (utime + stime from /proc, which the kernel scales to
+/// the scheduler's exact run time).
+fn cpu_s(pid: i32) -> f64 {
+    let t = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    // the fields after the command name, which is in parentheses
+    let rest = &t[t.rfind(')').unwrap() + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap();
+    // SAFETY: sysconf has no preconditions.
+    ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
+}
+
+#[test]
+fn hybrid_mode_locks_on_falls_back_when_the_source_stops_and_relocks_after_a_restart() {
+    let (dom, out) = (domain("hybrid"), scratch("hybrid"));
+    let o = out.to_str().unwrap();
+    let est = start(
+        "margbus-estimator",
+        &[
+            "--domain",
+            &dom,
+            "--mode",
+            "hybrid",
+            "--report-every-s",
+            "0",
+            "--out",
+            o,
+        ],
+    );
+    let ctl = start(
+        "margbus-controller",
+        &["--domain", &dom, "--mode", "hybrid", "--out", o],
+    );
+    let ingest = start(
+        "margbus-ingest",
+        &["--domain", &dom, "--wait-subscribers", "1", "sim"],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    ingest.stop();
+    // the source has stopped: a hybrid reader must not poll for it
+    let before = cpu_s(est.pid());
+    std::thread::sleep(Duration::from_millis(1000));
+    let idle = cpu_s(est.pid()) - before;
+    let ingest2 = start("margbus-ingest", &["--domain", &dom, "sim", "--seed", "3"]);
+    std::thread::sleep(Duration::from_millis(1500));
+    ingest2.stop();
+    std::thread::sleep(Duration::from_millis(50));
+    ctl.stop();
+    est.stop();
+    assert_domain_clean(&dom);
+
+    // a spinning reader would have used the whole second
+    assert!(idle < 0.3, "{idle} s of CPU in 1 s without a source");
+    let e = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
+    let w = &e["wait"];
+    assert_eq!(e["mode"], "hybrid", "{e}");
+    // it locked onto both streams (STREAM_START of the second makes it re-acquire)
+    assert!(w["acquisitions"].as_u64().unwrap() >= 2, "{w}");
+    assert!(
+        (w["period_ns"].as_f64().unwrap() - 500_000.0).abs() < 5_000.0,
+        "{w}"
+    );
+    // most wakes were timed ones that polled and found their sample, and the event took over
+    // while the source was gone
+    let timed = w["timed_wakes"].as_u64().unwrap();
+    let received = e["samples_received"].as_u64().unwrap();
+    assert!(received > 4000, "{e}");
+    assert!(
+        timed > received / 2,
+        "{timed} timed wakes for {received} samples: {w}"
+    );
+    assert!(
+        w["on_time"].as_u64().unwrap() + w["late"].as_u64().unwrap() > 0,
+        "{w}"
+    );
+    assert!(w["event_waits"].as_u64().unwrap() >= 20, "{w}");
+    assert_eq!(e["sequence_gaps"].as_u64().unwrap(), 0, "{e}");
+    assert_eq!(e["samples_received"], e["attitudes_published"], "{e}");
+    // the controller followed the attitudes the same way
+    let c = read_json(&out.join("controller.json"));
+    assert_eq!(c["mode"], "hybrid", "{c}");
+    assert!(c["wait"]["timed_wakes"].as_u64().unwrap() > 2000, "{c}");
+    assert_eq!(c["sequence_gaps"].as_u64().unwrap(), 0, "{c}");
+}
