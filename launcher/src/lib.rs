@@ -44,6 +44,9 @@ pub enum Cmd {
     Compare,
     /// Calibrate the sensor from the live stream (`margbus calibrate --help`).
     Calibrate,
+    /// Send an estimator's attitude and the IMU as MAVLink 2 (`margbus mavlink --help`; its
+    /// own executable, margbus-mavlink, so no other process links MAVLink).
+    Mavlink,
     /// The IIO devices of this machine (or of a tree): what to pass to `margbus ingest iio`.
     Iio {
         #[command(subcommand)]
@@ -75,7 +78,9 @@ pub struct Demo {
     /// iceoryx2 domain (default: one of this process's own, so demos never collide).
     #[arg(long)]
     pub domain: Option<String>,
-    /// How the estimator(s) wait for a sample (`docs/latency.md` says which to use).
+    /// How the estimator(s) wait for a sample (`docs/latency.md` says which to use:
+    /// `hybrid` pays on pinned RT cores, as in `deploy/` and `margbus-bench latency`; this
+    /// unpinned demo keeps `event`).
     #[arg(long, value_enum, default_value_t = Mode::Event)]
     pub mode: Mode,
     /// How the controller waits for an attitude (default: `hybrid` when `--mode` is, else
@@ -91,6 +96,9 @@ pub struct Demo {
     /// Pin the ingest to this CPU id.
     #[arg(long)]
     pub ingest_cpu: Option<usize>,
+    /// Pin the controller to this CPU id (it stays SCHED_OTHER).
+    #[arg(long)]
+    pub controller_cpu: Option<usize>,
     /// SCHED_FIFO priority for the ingest and estimator(s) (the hot path); consumers stay
     /// SCHED_OTHER.
     #[arg(long)]
@@ -101,6 +109,10 @@ pub struct Demo {
     /// Respawn a child that dies (back-off 100 ms, doubling to 2 s; reset after 5 s up).
     #[arg(long)]
     pub restart: bool,
+    /// Also run `margbus mavlink --target TARGET` (e.g. `udpout:127.0.0.1:14550`), following
+    /// the first estimator.
+    #[arg(long, value_name = "TARGET")]
+    pub mavlink: Option<String>,
     /// Fault injection: SIGKILL a process at a time, `NAME@SECONDS` (NAME: ingest,
     /// estimator, logger, controller; repeatable, comma-separated). With `--restart` the
     /// demo shows the recovery.
@@ -134,6 +146,25 @@ fn controller_mode(d: &Demo) -> Mode {
         Mode::Hybrid => Mode::Hybrid,
         _ => Mode::Event,
     })
+}
+
+/// The processes that are executables of their own (their dependencies stay out of the
+/// `margbus` binary): `margbus <name>` runs `margbus-<name>` from beside it.
+pub const OWN_EXECUTABLES: [&str; 1] = ["mavlink"];
+
+/// `margbus-<name>` beside this executable, or why not.
+pub fn own_executable(name: &str) -> Result<PathBuf, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable: {e}"))?;
+    let p = exe.with_file_name(format!("margbus-{name}"));
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(format!(
+            "{} is not installed beside {} (build it: cargo build --release -p margbus-{name})",
+            p.display(),
+            exe.display()
+        ))
+    }
 }
 
 /// `--cpu N --rt-priority P --mlockall` for a hot-path process.
@@ -289,9 +320,13 @@ fn command(name: &str) -> Result<Command, String> {
         c.arg(plugins_dir().join(script));
         return Ok(c);
     }
+    let short = name.trim_start_matches("margbus-");
+    if OWN_EXECUTABLES.contains(&short) {
+        return Ok(Command::new(own_executable(short)?));
+    }
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable: {e}"))?;
     let mut c = Command::new(exe);
-    c.arg(name.trim_start_matches("margbus-"));
+    c.arg(short);
     Ok(c)
 }
 
@@ -416,7 +451,15 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 d.rate_hz.to_string(),
                 s("--out"),
                 out.clone(),
-            ],
+            ]
+            .into_iter()
+            .chain(
+                d.controller_cpu
+                    .map(|c| [s("--cpu"), c.to_string()])
+                    .into_iter()
+                    .flatten(),
+            )
+            .collect::<Vec<_>>(),
         )?);
         procs.push(spawn(
             "margbus-logger",
@@ -429,6 +472,21 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 out.clone(),
             ],
         )?);
+        if let Some(target) = &d.mavlink {
+            procs.push(spawn(
+                "margbus-mavlink",
+                &[
+                    s("--domain"),
+                    domain.clone(),
+                    s("--attitude"),
+                    d.filters[0].clone(),
+                    s("--target"),
+                    target.clone(),
+                    s("--out"),
+                    out.clone(),
+                ],
+            )?);
+        }
         if d.filters.len() > 1 {
             procs.push(spawn(
                 "margbus-compare",
@@ -566,6 +624,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "margbus-ingest",
         "margbus-estimator",
         "margbus-compare",
+        "margbus-mavlink",
         "margbus-logger",
     ] {
         let python = |p: &Proc| python_plugin(&p.name).is_some();
@@ -654,6 +713,11 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "ingest_realtime": ingest["realtime"],
         "restarts": restarts,
         "compare": compare,
+        "mavlink": if d.mavlink.is_some() {
+            read_json(&dir.join("mavlink.json"))?
+        } else {
+            Value::Null
+        },
         "kills": d.kill,
         "stopped_by_signal": stopped_by.map(|(sig, t)| json!({ "signal": sig, "after_s": t })),
         "filters": d.filters,

@@ -39,6 +39,20 @@ fn main() -> ExitCode {
             };
         }
     }
+    if let Some(name) = args.get(1).and_then(|a| a.to_str()) {
+        if margbus::OWN_EXECUTABLES.contains(&name) {
+            use std::os::unix::process::CommandExt;
+            let err = match margbus::own_executable(name) {
+                Ok(p) => std::process::Command::new(p)
+                    .args(&args[2..])
+                    .exec()
+                    .to_string(),
+                Err(e) => e,
+            };
+            eprintln!("margbus {name}: {err}");
+            return ExitCode::from(2);
+        }
+    }
     match Cli::parse().cmd {
         Cmd::Demo(d) => {
             let out = d.out.clone();
@@ -71,6 +85,7 @@ fn main() -> ExitCode {
         | Cmd::Logger
         | Cmd::Controller
         | Cmd::Compare
-        | Cmd::Calibrate => ExitCode::from(2),
+        | Cmd::Calibrate
+        | Cmd::Mavlink => ExitCode::from(2),
     }
 }
