@@ -110,7 +110,9 @@ const MAX_ACQUIRE: usize = 32;
 ///   sequence number that goes back (a restarted writer), a gap of more than 64 samples,
 ///   `relock_after` arrivals in a row more than P/4 off the grid by the same offset
 ///   (within P/8: a stepped clock or a new rate, not a stall's backlog, whose offsets fall
-///   by a period per sample), or an explicit [`Predictor::restart`] (`STREAM_START`).
+///   by a period per sample), 32 arrivals in a row off the grid by any offsets (a period
+///   acquired from a writer that was publishing in bursts), or an explicit
+///   [`Predictor::restart`] (`STREAM_START`).
 /// * **The lead** (the margin). Let `late` be the reader's own wake lateness (actual minus
 ///   asked) and `e` the arrival's phase. The sample is already waiting at the wake exactly
 ///   when `e - late < -lead`. So `-lead` is tracked as the ε-quantile of `e - late`, by
@@ -137,6 +139,7 @@ pub struct Predictor {
     lead: f64,
     outliers: u32,
     last_outlier: f64,
+    off_grid: u32,
     /// Arrivals observed.
     pub arrivals: u64,
     /// Times the period was (re-)acquired.
@@ -161,6 +164,7 @@ impl Predictor {
             lead: 0.0,
             outliers: 0,
             last_outlier: 0.0,
+            off_grid: 0,
             arrivals: 0,
             acquisitions: 0,
             missing: 0,
@@ -172,6 +176,7 @@ impl Predictor {
         self.locked = false;
         self.n_intervals = 0;
         self.outliers = 0;
+        self.off_grid = 0;
     }
 
     /// Whether the period is known and the next arrival predicted.
@@ -312,7 +317,10 @@ impl Predictor {
             let steady = self.outliers > 0 && (e - self.last_outlier).abs() < p / 8.0;
             self.outliers = if steady { self.outliers + 1 } else { 1 };
             self.last_outlier = e;
-            if self.outliers >= self.p.relock_after {
+            self.off_grid += 1;
+            // a steady new offset, or no arrival near the grid for 32 samples in a row (a
+            // period acquired from a bursty writer): measure again
+            if self.outliers >= self.p.relock_after || self.off_grid >= 32 {
                 self.restart();
                 return None;
             }
@@ -320,6 +328,7 @@ impl Predictor {
             return Some(e);
         }
         self.outliers = 0;
+        self.off_grid = 0;
         let ec = e.clamp(-p / 8.0, p / 8.0);
         self.next += p + ec / 8.0;
         self.period += ec / 256.0;
@@ -716,6 +725,26 @@ mod tests {
         }
         assert_eq!(p.acquisitions, 1);
         assert!((p.next_ns() - (100 * P) as f64).abs() < 20_000.0);
+    }
+
+    #[test]
+    fn a_period_acquired_wrong_is_measured_again() {
+        // the writer publishes in bursts while the predictor acquires, then steadily
+        let mut p = Predictor::new(HybridParams::default());
+        for k in 0..33u64 {
+            p.observe(k * 340_000, k);
+        }
+        assert!((p.period_ns() - 340_000.0).abs() < 1_000.0);
+        let t1 = 33 * 340_000;
+        for k in 33..200u64 {
+            p.observe(t1 + (k - 33) * P, k);
+        }
+        assert!(p.acquisitions >= 2, "{}", p.acquisitions);
+        assert!(
+            (p.period_ns() - P as f64).abs() < 1_000.0,
+            "{}",
+            p.period_ns()
+        );
     }
 
     #[test]
