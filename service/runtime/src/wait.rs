@@ -8,8 +8,9 @@
 //! * `poll`: spin on the subscriber. A 1 µs hop for a whole core.
 //! * `hybrid`: deadline-aligned polling. A periodic stream's next arrival is predictable, so
 //!   the reader sleeps (clock_nanosleep, ABSTIME) until just before it is due and then polls
-//!   the subscriber, which is a few atomic loads and no syscall. The hop is polling's, and the
-//!   CPU is the lead plus the poll, not the period. The [`Predictor`] below says how the
+//!   the subscriber: a look is a few atomic loads, and between looks it yields the core
+//!   (`sched_yield`) so a writer on the same core is not held up. The hop is polling's, and
+//!   the CPU is the lead plus the poll, not the period. The [`Predictor`] below says how the
 //!   arrival is predicted and how the lead adapts.
 //!
 //! **What hybrid costs the writer.** iceoryx2 0.10 coalesces notifications. A notifier sends
