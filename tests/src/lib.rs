@@ -187,6 +187,16 @@ pub fn read_csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     (header, rows)
 }
 
+/// Cleans a test's domain when dropped, also when the test fails half-way. Declare it before
+/// the test's [`Proc`]s: it is then dropped after them, once they are killed.
+pub struct DomainGuard(pub String);
+
+impl Drop for DomainGuard {
+    fn drop(&mut self) {
+        let _ = margbus_runtime::cleanup_domain(&self.0);
+    }
+}
+
 /// Once every process of `dom` has exited: runs margbus's domain clean-up (what the launcher
 /// does after its children) and asserts nothing of the domain is left in `/dev/shm` or the
 /// iceoryx2 root path.

@@ -34,6 +34,7 @@ fn f(m: &Msg, k: &str) -> f64 {
 #[test]
 fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_stale() {
     let (dom, out) = (domain("mavlink"), scratch("mavlink"));
+    let _clean = DomainGuard(dom.clone());
     let o = out.to_str().unwrap();
     let port = free_udp_port();
     let rx_file = out.join("rx.jsonl");
