@@ -797,9 +797,6 @@ fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, Str
         let mut dist = Map::new();
         for (k, v) in &stages {
             if let Some(rest) = k.strip_prefix(prefix).filter(|r| r.starts_with("hybrid_")) {
-                if who == "estimator" && k.starts_with("controller_") {
-                    continue;
-                }
                 dist.insert(rest.to_string(), v.clone());
             }
         }

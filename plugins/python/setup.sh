@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Creates plugins/python/.venv with the pinned requirements (idempotent: a venv whose
 # requirements stamp matches is reused). Needs python3 (>= 3.9) and PyPI, nothing else.
-# Usage: plugins/python/setup.sh   → prints the venv's python path
+# Usage: plugins/python/setup.sh [DIR]   → prints the venv's python path (DIR/.venv)
 set -euo pipefail
-here="$(cd "$(dirname "$0")" && pwd)"
+# A directory with its own requirements.txt may be given (tests/clients/ uses this).
+here="$(cd "${1:-$(dirname "$0")}" && pwd)"
 venv="$here/.venv"
 stamp="$venv/.requirements.sha256"
 want="$(sha256sum "$here/requirements.txt" | cut -d' ' -f1)"

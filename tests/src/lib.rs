@@ -55,16 +55,26 @@ pub fn start(name: &str, args: &[&str]) -> Proc {
     start_cmd(name, c)
 }
 
-/// The plug-ins' Python: runs plugins/python/setup.sh, which creates the pinned venv on first
-/// use (this is how `cargo test` sets up what the plug-in test needs).
-pub fn plugin_python() -> PathBuf {
-    let setup = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../plugins/python/setup.sh");
+/// The python of the pinned venv a `setup.sh` (relative to this crate) creates on first use:
+/// this is how `cargo test` sets up what a test's Python side needs.
+pub fn venv_python(setup: &str) -> PathBuf {
+    let setup = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(setup);
     let out = Command::new(&setup)
         .stderr(Stdio::inherit())
         .output()
         .unwrap_or_else(|e| panic!("cannot run {}: {e}", setup.display()));
     assert!(out.status.success(), "{} failed", setup.display());
     PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+}
+
+/// The plug-ins' Python (plugins/python/setup.sh).
+pub fn plugin_python() -> PathBuf {
+    venv_python("../plugins/python/setup.sh")
+}
+
+/// The foreign clients' Python: pymavlink and the like (tests/clients/setup.sh).
+pub fn clients_python() -> PathBuf {
+    venv_python("clients/setup.sh")
 }
 
 /// `plugins/python/<script>`.

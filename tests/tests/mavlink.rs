@@ -7,16 +7,6 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
 
-fn clients_python() -> PathBuf {
-    let setup = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("clients/setup.sh");
-    let out = Command::new(&setup)
-        .stderr(std::process::Stdio::inherit())
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {}: {e}", setup.display()));
-    assert!(out.status.success(), "{} failed", setup.display());
-    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
-}
-
 fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
