@@ -82,6 +82,12 @@ pub fn sleep_until_ns(t_ns: u64) {
 
 static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
+/// Makes [`termination_requested`] true in every thread of this process, as a signal would:
+/// a process whose set-up failed half-way stops the threads it had started.
+pub fn request_stop() {
+    STOP.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// SIGINT or SIGTERM has arrived (iceoryx2's handler, installed by every node). Sticky: iceoryx2
 /// resets its own flag when read, and a process asks from more than one place.
 pub fn termination_requested() -> bool {

@@ -1,0 +1,833 @@
+//! margbus-bridge: margbus topics to and from Zenoh, so that a process on another machine
+//! can consume this one's attitude, or be one of its estimators.
+//!
+//! * **Export** (`--export TOPIC[@HZ]`): a local topic (`marg`, `attitude/<name>`,
+//!   `actuator`) is put on the Zenoh key `margbus/<host>/<topic>`. With `@HZ` it is
+//!   decimated on the samples' own clock (`t_sample_ns`, `t_publish_ns` for the actuator),
+//!   so the same samples go out on every run: from 2 kHz `@100` is every 20th.
+//! * **Import** (`--import HOST/TOPIC[=LOCAL]`): `margbus/<HOST>/<TOPIC>` is republished
+//!   on the local topic (the same name unless `=LOCAL`), with its event notified, so a local
+//!   estimator or consumer takes it exactly as if its writer were here. The bridge is then
+//!   that topic's one local writer.
+//! * **The wire format** is the ABI's: a Zenoh sample's payload is the payload's bytes as
+//!   `docs/ABI.md` lays them out (little-endian `#[repr(C)]`, no padding). The attachment
+//!   carries the service attributes, one `key=value` per line:
+//!   `margbus.payload_version=1`, `margbus.type=margbus::Attitude::v1` (the iceoryx2 type
+//!   name) and `margbus.frame=…`. The encoding is `application/octet-stream;<type name>`.
+//!   An import refuses (counts, and says once on stderr) a sample whose version, type,
+//!   frame or size differ, as a local service refuses such a process.
+//! * **Reliability.** Zenoh's reliable channel keeps the samples in order over one link.
+//!   The bridge never blocks on the network: a full transmit queue drops (counted by
+//!   Zenoh, not here), so a slow or absent peer cannot back up the local topic. A peer that
+//!   goes away is reconnected by Zenoh (`connect` endpoints are retried every ≤ 1 s); the
+//!   bridge's own ports stay open, so both sides resume without a restart.
+//!
+//! **Cost and the 2 kHz path.** The export side has no listener: it drains its
+//! subscribers at `--poll-hz` (1 kHz), so the estimator's notify never has one more process
+//! to wake (see `docs/latency.md`), at the price of ≤ 1 ms added latency. The import side
+//! publishes as soon as Zenoh hands it a sample (a thread per import).
+//!
+//! **Clocks.** Payload times are the writer's CLOCK_MONOTONIC. Across machines they are not
+//! this machine's clock, so an imported stream's latency figures (here and in the local
+//! consumers) hold only when the two share a clock (loopback, or PTP-synchronised hosts).
+
+use clap::Parser;
+use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
+use margbus_msg::{ActuatorCommand, Attitude, MargSample, Topic};
+use margbus_runtime::stats::{write_json, Stage};
+use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
+use serde_json::{json, Value};
+use std::fmt::Debug;
+use std::path::PathBuf;
+use std::time::Duration;
+use zenoh::bytes::{Encoding, ZBytes};
+use zenoh::qos::CongestionControl;
+use zenoh::Wait;
+
+#[derive(Parser, Debug, Clone)]
+#[command(
+    name = "margbus-bridge",
+    about = "margbus topics to and from Zenoh (margbus/<host>/<topic>), in the payload ABI"
+)]
+pub struct Cli {
+    #[arg(long, default_value = "margbus")]
+    pub domain: String,
+    /// This machine's name in the Zenoh keys (`margbus/<host>/…`); default: the hostname.
+    #[arg(long)]
+    pub host: Option<String>,
+    /// A local topic to put on Zenoh: `attitude/<name>`, `marg` or `actuator`, each with an
+    /// optional rate limit `@HZ` (e.g. `attitude/afcf-plus@100`). Repeatable.
+    #[arg(long = "export", value_name = "TOPIC[@HZ]")]
+    pub exports: Vec<String>,
+    /// A remote topic to republish here: `HOST/TOPIC`, or `HOST/TOPIC=LOCAL` to publish it
+    /// under another local name (e.g. `board/attitude/afcf-plus=attitude/board`). Repeatable.
+    #[arg(long = "import", value_name = "HOST/TOPIC[=LOCAL]")]
+    pub imports: Vec<String>,
+    /// Zenoh endpoints to listen on (e.g. `tcp/0.0.0.0:7447`). Repeatable.
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Zenoh endpoints to connect to (e.g. `tcp/192.168.1.20:7447`), retried until they
+    /// answer and after they go away. Repeatable.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Zenoh mode: `peer` (no router needed) or `client` (through a router).
+    #[arg(long, default_value = "peer")]
+    pub mode: String,
+    /// Do not look for peers by UDP multicast (only the `--connect` endpoints).
+    #[arg(long)]
+    pub no_multicast_scouting: bool,
+    /// A Zenoh configuration file (JSON5); the options above are applied on top.
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+    /// How often the exports drain their local subscribers, Hz.
+    #[arg(long, default_value_t = 1000.0)]
+    pub poll_hz: f64,
+    /// Directory for the JSON summary and the latency histograms.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// The payloads a bridge carries, and what it needs to know of each.
+pub trait Wire: Copy + Debug + ZeroCopySend + 'static {
+    /// The local topic `name` (`marg`, `attitude/<n>`, `actuator`) of this payload.
+    fn open(node: &Node<ipc::Service>, name: &str) -> Result<Topic<Self>, String>;
+    /// The time decimation runs on.
+    fn t_ns(&self) -> u64;
+    /// The writer's publish time, CLOCK_MONOTONIC.
+    fn t_publish_ns(&self) -> u64;
+    fn seq(&self) -> u64;
+}
+
+impl Wire for MargSample {
+    fn open(node: &Node<ipc::Service>, _: &str) -> Result<Topic<Self>, String> {
+        margbus_msg::open_marg(node).map_err(|e| e.to_string())
+    }
+    fn t_ns(&self) -> u64 {
+        self.t_sample_ns
+    }
+    fn t_publish_ns(&self) -> u64 {
+        self.t_publish_ns
+    }
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+impl Wire for Attitude {
+    fn open(node: &Node<ipc::Service>, name: &str) -> Result<Topic<Self>, String> {
+        let est = name.strip_prefix("attitude/").unwrap_or(name);
+        margbus_msg::open_attitude(node, est).map_err(|e| e.to_string())
+    }
+    fn t_ns(&self) -> u64 {
+        self.t_sample_ns
+    }
+    fn t_publish_ns(&self) -> u64 {
+        self.t_publish_ns
+    }
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+impl Wire for ActuatorCommand {
+    fn open(node: &Node<ipc::Service>, _: &str) -> Result<Topic<Self>, String> {
+        margbus_msg::open_actuator(node).map_err(|e| e.to_string())
+    }
+    fn t_ns(&self) -> u64 {
+        self.t_publish_ns
+    }
+    fn t_publish_ns(&self) -> u64 {
+        self.t_publish_ns
+    }
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+}
+
+/// The iceoryx2 type name of `T` (`margbus::Attitude::v1`), which names it on the wire too.
+pub fn type_name<T: ZeroCopySend>() -> &'static str {
+    // SAFETY: `type_name` is unsafe to implement (it must be unique per layout), not to call.
+    unsafe { <T as ZeroCopySend>::type_name() }
+}
+
+/// `T`'s bytes as the ABI lays them out. margbus's payloads are `#[repr(C)]` with no
+/// padding (sizes 144, 128, 56), so every byte is initialised.
+pub fn to_bytes<T: Wire>(v: &T) -> &[u8] {
+    // SAFETY: a plain-data `repr(C)` value without padding, read as bytes for its lifetime.
+    unsafe { std::slice::from_raw_parts(v as *const T as *const u8, std::mem::size_of::<T>()) }
+}
+
+/// The attachment every sample carries: the service attributes, `key=value` per line.
+pub fn attachment<T: Wire>() -> String {
+    format!(
+        "{}={}\nmargbus.type={}\n{}={}",
+        margbus_msg::ATTR_PAYLOAD_VERSION,
+        margbus_msg::PAYLOAD_VERSION,
+        type_name::<T>(),
+        margbus_msg::ATTR_FRAME,
+        margbus_msg::FRAME
+    )
+}
+
+/// Why an import refused a sample.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Refused {
+    NoAttachment,
+    PayloadVersion(String),
+    Type(String),
+    Frame(String),
+    Size(usize),
+}
+
+/// The payload of a Zenoh sample, if it is a `T` of this build's ABI.
+pub fn decode<T: Wire>(payload: &[u8], attachment: Option<&[u8]>) -> Result<T, Refused> {
+    let att = attachment
+        .and_then(|a| std::str::from_utf8(a).ok())
+        .ok_or(Refused::NoAttachment)?;
+    let get = |k: &str| {
+        att.lines()
+            .find_map(|l| {
+                l.split_once('=')
+                    .filter(|(key, _)| *key == k)
+                    .map(|kv| kv.1)
+            })
+            .unwrap_or("")
+    };
+    let v = get(margbus_msg::ATTR_PAYLOAD_VERSION);
+    if v != margbus_msg::PAYLOAD_VERSION.to_string() {
+        return Err(Refused::PayloadVersion(v.into()));
+    }
+    let t = get("margbus.type");
+    if t != type_name::<T>() {
+        return Err(Refused::Type(t.into()));
+    }
+    let f = get(margbus_msg::ATTR_FRAME);
+    if f != margbus_msg::FRAME {
+        return Err(Refused::Frame(f.into()));
+    }
+    if payload.len() != std::mem::size_of::<T>() {
+        return Err(Refused::Size(payload.len()));
+    }
+    // SAFETY: the length is T's; every bit pattern is a valid T (integers, floats, bytes).
+    Ok(unsafe { std::ptr::read_unaligned(payload.as_ptr() as *const T) })
+}
+
+/// A local topic as the bridge names it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Kind {
+    Marg,
+    Attitude,
+    Actuator,
+}
+
+/// `marg`, `actuator` or `attitude/<name>` (the estimator name as the ABI allows it: 1–16
+/// bytes of letters, digits, `-` and `_`).
+pub fn topic_kind(t: &str) -> Result<Kind, String> {
+    match t {
+        "marg" => Ok(Kind::Marg),
+        "actuator" => Ok(Kind::Actuator),
+        _ => match t.strip_prefix("attitude/") {
+            Some(n)
+                if (1..=16).contains(&n.len())
+                    && n.bytes()
+                        .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_') =>
+            {
+                Ok(Kind::Attitude)
+            }
+            _ => Err(format!(
+                "topic `{t}`: expected `marg`, `actuator` or `attitude/<name>` (name: 1-16 \
+                 letters, digits, - or _)"
+            )),
+        },
+    }
+}
+
+fn host_ok(h: &str) -> Result<(), String> {
+    if !h.is_empty()
+        && h.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_' || b == b'.')
+    {
+        Ok(())
+    } else {
+        Err(format!(
+            "host `{h}`: letters, digits, `-`, `_` and `.` only (it is one Zenoh key chunk)"
+        ))
+    }
+}
+
+/// One `--export`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Export {
+    pub topic: String,
+    pub kind: Kind,
+    pub hz: Option<f64>,
+}
+
+/// `TOPIC[@HZ]`.
+pub fn parse_export(s: &str) -> Result<Export, String> {
+    let (topic, hz) = match s.split_once('@') {
+        Some((t, r)) => {
+            let hz: f64 = r
+                .parse()
+                .map_err(|_| format!("--export {s}: `{r}` is not a rate in Hz"))?;
+            if !(hz > 0.0 && hz <= 10_000.0) {
+                return Err(format!("--export {s}: the rate must be in (0, 10000] Hz"));
+            }
+            (t, Some(hz))
+        }
+        None => (s, None),
+    };
+    let kind = topic_kind(topic).map_err(|e| format!("--export {s}: {e}"))?;
+    Ok(Export {
+        topic: topic.into(),
+        kind,
+        hz,
+    })
+}
+
+/// One `--import`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Import {
+    pub host: String,
+    pub topic: String,
+    pub local: String,
+    pub kind: Kind,
+}
+
+/// `HOST/TOPIC[=LOCAL]`.
+pub fn parse_import(s: &str) -> Result<Import, String> {
+    let (remote, local) = match s.split_once('=') {
+        Some((r, l)) => (r, Some(l)),
+        None => (s, None),
+    };
+    let (host, topic) = remote
+        .split_once('/')
+        .ok_or_else(|| format!("--import {s}: expected HOST/TOPIC[=LOCAL]"))?;
+    host_ok(host).map_err(|e| format!("--import {s}: {e}"))?;
+    let kind = topic_kind(topic).map_err(|e| format!("--import {s}: {e}"))?;
+    let local = local.unwrap_or(topic);
+    let lkind = topic_kind(local).map_err(|e| format!("--import {s}: {e}"))?;
+    if lkind != kind {
+        return Err(format!(
+            "--import {s}: `{topic}` and `{local}` carry different payloads"
+        ));
+    }
+    Ok(Import {
+        host: host.into(),
+        topic: topic.into(),
+        local: local.into(),
+        kind,
+    })
+}
+
+/// The Zenoh key of `topic` on `host`.
+pub fn key(host: &str, topic: &str) -> String {
+    format!("margbus/{host}/{topic}")
+}
+
+fn hostname() -> String {
+    let h = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+    let h: String = h
+        .trim()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if h.is_empty() {
+        "localhost".into()
+    } else {
+        h
+    }
+}
+
+fn zenoh_config(cli: &Cli) -> Result<zenoh::Config, String> {
+    let mut c = match &cli.zenoh_config {
+        Some(p) => zenoh::Config::from_file(p)
+            .map_err(|e| format!("--zenoh-config {}: {e}", p.display()))?,
+        None => zenoh::Config::default(),
+    };
+    if !["peer", "client"].contains(&cli.mode.as_str()) {
+        return Err(format!("--mode {}: expected peer or client", cli.mode));
+    }
+    let list = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
+    let set = |c: &mut zenoh::Config, k: &str, v: &str| {
+        c.insert_json5(k, v)
+            .map_err(|e| format!("zenoh configuration {k} = {v}: {e}"))
+    };
+    set(&mut c, "mode", &format!("\"{}\"", cli.mode))?;
+    if !cli.listen.is_empty() {
+        set(&mut c, "listen/endpoints", &list(&cli.listen))?;
+    }
+    if !cli.connect.is_empty() {
+        // a peer that went away is looked for again within a second (Zenoh's per-endpoint
+        // retry settings; the default backs off to 4 s)
+        let eps: Vec<String> = cli
+            .connect
+            .iter()
+            .map(|e| {
+                let sep = if e.contains('#') { ';' } else { '#' };
+                format!("{e}{sep}retry_period_init_ms=250;retry_period_max_ms=1000")
+            })
+            .collect();
+        set(&mut c, "connect/endpoints", &list(&eps))?;
+    }
+    if cli.no_multicast_scouting {
+        set(&mut c, "scouting/multicast/enabled", "false")?;
+    }
+    Ok(c)
+}
+
+/// One export's state: its subscriber, its Zenoh publisher, its decimation.
+struct Out<T: Wire> {
+    spec: Export,
+    topic: Topic<T>,
+    sub: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    attachment: ZBytes,
+    period_ns: Option<u64>,
+    next_ns: Option<u64>,
+    last_seq: Option<u64>,
+    received: u64,
+    sent: u64,
+    send_errors: u64,
+    latency: Stage,
+}
+
+impl<T: Wire> Out<T> {
+    fn new(
+        node: &Node<ipc::Service>,
+        session: &zenoh::Session,
+        host: &str,
+        spec: Export,
+    ) -> Result<Self, String> {
+        let topic = T::open(node, &spec.topic)?;
+        let sub = topic.subscriber().map_err(|e| e.to_string())?;
+        let k = key(host, &spec.topic);
+        let publisher = session
+            .declare_publisher(k.clone())
+            .encoding(Encoding::APPLICATION_OCTET_STREAM.with_schema(type_name::<T>()))
+            .congestion_control(CongestionControl::Drop)
+            .wait()
+            .map_err(|e| format!("cannot declare the Zenoh publisher {k}: {e}"))?;
+        Ok(Out {
+            period_ns: spec.hz.map(|hz| (1e9 / hz).round() as u64),
+            spec,
+            topic,
+            sub,
+            publisher,
+            attachment: ZBytes::from(attachment::<T>()),
+            next_ns: None,
+            last_seq: None,
+            received: 0,
+            sent: 0,
+            send_errors: 0,
+            latency: Stage::new("publish -> bridge export"),
+        })
+    }
+
+    /// Everything the local topic has: each sample the rate limit lets through goes out.
+    fn drain(&mut self) {
+        while let Ok(Some(s)) = self.sub.receive() {
+            let v: T = *s.payload();
+            drop(s);
+            self.received += 1;
+            // a restarted writer (its seq went back) starts the decimation again
+            if self.last_seq.is_some_and(|l| v.seq() <= l) {
+                self.next_ns = None;
+            }
+            self.last_seq = Some(v.seq());
+            if let Some(p) = self.period_ns {
+                let t = v.t_ns();
+                if self.next_ns.is_some_and(|n| t < n) {
+                    continue;
+                }
+                let mut n = self.next_ns.unwrap_or(t) + p;
+                if n <= t {
+                    n = t + p; // after a gap, not a burst
+                }
+                self.next_ns = Some(n);
+            }
+            match self
+                .publisher
+                .put(to_bytes(&v))
+                .attachment(self.attachment.clone())
+                .wait()
+            {
+                Ok(()) => {
+                    self.sent += 1;
+                    self.latency
+                        .record(now_ns().saturating_sub(v.t_publish_ns()));
+                }
+                Err(_) => self.send_errors += 1,
+            }
+        }
+    }
+
+    fn summary(&self) -> Value {
+        json!({
+            "topic": self.topic.name,
+            "key": self.publisher.key_expr().as_str(),
+            "rate_hz": self.spec.hz,
+            "received": self.received,
+            "sent": self.sent,
+            "send_errors": self.send_errors,
+            "last_seq": self.last_seq,
+            "latency_ns": self.latency.summary(),
+        })
+    }
+}
+
+enum AnyOut {
+    Marg(Out<MargSample>),
+    Attitude(Out<Attitude>),
+    Actuator(Out<ActuatorCommand>),
+}
+
+impl AnyOut {
+    fn drain(&mut self) {
+        match self {
+            AnyOut::Marg(o) => o.drain(),
+            AnyOut::Attitude(o) => o.drain(),
+            AnyOut::Actuator(o) => o.drain(),
+        }
+    }
+    fn summary(&self) -> Value {
+        match self {
+            AnyOut::Marg(o) => o.summary(),
+            AnyOut::Attitude(o) => o.summary(),
+            AnyOut::Actuator(o) => o.summary(),
+        }
+    }
+    fn latency(&self) -> &Stage {
+        match self {
+            AnyOut::Marg(o) => &o.latency,
+            AnyOut::Attitude(o) => &o.latency,
+            AnyOut::Actuator(o) => &o.latency,
+        }
+    }
+}
+
+/// What an import thread hands back.
+struct InReport {
+    summary: Value,
+    latency: Stage,
+}
+
+/// One import, on its own thread with its own node: Zenoh sample in, local sample out.
+fn import<T: Wire>(
+    domain: &str,
+    session: &zenoh::Session,
+    spec: &Import,
+    ready: &std::sync::mpsc::Sender<Result<(), String>>,
+) -> InReport {
+    let setup = || -> Result<_, String> {
+        let node = margbus_msg::node(domain, "margbus-bridge").map_err(|e| e.to_string())?;
+        let topic = T::open(&node, &spec.local)?;
+        let publisher = topic.publisher().map_err(|e| e.to_string())?;
+        let notifier = topic.notifier().map_err(|e| e.to_string())?;
+        let k = key(&spec.host, &spec.topic);
+        let sub = session
+            .declare_subscriber(k.clone())
+            .wait()
+            .map_err(|e| format!("cannot subscribe to the Zenoh key {k}: {e}"))?;
+        Ok((node, topic, publisher, notifier, sub))
+    };
+    let (node, topic, publisher, notifier, sub) = match setup() {
+        Ok(v) => {
+            let _ = ready.send(Ok(()));
+            v
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return InReport {
+                summary: Value::Null,
+                latency: Stage::new("publish -> bridge import"),
+            };
+        }
+    };
+    let mut latency = Stage::new("publish -> bridge import");
+    let (mut received, mut published, mut publish_errors) = (0u64, 0u64, 0u64);
+    let mut refused: std::collections::BTreeMap<String, u64> = Default::default();
+    let (mut gaps, mut restarts, mut last_seq) = (0u64, 0u64, None::<u64>);
+    while !termination_requested() {
+        let Ok(Some(sample)) = sub.recv_timeout(Duration::from_millis(100)) else {
+            continue;
+        };
+        received += 1;
+        let payload = sample.payload().to_bytes();
+        let att = sample.attachment().map(|a| a.to_bytes());
+        let v: T = match decode::<T>(&payload, att.as_deref()) {
+            Ok(v) => v,
+            Err(why) => {
+                let k = format!("{why:?}");
+                let n = refused.entry(k.clone()).or_insert(0);
+                if *n == 0 {
+                    eprintln!(
+                        "margbus-bridge: refused a sample on {}: {k} (this build speaks {} \
+                         {}); counted, and said once",
+                        sample.key_expr(),
+                        type_name::<T>(),
+                        attachment::<T>().replace('\n', " ")
+                    );
+                }
+                *n += 1;
+                continue;
+            }
+        };
+        match last_seq {
+            Some(l) if v.seq() > l => gaps += v.seq() - l - 1,
+            Some(_) => restarts += 1,
+            None => {}
+        }
+        last_seq = Some(v.seq());
+        let sent = publisher
+            .loan_uninit()
+            .map(|l| l.write_payload(v))
+            .map_err(|e| format!("{e:?}"))
+            .and_then(|l| l.send().map_err(|e| format!("{e:?}")));
+        match sent {
+            Ok(_) => {
+                published += 1;
+                let _ = notifier.notify_with_custom_event_id(margbus_msg::sample_event());
+                latency.record(now_ns().saturating_sub(v.t_publish_ns()));
+            }
+            Err(_) => publish_errors += 1,
+        }
+    }
+    let summary = json!({
+        "key": sub.key_expr().as_str(),
+        "local": topic.name,
+        "received": received,
+        "published": published,
+        "publish_errors": publish_errors,
+        "refused": refused,
+        "seq_gaps": gaps,
+        "seq_restarts": restarts,
+        "last_seq": last_seq,
+        "latency_ns": latency.summary(),
+    });
+    drop((notifier, publisher, topic, node));
+    InReport { summary, latency }
+}
+
+/// Runs until SIGINT/SIGTERM.
+pub fn run(cli: Cli) -> Result<(), String> {
+    let host = cli.host.clone().unwrap_or_else(hostname);
+    host_ok(&host).map_err(|e| format!("--host: {e}"))?;
+    let exports = cli
+        .exports
+        .iter()
+        .map(|s| parse_export(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let imports = cli
+        .imports
+        .iter()
+        .map(|s| parse_import(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    if exports.is_empty() && imports.is_empty() {
+        return Err("nothing to bridge: give at least one --export or --import".into());
+    }
+    if !(cli.poll_hz > 0.0 && cli.poll_hz <= 10_000.0) {
+        return Err(format!("--poll-hz {}: must be in (0, 10000]", cli.poll_hz));
+    }
+    let session = zenoh::open(zenoh_config(&cli)?)
+        .wait()
+        .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
+
+    // imports first: each takes its local topic's one writer slot, or the bridge fails here
+    let mut threads = Vec::new();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let domain = cli.domain.clone();
+    for spec in imports.clone() {
+        let (session, tx, domain) = (session.clone(), tx.clone(), domain.clone());
+        threads.push(std::thread::spawn(move || match spec.kind {
+            Kind::Marg => import::<MargSample>(&domain, &session, &spec, &tx),
+            Kind::Attitude => import::<Attitude>(&domain, &session, &spec, &tx),
+            Kind::Actuator => import::<ActuatorCommand>(&domain, &session, &spec, &tx),
+        }));
+    }
+    drop(tx);
+    let mut failed = None;
+    for _ in 0..imports.len() {
+        if let Ok(Err(e)) = rx.recv() {
+            failed.get_or_insert(e);
+        }
+    }
+    let node = margbus_msg::node(&cli.domain, "margbus-bridge").map_err(|e| e.to_string())?;
+    let mut outs = Vec::new();
+    if failed.is_none() {
+        for spec in exports {
+            let o = match spec.kind {
+                Kind::Marg => Out::new(&node, &session, &host, spec).map(AnyOut::Marg),
+                Kind::Attitude => Out::new(&node, &session, &host, spec).map(AnyOut::Attitude),
+                Kind::Actuator => Out::new(&node, &session, &host, spec).map(AnyOut::Actuator),
+            };
+            match o {
+                Ok(o) => outs.push(o),
+                Err(e) => {
+                    failed = Some(e);
+                    break;
+                }
+            }
+        }
+    }
+    if let Some(e) = failed {
+        margbus_runtime::request_stop();
+        for t in threads {
+            let _ = t.join();
+        }
+        return Err(e);
+    }
+    println!("READY");
+    eprintln!(
+        "margbus-bridge: host `{host}`, zenoh id {}; exporting {}; importing {}",
+        session.zid(),
+        cli.exports.join(", "),
+        cli.imports.join(", ")
+    );
+
+    let start = now_ns();
+    let period = (1e9 / cli.poll_hz).round() as u64;
+    let mut tick = start;
+    while !termination_requested() {
+        tick += period;
+        sleep_until_ns(tick);
+        for o in outs.iter_mut() {
+            o.drain();
+        }
+        let now = now_ns();
+        if now > tick + 100 * period {
+            tick = now;
+        }
+    }
+    let ins: Vec<InReport> = threads.into_iter().filter_map(|t| t.join().ok()).collect();
+    let summary = json!({
+        "process": "bridge",
+        "host": host,
+        "zenoh_id": session.zid().to_string(),
+        "exports": outs.iter().map(AnyOut::summary).collect::<Vec<_>>(),
+        "imports": ins.iter().map(|r| r.summary.clone()).collect::<Vec<_>>(),
+        "seconds": (now_ns() - start) as f64 / 1e9,
+    });
+    for o in &summary["exports"].as_array().cloned().unwrap_or_default() {
+        eprintln!(
+            "margbus-bridge: export {}: {} received, {} sent",
+            o["key"], o["received"], o["sent"]
+        );
+    }
+    for i in &summary["imports"].as_array().cloned().unwrap_or_default() {
+        eprintln!(
+            "margbus-bridge: import {}: {} received, {} published, refused {}",
+            i["key"], i["received"], i["published"], i["refused"]
+        );
+    }
+    if let Some(dir) = &cli.out {
+        std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
+        write_json(&dir.join("bridge.json"), &summary).map_err(|e| e.to_string())?;
+        for (i, o) in outs.iter().enumerate() {
+            o.latency()
+                .write_hgrm(&dir.join(format!("bridge_export_{i}.hgrm")))
+                .map_err(|e| e.to_string())?;
+        }
+        for (i, r) in ins.iter().enumerate() {
+            r.latency
+                .write_hgrm(&dir.join(format!("bridge_import_{i}.hgrm")))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    drop(outs);
+    drop(node);
+    session
+        .close()
+        .wait()
+        .map_err(|e| format!("closing the Zenoh session: {e}"))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Attitude {
+        Attitude {
+            seq: 7,
+            source_seq: 140,
+            t_sample_ns: 1,
+            t_sample_publish_ns: 2,
+            t_receive_ns: 3,
+            t_publish_ns: 4,
+            q_body_to_ned: [0.5, 0.5, -0.5, 0.5],
+            rate_rad_s: [0.1, -0.2, 0.3],
+            flags: 1 << 18,
+            compute_ns: 900,
+            estimator: margbus_msg::estimator_field("afcf-plus"),
+        }
+    }
+
+    #[test]
+    fn a_payload_round_trips_through_the_wire_format_bit_for_bit() {
+        let a = sample();
+        let bytes = to_bytes(&a).to_vec();
+        assert_eq!(bytes.len(), 128);
+        let att = attachment::<Attitude>();
+        assert_eq!(decode::<Attitude>(&bytes, Some(att.as_bytes())), Ok(a));
+    }
+
+    #[test]
+    fn a_sample_of_another_version_type_frame_or_size_is_refused() {
+        let a = sample();
+        let bytes = to_bytes(&a).to_vec();
+        let att = attachment::<Attitude>();
+        let v2 = att.replace("payload_version=1", "payload_version=2");
+        assert_eq!(
+            decode::<Attitude>(&bytes, Some(v2.as_bytes())),
+            Err(Refused::PayloadVersion("2".into()))
+        );
+        let marg = attachment::<MargSample>();
+        assert!(matches!(
+            decode::<Attitude>(&bytes, Some(marg.as_bytes())),
+            Err(Refused::Type(_))
+        ));
+        let enu = att.replace("nav=NED", "nav=ENU");
+        assert!(matches!(
+            decode::<Attitude>(&bytes, Some(enu.as_bytes())),
+            Err(Refused::Frame(_))
+        ));
+        assert_eq!(
+            decode::<Attitude>(&bytes[..120], Some(att.as_bytes())),
+            Err(Refused::Size(120))
+        );
+        assert_eq!(decode::<Attitude>(&bytes, None), Err(Refused::NoAttachment));
+    }
+
+    #[test]
+    fn topics_and_imports_are_parsed_and_bad_ones_named() {
+        assert_eq!(
+            parse_export("attitude/afcf-plus@100").unwrap(),
+            Export {
+                topic: "attitude/afcf-plus".into(),
+                kind: Kind::Attitude,
+                hz: Some(100.0)
+            }
+        );
+        assert_eq!(parse_export("marg").unwrap().hz, None);
+        assert!(parse_export("attitude/").is_err());
+        assert!(parse_export("attitude/a*b").is_err());
+        assert!(parse_export("marg@0").is_err());
+        assert!(parse_export("gps").is_err());
+        let i = parse_import("board/attitude/ekf=attitude/board-ekf").unwrap();
+        assert_eq!(
+            (i.host.as_str(), i.topic.as_str(), i.local.as_str()),
+            ("board", "attitude/ekf", "attitude/board-ekf")
+        );
+        assert_eq!(parse_import("board/marg").unwrap().local, "marg");
+        assert!(parse_import("board/marg=attitude/x").is_err());
+        assert!(parse_import("marg").is_err());
+        assert!(parse_import("bo*rd/marg").is_err());
+    }
+}
