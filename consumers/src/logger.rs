@@ -49,58 +49,39 @@ pub struct Cli {
 struct Mcap {
     w: mcap::Writer<BufWriter<File>>,
     marg: u16,
-    att: BTreeMap<String, u16>,
+    /// (attitude, transform) channels of each estimator
+    att: BTreeMap<String, (u16, u16)>,
     seq: u32,
 }
 
 impl Mcap {
+    /// The topics and JSON forms of [`crate::foxglove`], so the live view's layout opens
+    /// the file too.
     fn new(path: &std::path::Path, names: &[String]) -> Result<Self, String> {
+        use crate::foxglove as fx;
         let f = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
         let mut w = mcap::Writer::new(BufWriter::new(f)).map_err(|e| format!("mcap: {e}"))?;
-        let num = json!({"type": "number"});
-        let arr =
-            |n| json!({"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n});
-        let marg_schema = json!({
-            "type": "object", "title": "margbus.MargSample",
-            "properties": {
-                "seq": num, "t_sample_ns": num, "t_publish_ns": num,
-                "gyro_rad_s": arr(3), "specific_force_m_s2": arr(3), "mag_ut": arr(3),
-                "truth_q_body_to_ned": arr(4), "validity": num
-            }
-        });
-        let att_schema = json!({
-            "type": "object", "title": "margbus.Attitude",
-            "properties": {
-                "seq": num, "source_seq": num, "t_sample_ns": num, "t_publish_ns": num,
-                "q_body_to_ned": arr(4), "rate_rad_s": arr(3), "flags": num, "estimator": {"type": "string"}
-            }
-        });
         let err = |e: mcap::McapError| format!("mcap: {e}");
-        let ms = w
-            .add_schema(
-                "margbus.MargSample",
-                "jsonschema",
-                marg_schema.to_string().as_bytes(),
-            )
-            .map_err(err)?;
-        let asch = w
-            .add_schema(
-                "margbus.Attitude",
-                "jsonschema",
-                att_schema.to_string().as_bytes(),
-            )
-            .map_err(err)?;
+        let schema = |w: &mut mcap::Writer<_>, (name, s): (&str, serde_json::Value)| {
+            w.add_schema(name, "jsonschema", s.to_string().as_bytes())
+                .map_err(err)
+        };
+        let ms = schema(&mut w, fx::marg_schema())?;
+        let asch = schema(&mut w, fx::attitude_schema())?;
+        let tfs = schema(&mut w, fx::frame_transform_schema())?;
+        let none = BTreeMap::new();
         let marg = w
-            .add_channel(ms, margbus_msg::MARG_SERVICE, "json", &BTreeMap::new())
+            .add_channel(ms, margbus_msg::MARG_SERVICE, "json", &none)
             .map_err(err)?;
         let mut att = BTreeMap::new();
         for n in names {
-            let topic = format!("{}{n}", margbus_msg::ATTITUDE_SERVICE_PREFIX);
-            att.insert(
-                n.clone(),
-                w.add_channel(asch, &topic, "json", &BTreeMap::new())
-                    .map_err(err)?,
-            );
+            let a = w
+                .add_channel(asch, &fx::attitude_topic(n), "json", &none)
+                .map_err(err)?;
+            let t = w
+                .add_channel(tfs, &fx::tf_topic(n), "json", &none)
+                .map_err(err)?;
+            att.insert(n.clone(), (a, t));
         }
         Ok(Mcap {
             w,
@@ -238,12 +219,12 @@ pub fn run(cli: Cli) -> Result<(), String> {
             .map_err(io)?;
             marg_rows += 1;
             if let Some(mc) = &mut mcap {
-                mc.write(mc.marg, s.t_sample_ns, s.t_publish_ns, &json!({
-                    "seq": s.seq, "t_sample_ns": s.t_sample_ns, "t_publish_ns": s.t_publish_ns,
-                    "gyro_rad_s": g, "specific_force_m_s2": f, "mag_ut": m,
-                    "truth_q_body_to_ned": s.truth_q_body_to_ned.map(|v| if v.is_finite() { v } else { 0.0 }),
-                    "validity": s.validity,
-                }))?;
+                mc.write(
+                    mc.marg,
+                    s.t_sample_ns,
+                    s.t_publish_ns,
+                    &crate::foxglove::marg(&s),
+                )?;
             }
         }
         for (name, topic, sub, w, v, rows, wc) in atts.iter_mut() {
@@ -268,12 +249,15 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 .map_err(io)?;
                 *rows += 1;
                 if let Some(mc) = &mut mcap {
-                    let ch = mc.att[name.as_str()];
-                    mc.write(ch, a.t_sample_ns, a.t_publish_ns, &json!({
-                        "seq": a.seq, "source_seq": a.source_seq, "t_sample_ns": a.t_sample_ns,
-                        "t_publish_ns": a.t_publish_ns, "q_body_to_ned": q, "rate_rad_s": a.rate_rad_s,
-                        "flags": a.flags, "estimator": a.estimator_name(),
-                    }))?;
+                    let (ch, tf) = mc.att[name.as_str()];
+                    mc.write(
+                        ch,
+                        a.t_sample_ns,
+                        a.t_publish_ns,
+                        &crate::foxglove::attitude(&a),
+                    )?;
+                    let t = crate::foxglove::frame_transform(&a, a.t_sample_ns);
+                    mc.write(tf, a.t_sample_ns, a.t_publish_ns, &t)?;
                 }
             }
         }

@@ -150,7 +150,7 @@ fn controller_mode(d: &Demo) -> Mode {
 
 /// The processes that are executables of their own (their dependencies stay out of the
 /// `margbus` binary): `margbus <name>` runs `margbus-<name>` from beside it.
-pub const OWN_EXECUTABLES: [&str; 2] = ["mavlink", "bridge"];
+pub const OWN_EXECUTABLES: [&str; 3] = ["mavlink", "bridge", "viz"];
 
 /// `margbus-<name>` beside this executable, or why not.
 pub fn own_executable(name: &str) -> Result<PathBuf, String> {

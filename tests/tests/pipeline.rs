@@ -97,17 +97,25 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
 
     // the MCAP file opens with the mcap reader and holds every message
     let bytes = std::fs::read(out.join("margbus.mcap")).unwrap();
-    let (mut marg, mut attn) = (0u64, 0u64);
+    let (mut marg, mut attn, mut tf) = (0u64, 0u64, 0u64);
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
+        let v = serde_json::from_slice::<serde_json::Value>(&m.data).expect("JSON message");
         match m.channel.topic.as_str() {
             "margbus/marg" => marg += 1,
             s if s == format!("margbus/attitude/{DEFAULT_FILTER}") => attn += 1,
+            s if s == format!("margbus/tf/{DEFAULT_FILTER}") => {
+                // the 3D panel's transform: the same attitude, x-y-z-w
+                let schema = m.channel.schema.as_ref().unwrap();
+                assert_eq!(schema.name, "foxglove.FrameTransform");
+                assert_eq!(v["parent_frame_id"], "ned");
+                assert_eq!(v["child_frame_id"], format!("body_frd/{DEFAULT_FILTER}"));
+                tf += 1
+            }
             t => panic!("unexpected channel {t}"),
         }
-        serde_json::from_slice::<serde_json::Value>(&m.data).expect("JSON message");
     }
-    assert_eq!((marg, attn), (n, n + stale));
+    assert_eq!((marg, attn, tf), (n, n + stale, n + stale));
 }
 
 #[test]
