@@ -47,6 +47,12 @@ pub enum Cmd {
     /// Send an estimator's attitude and the IMU as MAVLink 2 (`margbus mavlink --help`; its
     /// own executable, margbus-mavlink, so no other process links MAVLink).
     Mavlink,
+    /// Bridge topics to and from Zenoh, to other machines (`margbus bridge --help`; its own
+    /// executable, margbus-bridge, so no other process links Zenoh).
+    Bridge,
+    /// A live Foxglove WebSocket server of the attitudes (`margbus viz --help`; its own
+    /// executable, margbus-viz).
+    Viz,
     /// The IIO devices of this machine (or of a tree): what to pass to `margbus ingest iio`.
     Iio {
         #[command(subcommand)]
@@ -113,6 +119,15 @@ pub struct Demo {
     /// the first estimator.
     #[arg(long, value_name = "TARGET")]
     pub mavlink: Option<String>,
+    /// Also run `margbus bridge`, listening for Zenoh peers on this endpoint (default
+    /// `tcp/127.0.0.1:7447`) and exporting every estimator's attitude at 100 Hz as
+    /// `margbus/<host>/attitude/<name>`.
+    #[arg(long, value_name = "ENDPOINT", num_args = 0..=1, default_missing_value = "tcp/127.0.0.1:7447")]
+    pub bridge: Option<String>,
+    /// Also run `margbus viz`, a Foxglove WebSocket server on this port (default 8765) of
+    /// every estimator and the controller.
+    #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765")]
+    pub viz: Option<u16>,
     /// Fault injection: SIGKILL a process at a time, `NAME@SECONDS` (NAME: ingest,
     /// estimator, logger, controller; repeatable, comma-separated). With `--restart` the
     /// demo shows the recovery.
@@ -431,6 +446,21 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         .domain
         .clone()
         .unwrap_or_else(|| format!("demo{}", std::process::id()));
+    // iceoryx2's own tools see this demo from its output directory:
+    // `cd OUT && iox2 service list`
+    let cfg_dir = d.out.join("config");
+    std::fs::create_dir_all(&cfg_dir)
+        .and_then(|_| {
+            std::fs::write(
+                cfg_dir.join("iceoryx2.toml"),
+                margbus_msg::iceoryx2_toml(&domain).map_err(std::io::Error::other)?,
+            )
+        })
+        .map_err(|e| format!("cannot write {}/iceoryx2.toml: {e}", cfg_dir.display()))?;
+    eprintln!(
+        "margbus demo: domain `{domain}`; its services: cd {} && iox2 service list",
+        d.out.display()
+    );
     let s = |v: &str| v.to_string();
     catch_stop_signals();
     let dom = domain.clone();
@@ -482,6 +512,35 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                     d.filters[0].clone(),
                     s("--target"),
                     target.clone(),
+                    s("--out"),
+                    out.clone(),
+                ],
+            )?);
+        }
+        if let Some(listen) = &d.bridge {
+            let mut args = vec![
+                s("--domain"),
+                domain.clone(),
+                s("--listen"),
+                listen.clone(),
+                s("--out"),
+                out.clone(),
+            ];
+            for f in &d.filters {
+                args.extend([s("--export"), format!("attitude/{f}@100")]);
+            }
+            procs.push(spawn("margbus-bridge", &args)?);
+        }
+        if let Some(port) = d.viz {
+            procs.push(spawn(
+                "margbus-viz",
+                &[
+                    s("--domain"),
+                    domain.clone(),
+                    s("--attitude"),
+                    d.filters.join(","),
+                    s("--port"),
+                    port.to_string(),
                     s("--out"),
                     out.clone(),
                 ],
@@ -625,6 +684,8 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "margbus-estimator",
         "margbus-compare",
         "margbus-mavlink",
+        "margbus-bridge",
+        "margbus-viz",
         "margbus-logger",
     ] {
         let python = |p: &Proc| python_plugin(&p.name).is_some();
@@ -640,6 +701,14 @@ pub fn demo(d: Demo) -> Result<Value, String> {
             }
         }
         std::thread::sleep(Duration::from_millis(100));
+    }
+    // any child the order above does not name: stopped too, before the domain is checked
+    for p in procs.iter_mut() {
+        if p.respawn_at.is_none() && matches!(p.child.try_wait(), Ok(None)) {
+            if let Err(e) = terminate(p) {
+                errors.push(e);
+            }
+        }
     }
     let restarts: serde_json::Map<String, Value> = procs
         .iter()

@@ -86,6 +86,8 @@ fn main() -> ExitCode {
         | Cmd::Controller
         | Cmd::Compare
         | Cmd::Calibrate
-        | Cmd::Mavlink => ExitCode::from(2),
+        | Cmd::Mavlink
+        | Cmd::Bridge
+        | Cmd::Viz => ExitCode::from(2),
     }
 }

@@ -39,6 +39,19 @@ pub fn config_for_domain(domain: &str) -> Result<Config, OpenError> {
     Ok(cfg)
 }
 
+/// An iceoryx2 configuration file (TOML) that puts iceoryx2's own tools (`iox2 service
+/// list`, `iox2 service details`, `iox2 service subscribe`) and any stock iceoryx2
+/// application in margbus domain `domain`: they read it from `./config/iceoryx2.toml`,
+/// `~/.config/iceoryx2/iceoryx2.toml` or `/etc/iceoryx2/iceoryx2.toml`. Only the prefix
+/// differs from iceoryx2's defaults, which margbus uses otherwise.
+pub fn iceoryx2_toml(domain: &str) -> Result<String, OpenError> {
+    config_for_domain(domain)?;
+    Ok(format!(
+        "# iceoryx2 configuration for margbus domain `{domain}` (see margbus docs/bridges.md)\n\
+         [global]\nprefix = \"mb_{domain}_\"\n"
+    ))
+}
+
 /// A node in `domain`, with iceoryx2's SIGINT/SIGTERM handling; dead nodes' resources
 /// (a crashed process's) are cleaned up on the way in.
 pub fn node(domain: &str, name: &str) -> Result<Node<ipc::Service>, OpenError> {

@@ -1,0 +1,68 @@
+//! `margbus demo --bridge --viz --mavlink`: the three network processes start with the
+//! pipeline, each does its work, and the demo stops every one and leaves nothing behind.
+
+use margbus_tests::*;
+use std::process::Command;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn a_demo_with_bridge_viz_and_mavlink_runs_them_and_stops_them_all() {
+    let (dom, out) = (domain("netdemo"), scratch("netdemo"));
+    let _clean = DomainGuard(dom.clone());
+    let (zp, wp, mp) = (free_port(), free_port(), free_port());
+    let o = Command::new(bin("margbus"))
+        .args(["demo", "--seconds", "4", "--domain", &dom])
+        .args(["--bridge", &format!("tcp/127.0.0.1:{zp}")])
+        .args(["--viz", &wp.to_string()])
+        .args(["--mavlink", &format!("udpout:127.0.0.1:{mp}")])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_domain_clean(&dom);
+    let bridge = read_json(&out.join("bridge.json"));
+    let ex = &bridge["exports"][0];
+    assert_eq!(
+        ex["key"],
+        format!("margbus/{}/attitude/{DEFAULT_FILTER}", hostname())
+    );
+    // 4 s at 2 kHz, decimated to 100 Hz
+    let sent = ex["sent"].as_u64().unwrap();
+    assert!((300..=420).contains(&sent), "bridge sent {sent}");
+    let viz = read_json(&out.join("viz.json"));
+    let shown = viz["sent"][DEFAULT_FILTER].as_u64().unwrap();
+    assert!((150..=210).contains(&shown), "viz sent {shown} at 50 Hz");
+    let mav = read_json(&out.join("mavlink.json"));
+    assert!(
+        mav["sent"]["ATTITUDE_QUATERNION"].as_u64().unwrap() > 100,
+        "{mav}"
+    );
+    // the demo says how to look at it with iceoryx2's tools
+    assert!(err.contains("iox2 service list"), "{err}");
+    let cfg = std::fs::read_to_string(out.join("config/iceoryx2.toml")).unwrap();
+    assert!(cfg.contains(&format!("prefix = \"mb_{dom}_\"")), "{cfg}");
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .unwrap()
+        .trim()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,121 @@
+//! iceoryx2's own tools see a running margbus demo: `iox2 service list`, `iox2 service
+//! details` and `iox2 service subscribe` (iceoryx2-cli 0.10.0, installed by
+//! `tests/clients/iox2.sh` if missing), from the demo's output directory, where the demo
+//! writes the iceoryx2 configuration of its domain.
+
+use margbus_tests::*;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn iox2() -> PathBuf {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("clients/iox2.sh");
+    let out = Command::new(&script)
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}", script.display()));
+    assert!(out.status.success(), "{} failed", script.display());
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+}
+
+/// `iox2 ARGS` run in `dir` (its `config/iceoryx2.toml` names the domain): stdout.
+fn run(iox2: &Path, dir: &Path, args: &[&str]) -> String {
+    // iox2 finds its subcommands (iox2-service) beside itself or on PATH
+    let path = format!(
+        "{}:{}",
+        iox2.parent().unwrap().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let o = Command::new(iox2)
+        .args(args)
+        .current_dir(dir)
+        .env("PATH", path)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "iox2 {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+#[test]
+fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
+    let iox2 = iox2();
+    let (dom, out) = (domain("iox2"), scratch("iox2"));
+    let _clean = DomainGuard(dom.clone());
+    let mut demo = Command::new(bin("margbus"))
+        .args(["demo", "--seconds", "8", "--domain", &dom, "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let guard = scopeguard(&mut demo);
+    let t = Instant::now();
+    let att = format!("margbus/attitude/{DEFAULT_FILTER}");
+    let list = loop {
+        std::thread::sleep(Duration::from_millis(300));
+        if out.join("config/iceoryx2.toml").exists() {
+            let l = run(&iox2, &out, &["service", "list"]);
+            if l.contains(&format!("PublishSubscribe(\"{att}\")")) {
+                break l;
+            }
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(6),
+            "the demo's services never appeared"
+        );
+    };
+    for s in ["margbus/marg", att.as_str(), "margbus/actuator"] {
+        assert!(
+            list.contains(&format!("PublishSubscribe(\"{s}\")")),
+            "{list}"
+        );
+        assert!(list.contains(&format!("Event(\"{s}\")")), "{list}");
+    }
+    let details = run(&iox2, &out, &["service", "details", "margbus/marg"]);
+    for want in [
+        "margbus::MargSample::v1",
+        "margbus.payload_version",
+        "body=FRD,nav=NED,q=body_to_nav,scalar_first",
+    ] {
+        assert!(details.contains(want), "{want} not in {details}");
+    }
+    // the attitude's rate, as iox2 sees it: 1 s of subscription at 2 kHz
+    let sub = run(
+        &iox2,
+        &out,
+        &[
+            "service",
+            "subscribe",
+            &att,
+            "--timeout",
+            "1000",
+            "--format",
+            "JSON",
+        ],
+    );
+    let n = sub.matches("\"payload_len\"").count();
+    eprintln!("iox2 service subscribe {att}: {n} samples in 1 s");
+    assert!(n > 1000, "{n} samples in 1 s from a 2 kHz topic");
+    drop(guard);
+    let st = demo.wait().unwrap();
+    assert!(st.success(), "the demo failed");
+    assert_domain_clean(&dom);
+}
+
+/// Kills the demo if the test fails before it ends.
+struct Guard<'a>(&'a mut std::process::Child, bool);
+fn scopeguard(c: &mut std::process::Child) -> Guard<'_> {
+    Guard(c, true)
+}
+impl Drop for Guard<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() && self.1 {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
