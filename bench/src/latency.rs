@@ -168,7 +168,8 @@ fn finish(mut child: Child, what: &str, limit: Duration) -> Result<(), String> {
     }
 }
 
-fn read_json(p: &Path) -> Result<Value, String> {
+/// A JSON file, or why not.
+pub(crate) fn read_json(p: &Path) -> Result<Value, String> {
     let t = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
     serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
 }

@@ -2,6 +2,7 @@
 //! benchmarks.
 
 pub mod accuracy;
+pub mod bridges;
 pub mod eval;
 pub mod iio;
 pub mod latency;

@@ -1,4 +1,4 @@
-//! `margbus-bench latency | accuracy | iio`: the pipeline-latency and accuracy benchmarks (the
+//! `margbus-bench latency | bridges | accuracy | iio`: the pipeline-latency and accuracy benchmarks (the
 //! per-update cost is `cargo bench -p margbus-bench --bench filters`). The `floor` and
 //! `sock-*` subcommands are the processes `latency` starts.
 
@@ -82,6 +82,27 @@ enum Cmd {
         #[command(flatten)]
         start: margbus_bench::eval::StartArgs,
         #[arg(long, default_value = "target/bench-accuracy")]
+        out: PathBuf,
+    },
+    /// margbus's Zenoh bridge against iceoryx2's own Zenoh tunnel on the same attitude
+    /// stream, at the same time: latency, what arrives, CPU (installs the tunnel CLI into
+    /// target/tools if it is not on PATH).
+    Bridges {
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// 3 s, for CI.
+        #[arg(long)]
+        smoke: bool,
+        /// How the tunnel wakes, in its own options, comma-separated (default: on the
+        /// relayed service's event and its peers' data; e.g. `--poll,1` to poll every ms).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            default_value = "--reactive,--listener,bench/attitude"
+        )]
+        tunnel_wake: Vec<String>,
+        #[arg(long, default_value = "target/bench-bridges")]
         out: PathBuf,
     },
     /// The whole pipeline for a long time, then the sequence accounting end to end
@@ -237,6 +258,20 @@ fn main() -> ExitCode {
             } else {
                 Err("not every scan was published exactly once".into())
             }
+        }),
+        Cmd::Bridges {
+            seconds,
+            smoke,
+            tunnel_wake,
+            out,
+        } => margbus_bench::bridges::run(&margbus_bench::bridges::Opts {
+            seconds: if smoke { 3.0 } else { seconds },
+            tunnel_wake,
+            out: out.clone(),
+        })
+        .map(|r| {
+            println!("{}", margbus_bench::bridges::table(&r));
+            println!("results.json and .hgrm files in {}", out.display());
         }),
         Cmd::Soak { seconds, kill, out } => match margbus_bench::soak::run(seconds, &kill, &out) {
             Ok((report, closed)) => {

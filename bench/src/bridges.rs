@@ -1,0 +1,523 @@
+//! `margbus-bench bridges`: margbus's Zenoh bridge against iceoryx2's own Zenoh tunnel
+//! (`iox2-link-tunnel-zenoh`, iceoryx2 0.10), on the same attitude stream, in one run.
+//!
+//! One "board" domain runs the ingest (simulator, 2 kHz) and one estimator. Two "ground"
+//! domains receive its attitudes: one through a pair of `margbus-bridge` processes, one
+//! through a pair of tunnels; each pair talks Zenoh over its own loopback TCP port,
+//! multicast scouting off. Both carry every sample (no decimation) and run at the same
+//! time, so the VM's noise falls on both alike.
+//!
+//! **The tunnel cannot carry a margbus topic.** It needs a publisher and a notifier of its
+//! own on each bridged service, and margbus's services admit one writer
+//! (`MAX_PUBLISHERS = 1`): the tunnel logs `Failed to bridge margbus/attitude/afcf-plus:
+//! OpenError::Ports` (its log is in `tunnel-board/tunnel.log`). So a relay thread of this
+//! bench republishes each attitude on `bench/attitude`, a service with iceoryx2's default
+//! settings, stamping `t_publish_ns` with its own publish time and notifying the event
+//! `bench/attitude`, which wakes the tunnel (`--listener`). Each engine is then measured
+//! from the publish on the service it bridges to the arrival in its ground domain.
+//!
+//! In each ground domain a receiver (a thread of this process, polling every 50 µs)
+//! records that latency (one clock: loopback) and counts what arrives, gaps and
+//! reorderings. Each bridge or tunnel process's CPU comes from `/proc/<pid>/stat` over the
+//! measured window.
+
+use margbus_msg::{config_for_domain, Attitude};
+use margbus_runtime::now_ns;
+use margbus_runtime::stats::{write_json, Stage};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crate::latency::sibling;
+
+pub struct Opts {
+    pub seconds: f64,
+    /// How the tunnel wakes: its own options (`--reactive`, `--listener S`, `--poll MS`).
+    pub tunnel_wake: Vec<String>,
+    pub out: PathBuf,
+}
+
+const TUNNEL: &str = "iox2-link-tunnel-zenoh";
+const TUNNEL_VERSION: &str = "0.10.0";
+
+/// iceoryx2's tunnel CLI: on PATH, in `target/tools`, or installed there now.
+fn tunnel_exe() -> Result<PathBuf, String> {
+    if let Some(p) = std::env::var_os("PATH").and_then(|path| {
+        std::env::split_paths(&path)
+            .map(|d| d.join(TUNNEL))
+            .find(|p| p.exists())
+    }) {
+        return Ok(p);
+    }
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/tools");
+    let p = root.join("bin").join(TUNNEL);
+    if !p.exists() {
+        eprintln!(
+            "margbus-bench bridges: installing iceoryx2-integrations-zenoh-link-tunnel-cli \
+             {TUNNEL_VERSION} into {} (once; several minutes)",
+            root.display()
+        );
+        let st = Command::new("cargo")
+            .args(["install", "--locked", "--root"])
+            .arg(&root)
+            .args([
+                "iceoryx2-integrations-zenoh-link-tunnel-cli",
+                "--version",
+                TUNNEL_VERSION,
+            ])
+            .status()
+            .map_err(|e| format!("cannot run cargo install: {e}"))?;
+        if !st.success() {
+            return Err(format!("cargo install of {TUNNEL} failed ({st})"));
+        }
+    }
+    Ok(p)
+}
+
+fn free_port() -> Result<u16, String> {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| format!("no free port: {e}"))
+}
+
+/// A child that is killed if the bench fails half-way.
+struct Kid {
+    name: String,
+    child: Child,
+}
+
+impl Kid {
+    fn start(name: &str, mut c: Command, ready_line: bool, err: Stdio) -> Result<Kid, String> {
+        let mut child = c
+            .stdout(if ready_line {
+                Stdio::piped()
+            } else {
+                Stdio::null()
+            })
+            .stderr(err)
+            .spawn()
+            .map_err(|e| format!("cannot start {name}: {e}"))?;
+        if ready_line {
+            use std::io::BufRead;
+            let out = child.stdout.take().expect("piped");
+            let (tx, rx) = std::sync::mpsc::channel();
+            std::thread::spawn(move || {
+                for l in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+                    if l.trim() == "READY" {
+                        let _ = tx.send(());
+                    }
+                }
+            });
+            if rx.recv_timeout(Duration::from_secs(15)).is_err() {
+                let _ = child.kill();
+                let out = child.wait_with_output().map_err(|e| e.to_string())?;
+                return Err(format!(
+                    "{name} never became ready: {}",
+                    String::from_utf8_lossy(&out.stderr)
+                ));
+            }
+        }
+        Ok(Kid {
+            name: name.into(),
+            child,
+        })
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// SIGTERM and wait; a non-zero exit is reported with its stderr.
+    fn stop(mut self) -> Result<(), String> {
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let t = Instant::now();
+        loop {
+            if let Some(st) = self.child.try_wait().map_err(|e| e.to_string())? {
+                if st.success() {
+                    return Ok(());
+                }
+                let mut err = String::new();
+                if let Some(mut e) = self.child.stderr.take() {
+                    use std::io::Read;
+                    let _ = e.read_to_string(&mut err);
+                }
+                return Err(format!("{} exited with {st}: {err}", self.name));
+            }
+            if t.elapsed() > Duration::from_secs(10) {
+                let _ = self.child.kill();
+                return Err(format!("{} ignored SIGTERM for 10 s", self.name));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Kid {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// utime + stime of a process, ns.
+fn proc_cpu_ns(pid: u32) -> u64 {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // fields after the `(comm)`; utime and stime are the 14th and 15th of the whole line
+    let rest = s.rsplit_once(')').map(|r| r.1).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = 1e9 / (unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64);
+    let ticks: u64 = f.get(11).and_then(|v| v.parse().ok()).unwrap_or(0)
+        + f.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
+    (ticks as f64 * tick) as u64
+}
+
+/// What one ground receiver saw.
+struct Seen {
+    latency: Stage,
+    received: u64,
+    gaps: u64,
+    reordered: u64,
+    first_seq: Option<u64>,
+    last_seq: Option<u64>,
+}
+
+/// Receives `margbus/attitude/afcf-plus` in `domain` until `stop`, as a plain iceoryx2
+/// subscriber (no attribute requirements, as the tunnel may create the service without).
+fn receive(domain: &str, service: &str, stop: &AtomicBool) -> Result<Seen, String> {
+    use iceoryx2::prelude::*;
+    let cfg = config_for_domain(domain).map_err(|e| e.to_string())?;
+    let node = NodeBuilder::new()
+        .config(&cfg)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("{e:?}"))?;
+    let name: ServiceName = service.try_into().map_err(|e| format!("{e:?}"))?;
+    let t = Instant::now();
+    let service = loop {
+        match node
+            .service_builder(&name)
+            .publish_subscribe::<Attitude>()
+            .open()
+        {
+            Ok(s) => break s,
+            Err(e) if t.elapsed() > Duration::from_secs(20) || stop.load(Ordering::Relaxed) => {
+                return Err(format!(
+                    "{domain}: the bridged service never appeared: {e:?}"
+                ))
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(20)),
+        }
+    };
+    let sub = service
+        .subscriber_builder()
+        .create()
+        .map_err(|e| format!("{e:?}"))?;
+    let mut seen = Seen {
+        latency: Stage::new("estimator publish -> ground arrival"),
+        received: 0,
+        gaps: 0,
+        reordered: 0,
+        first_seq: None,
+        last_seq: None,
+    };
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_micros(50));
+        while let Ok(Some(s)) = sub.receive() {
+            let a: Attitude = *s.payload();
+            drop(s);
+            seen.latency.record(now_ns().saturating_sub(a.t_publish_ns));
+            seen.received += 1;
+            match seen.last_seq {
+                Some(l) if a.seq > l => seen.gaps += a.seq - l - 1,
+                Some(_) => seen.reordered += 1,
+                None => seen.first_seq = Some(a.seq),
+            }
+            seen.last_seq = Some(a.seq.max(seen.last_seq.unwrap_or(0)));
+        }
+    }
+    Ok(seen)
+}
+
+/// Republishes the board's attitudes on `bench/attitude` (default iceoryx2 settings, so the
+/// tunnel can open it), restamped and notified, until `stop`.
+fn relay(domain: &str, stop: &AtomicBool) -> Result<u64, String> {
+    use iceoryx2::prelude::*;
+    let node = margbus_msg::node(domain, "bench-relay").map_err(|e| e.to_string())?;
+    let src = margbus_msg::open_attitude(&node, "afcf-plus").map_err(|e| e.to_string())?;
+    let sub = src.subscriber().map_err(|e| e.to_string())?;
+    let name: ServiceName = "bench/attitude".try_into().map_err(|e| format!("{e:?}"))?;
+    let mirror = node
+        .service_builder(&name)
+        .publish_subscribe::<Attitude>()
+        // margbus's buffering (a reader may lag 1 s), and writer slots for the tunnel
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
+        .max_publishers(4)
+        .open_or_create()
+        .map_err(|e| format!("{e:?}"))?;
+    let event = node
+        .service_builder(&name)
+        .event()
+        .max_notifiers(4)
+        .open_or_create()
+        .map_err(|e| format!("{e:?}"))?;
+    let publisher = mirror
+        .publisher_builder()
+        .create()
+        .map_err(|e| format!("{e:?}"))?;
+    let notifier = event
+        .notifier_builder()
+        .create()
+        .map_err(|e| format!("{e:?}"))?;
+    let mut n = 0;
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_micros(20));
+        while let Ok(Some(s)) = sub.receive() {
+            let mut a: Attitude = *s.payload();
+            drop(s);
+            a.t_publish_ns = now_ns();
+            if let Ok(l) = publisher.loan_uninit() {
+                if l.write_payload(a).send().is_ok() {
+                    n += 1;
+                    let _ = notifier.notify();
+                }
+            }
+        }
+    }
+    Ok(n)
+}
+
+fn write(p: &Path, text: &str) -> Result<(), String> {
+    if let Some(d) = p.parent() {
+        std::fs::create_dir_all(d).map_err(|e| e.to_string())?;
+    }
+    std::fs::write(p, text).map_err(|e| format!("{}: {e}", p.display()))
+}
+
+/// A tunnel in `domain`, in a directory of its own whose `config/iceoryx2.toml` names the
+/// domain and whose `zenoh.json5` the endpoint.
+fn tunnel(
+    exe: &Path,
+    dir: &Path,
+    domain: &str,
+    zenoh: Value,
+    wake: &[String],
+) -> Result<Kid, String> {
+    write(
+        &dir.join("config/iceoryx2.toml"),
+        &margbus_msg::iceoryx2_toml(domain).map_err(|e| e.to_string())?,
+    )?;
+    write(&dir.join("zenoh.json5"), &zenoh.to_string())?;
+    let log = std::fs::File::create(dir.join("tunnel.log")).map_err(|e| e.to_string())?;
+    let mut c = Command::new(exe);
+    c.current_dir(dir)
+        .env("IOX2_LOG_LEVEL", "Info")
+        .args(["--zenoh-config", "zenoh.json5"])
+        .args(["--allow", "margbus/attitude/*", "--allow", "bench/attitude"])
+        .args(wake);
+    // the log goes to a file, so a chatty tunnel never blocks on a full pipe
+    Kid::start(&format!("{TUNNEL} ({domain})"), c, false, Stdio::from(log))
+}
+
+pub fn run(o: &Opts) -> Result<Value, String> {
+    let tunnel_bin = tunnel_exe()?;
+    let pid = std::process::id();
+    let (board, ground_m, ground_t) = (format!("bb{pid}"), format!("bm{pid}"), format!("bt{pid}"));
+    let _ = std::fs::remove_dir_all(&o.out);
+    std::fs::create_dir_all(&o.out).map_err(|e| e.to_string())?;
+    let result = (|| -> Result<Value, String> {
+        let dir = |d: &str| o.out.join(d).display().to_string();
+        let est = {
+            let mut c = Command::new(sibling("margbus-estimator")?);
+            c.args(["--domain", &board, "--report-every-s", "0", "--out"])
+                .arg(dir("board"));
+            Kid::start("margbus-estimator", c, true, Stdio::piped())?
+        };
+        let (pm, pt) = (free_port()?, free_port()?);
+        let bridge = |domain: &str, host: &str, args: &[String], out: &str| {
+            let mut c = Command::new(sibling("margbus-bridge")?);
+            c.args([
+                "--domain",
+                domain,
+                "--host",
+                host,
+                "--no-multicast-scouting",
+            ])
+            .args(args)
+            .args(["--out", out]);
+            Kid::start(&format!("margbus-bridge ({host})"), c, true, Stdio::piped())
+        };
+        let m_board = bridge(
+            &board,
+            "board",
+            &[
+                "--listen".into(),
+                format!("tcp/127.0.0.1:{pm}"),
+                "--export".into(),
+                "attitude/afcf-plus".into(),
+            ],
+            &dir("margbus-board"),
+        )?;
+        let m_ground = bridge(
+            &ground_m,
+            "ground",
+            &[
+                "--connect".into(),
+                format!("tcp/127.0.0.1:{pm}"),
+                "--import".into(),
+                "board/attitude/afcf-plus".into(),
+            ],
+            &dir("margbus-ground"),
+        )?;
+        let scout = json!({"multicast": {"enabled": false}});
+        let t_board = tunnel(
+            &tunnel_bin,
+            &o.out.join("tunnel-board"),
+            &board,
+            json!({"mode": "peer", "listen": {"endpoints": [format!("tcp/127.0.0.1:{pt}")]},
+                   "scouting": scout}),
+            &o.tunnel_wake,
+        )?;
+        let t_ground = tunnel(
+            &tunnel_bin,
+            &o.out.join("tunnel-ground"),
+            &ground_t,
+            json!({"mode": "peer", "connect": {"endpoints": [format!("tcp/127.0.0.1:{pt}")]},
+                   "scouting": scout}),
+            &o.tunnel_wake,
+        )?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let rx = |domain: String, service: &'static str| {
+            let stop = stop.clone();
+            std::thread::spawn(move || receive(&domain, service, &stop))
+        };
+        let relay_t = {
+            let (stop, board) = (stop.clone(), board.clone());
+            std::thread::spawn(move || relay(&board, &stop))
+        };
+        let rx_m = rx(ground_m.clone(), "margbus/attitude/afcf-plus");
+        let rx_t = rx(ground_t.clone(), "bench/attitude");
+        // the links are up and the tunnel has discovered the estimator's service
+        std::thread::sleep(Duration::from_secs(2));
+        let procs = [&m_board, &m_ground, &t_board, &t_ground];
+        let cpu0: Vec<u64> = procs.iter().map(|k| proc_cpu_ns(k.pid())).collect();
+        let t0 = now_ns();
+        let ingest = {
+            let mut c = Command::new(sibling("margbus-ingest")?);
+            c.args(["--domain", &board, "--wait-subscribers", "1", "sim"]);
+            Kid::start("margbus-ingest", c, true, Stdio::piped())?
+        };
+        std::thread::sleep(Duration::from_secs_f64(o.seconds));
+        ingest.stop()?;
+        // what is in flight arrives
+        std::thread::sleep(Duration::from_millis(1000));
+        let wall = (now_ns() - t0) as f64;
+        let cpu: Vec<f64> = procs
+            .iter()
+            .zip(&cpu0)
+            .map(|(k, c0)| ((proc_cpu_ns(k.pid()) - c0) as f64 / wall * 1000.0).round() / 10.0)
+            .collect();
+        stop.store(true, Ordering::Relaxed);
+        let seen_m = rx_m.join().map_err(|_| "receiver panicked")??;
+        let seen_t = rx_t.join().map_err(|_| "receiver panicked")??;
+        let relayed = relay_t.join().map_err(|_| "relay panicked")??;
+        for k in [t_ground, t_board, m_ground, m_board, est] {
+            k.stop()?;
+        }
+        let est = crate::latency::read_json(&o.out.join("board/estimator_afcf-plus.json"))?;
+        // every attitude, the stale republications after the ingest stopped included
+        let published = est["attitudes_published"].as_u64().unwrap_or(0)
+            + est["stale_published"].as_u64().unwrap_or(0);
+        let row = |engine: &str, s: &Seen, published: u64, cpu_board: f64, cpu_ground: f64| {
+            json!({
+                "engine": engine,
+                "published": published,
+                "received": s.received,
+                "gaps": s.gaps,
+                "reordered": s.reordered,
+                "first_seq": s.first_seq,
+                "last_seq": s.last_seq,
+                "latency_ns": s.latency.summary(),
+                "cpu_pct": {"board": cpu_board, "ground": cpu_ground},
+            })
+        };
+        seen_m
+            .latency
+            .write_hgrm(&o.out.join("margbus_bridge.hgrm"))
+            .map_err(|e| e.to_string())?;
+        seen_t
+            .latency
+            .write_hgrm(&o.out.join("iceoryx2_tunnel.hgrm"))
+            .map_err(|e| e.to_string())?;
+        Ok(json!({
+            "seconds": o.seconds,
+            "tunnel_wake": o.tunnel_wake,
+            "runs": [
+                row("margbus-bridge", &seen_m, published, cpu[0], cpu[1]),
+                row("iox2-link-tunnel-zenoh", &seen_t, relayed, cpu[2], cpu[3]),
+            ],
+            "tunnel_on_the_margbus_topic": tunnel_refusal(&o.out.join("tunnel-board/tunnel.log")),
+        }))
+    })();
+    for d in [&board, &ground_m, &ground_t] {
+        let _ = margbus_runtime::cleanup_domain(d);
+    }
+    let r = result?;
+    write_json(&o.out.join("results.json"), &r).map_err(|e| e.to_string())?;
+    Ok(r)
+}
+
+/// What the tunnel said about `margbus/attitude/afcf-plus` (it cannot open it).
+fn tunnel_refusal(log: &Path) -> Value {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    text.lines()
+        .find(|l| l.contains("margbus/attitude/afcf-plus"))
+        .map_or(Value::Null, |l| {
+            Value::from(l.trim_start_matches("| ").trim())
+        })
+}
+
+pub fn table(r: &Value) -> String {
+    let mut s = format!(
+        "{:<24} {:>9} {:>9} {:>6} {:>6} {:>9} {:>9} {:>9} {:>9} {:>11} {:>11}\n",
+        "engine",
+        "published",
+        "received",
+        "gaps",
+        "reord",
+        "p50 µs",
+        "p90 µs",
+        "p99 µs",
+        "max µs",
+        "CPU board%",
+        "CPU ground%"
+    );
+    for run in r["runs"].as_array().into_iter().flatten() {
+        let l = |q: &str| run["latency_ns"][q].as_f64().unwrap_or(f64::NAN) / 1000.0;
+        s += &format!(
+            "{:<24} {:>9} {:>9} {:>6} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>11} {:>11}\n",
+            run["engine"].as_str().unwrap_or("?"),
+            run["published"],
+            run["received"],
+            run["gaps"],
+            run["reordered"],
+            l("p50"),
+            l("p90"),
+            l("p99"),
+            l("max"),
+            run["cpu_pct"]["board"],
+            run["cpu_pct"]["ground"],
+        );
+    }
+    s += &format!(
+        "the tunnel on margbus/attitude/afcf-plus itself: {}\n",
+        r["tunnel_on_the_margbus_topic"]
+    );
+    s
+}
