@@ -521,3 +521,225 @@ pub fn table(r: &Value) -> String {
     );
     s
 }
+
+// ------------------------------------------------- the estimator under the network processes
+
+/// `margbus-bench network-load`: does running the bridge, the Foxglove server and MAVLink
+/// (each with a client taking its data) change the estimator's latency? Pinned demos
+/// (ingest CPU 0, estimator CPU 1 at FIFO 80, hybrid wait, controller CPU 0) with and
+/// without `--bridge --viz --mavlink`, interleaved `rounds` times, stages merged exactly.
+pub struct LoadOpts {
+    pub seconds: f64,
+    pub rounds: usize,
+    pub out: PathBuf,
+}
+
+/// The stages compared: the estimator's own and the pipeline's end to end.
+const LOAD_STAGES: [(&str, &str); 4] = [
+    (
+        "afcf-plus_publish_to_estimator_receive",
+        "publish -> estimator receive",
+    ),
+    ("afcf-plus_filter_compute", "filter compute"),
+    (
+        "afcf-plus_ingest_publish_to_attitude",
+        "ingest publish -> attitude",
+    ),
+    ("end_to_end", "end to end"),
+];
+
+fn clients_python() -> Result<PathBuf, String> {
+    let setup = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/clients/setup.sh");
+    let o = Command::new(&setup)
+        .stderr(Stdio::inherit())
+        .output()
+        .map_err(|e| format!("{}: {e}", setup.display()))?;
+    if !o.status.success() {
+        return Err(format!("{} failed", setup.display()));
+    }
+    Ok(PathBuf::from(String::from_utf8_lossy(&o.stdout).trim()))
+}
+
+fn one_demo(dir: &Path, seconds: f64, network: bool, python: &Path) -> Result<Value, String> {
+    let margbus = sibling("margbus")?;
+    let _ = std::fs::remove_dir_all(dir);
+    let domain = format!(
+        "nl{}{}",
+        std::process::id(),
+        if network { "n" } else { "b" }
+    );
+    let mut c = Command::new(&margbus);
+    c.args([
+        "demo",
+        "--mode",
+        "hybrid",
+        "--seconds",
+        &seconds.to_string(),
+    ])
+    .args([
+        "--ingest-cpu",
+        "0",
+        "--estimator-cpu",
+        "1",
+        "--controller-cpu",
+        "0",
+    ])
+    .args(["--rt-priority", "80", "--domain", &domain])
+    .arg("--out")
+    .arg(dir);
+    let clients_dir = dir.with_extension("clients");
+    std::fs::create_dir_all(&clients_dir).map_err(|e| e.to_string())?;
+    let (zp, wp, mp) = (free_port()?, free_port()?, free_port()?);
+    if network {
+        c.args(["--bridge", &format!("tcp/127.0.0.1:{zp}")])
+            .args(["--viz", &wp.to_string()])
+            .args(["--mavlink", &format!("udpout:127.0.0.1:{mp}")]);
+    }
+    let demo = Kid::start("margbus demo", c, false, Stdio::null())?;
+    let clients = |script: &str, args: Vec<String>| -> Result<Kid, String> {
+        let mut c = Command::new(python);
+        c.arg(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("../tests/clients")
+                .join(script),
+        )
+        .args(args)
+        .arg("--out")
+        .arg(clients_dir.join(format!("{script}.jsonl")));
+        Kid::start(script, c, true, Stdio::null())
+    };
+    let mut kids = Vec::new();
+    if network {
+        // what a ground station, a remote subscriber and an engineer's Foxglove take
+        std::thread::sleep(Duration::from_millis(500));
+        kids.push(clients(
+            "zenoh_rx.py",
+            vec![
+                "--connect".into(),
+                format!("tcp/127.0.0.1:{zp}"),
+                "--key".into(),
+                "margbus/**".into(),
+                "--seconds".into(),
+                (seconds + 5.0).to_string(),
+            ],
+        )?);
+        kids.push(clients(
+            "foxglove_rx.py",
+            vec![
+                "--url".into(),
+                format!("ws://127.0.0.1:{wp}"),
+                "--seconds".into(),
+                (seconds + 5.0).to_string(),
+            ],
+        )?);
+        kids.push(clients(
+            "mavlink_rx.py",
+            vec![
+                "--listen".into(),
+                format!("udpin:127.0.0.1:{mp}"),
+                "--seconds".into(),
+                (seconds + 5.0).to_string(),
+            ],
+        )?);
+    }
+    let mut demo = demo;
+    let t = Instant::now();
+    let st = loop {
+        if let Some(st) = demo.child.try_wait().map_err(|e| e.to_string())? {
+            break st;
+        }
+        if t.elapsed() > Duration::from_secs_f64(seconds + 60.0) {
+            return Err("the demo did not finish".into());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    for k in kids {
+        k.stop()?;
+    }
+    if !st.success() {
+        return Err(format!("margbus demo exited with {st}"));
+    }
+    let lines = |f: &str| {
+        std::fs::read_to_string(clients_dir.join(f))
+            .map(|t| t.lines().count())
+            .unwrap_or(0)
+    };
+    Ok(json!({
+        "zenoh_samples": lines("zenoh_rx.py.jsonl"),
+        "foxglove_lines": lines("foxglove_rx.py.jsonl"),
+        "mavlink_messages": lines("mavlink_rx.py.jsonl"),
+    }))
+}
+
+pub fn network_load(o: &LoadOpts) -> Result<Value, String> {
+    let python = clients_python()?;
+    let _ = std::fs::remove_dir_all(&o.out);
+    std::fs::create_dir_all(&o.out).map_err(|e| e.to_string())?;
+    let mut merged: Vec<[Stage; 2]> = LOAD_STAGES
+        .iter()
+        .map(|(_, n)| [Stage::new(n), Stage::new(n)])
+        .collect();
+    let mut per_round = Vec::new();
+    for r in 0..o.rounds {
+        for (i, network) in [false, true].into_iter().enumerate() {
+            let dir = o.out.join(format!("{}-{r}", ["base", "network"][i]));
+            let clients = one_demo(&dir, o.seconds, network, &python)?;
+            let mut row = json!({"round": r, "network": network, "clients": clients});
+            for (k, (file, _)) in LOAD_STAGES.iter().enumerate() {
+                let s = Stage::read_counts("stage", &dir.join(format!("{file}.counts")))
+                    .map_err(|e| e.to_string())?;
+                row[file] = json!({"p50": s.quantile(0.5), "p99": s.quantile(0.99)});
+                merged[k][i].merge(&s);
+            }
+            eprintln!("margbus-bench network-load: {row}");
+            per_round.push(row);
+        }
+    }
+    let stages: Vec<Value> = LOAD_STAGES
+        .iter()
+        .zip(&merged)
+        .map(|((file, name), [b, n])| {
+            json!({"stage": name, "file": file, "base": b.summary(), "network": n.summary()})
+        })
+        .collect();
+    let r = json!({"seconds_per_run": o.seconds, "rounds": o.rounds, "stages": stages, "runs": per_round});
+    write_json(&o.out.join("results.json"), &r).map_err(|e| e.to_string())?;
+    Ok(r)
+}
+
+pub fn network_load_table(r: &Value) -> String {
+    let mut s = format!(
+        "{:<32} {:>10} {:>10} {:>10} {:>10}\n",
+        "stage (µs)", "base p50", "net p50", "base p99", "net p99"
+    );
+    for st in r["stages"].as_array().into_iter().flatten() {
+        let v = |w: &str, q: &str| st[w][q].as_f64().unwrap_or(f64::NAN) / 1000.0;
+        s += &format!(
+            "{:<32} {:>10.1} {:>10.1} {:>10.1} {:>10.1}\n",
+            st["stage"].as_str().unwrap_or("?"),
+            v("base", "p50"),
+            v("network", "p50"),
+            v("base", "p99"),
+            v("network", "p99")
+        );
+    }
+    s += "per round (p50/p99 µs of publish -> estimator receive, end to end):\n";
+    for run in r["runs"].as_array().into_iter().flatten() {
+        let v = |f: &str, q: &str| run[f][q].as_f64().unwrap_or(f64::NAN) / 1000.0;
+        s += &format!(
+            "  round {} {:<8} {:>7.1}/{:<8.1} {:>7.1}/{:<8.1} clients {}\n",
+            run["round"],
+            if run["network"] == true {
+                "network"
+            } else {
+                "base"
+            },
+            v("afcf-plus_publish_to_estimator_receive", "p50"),
+            v("afcf-plus_publish_to_estimator_receive", "p99"),
+            v("end_to_end", "p50"),
+            v("end_to_end", "p99"),
+            run["clients"]
+        );
+    }
+    s
+}

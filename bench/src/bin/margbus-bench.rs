@@ -105,6 +105,16 @@ enum Cmd {
         #[arg(long, default_value = "target/bench-bridges")]
         out: PathBuf,
     },
+    /// The estimator's latency with and without `margbus demo --bridge --viz --mavlink`
+    /// (each with a Python client), pinned as deployed, interleaved rounds.
+    NetworkLoad {
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        #[arg(long, default_value = "target/bench-network-load")]
+        out: PathBuf,
+    },
     /// The whole pipeline for a long time, then the sequence accounting end to end
     /// (samples published = attitudes = logger rows); exit 1 if it does not close.
     Soak {
@@ -272,6 +282,19 @@ fn main() -> ExitCode {
         .map(|r| {
             println!("{}", margbus_bench::bridges::table(&r));
             println!("results.json and .hgrm files in {}", out.display());
+        }),
+        Cmd::NetworkLoad {
+            seconds,
+            rounds,
+            out,
+        } => margbus_bench::bridges::network_load(&margbus_bench::bridges::LoadOpts {
+            seconds,
+            rounds,
+            out: out.clone(),
+        })
+        .map(|r| {
+            println!("{}", margbus_bench::bridges::network_load_table(&r));
+            println!("results.json in {}", out.display());
         }),
         Cmd::Soak { seconds, kill, out } => match margbus_bench::soak::run(seconds, &kill, &out) {
             Ok((report, closed)) => {
