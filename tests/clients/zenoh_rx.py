@@ -33,7 +33,9 @@ def on_term(*_):
 signal.signal(signal.SIGTERM, on_term)
 conf = zenoh.Config()
 conf.insert_json5("mode", '"peer"')
-conf.insert_json5("connect/endpoints", json.dumps([a.connect]))
+# retried every <= 1 s, like margbus-bridge, so a peer that restarts is found again soon
+conf.insert_json5("connect/endpoints",
+                  json.dumps([a.connect + "#retry_period_init_ms=250;retry_period_max_ms=1000"]))
 conf.insert_json5("scouting/multicast/enabled", "false")
 n = 0
 with zenoh.open(conf) as session, open(a.out, "w") as f:

@@ -42,6 +42,14 @@ pub fn scratch(test: &str) -> PathBuf {
     d
 }
 
+/// A TCP port of 127.0.0.1 that is free now (for a test's server to listen on).
+pub fn free_tcp_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
 /// A running process that printed `READY`.
 pub struct Proc {
     pub name: String,

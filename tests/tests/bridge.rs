@@ -9,14 +9,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
-fn free_tcp_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// `attitude_<name>.csv` as raw rows keyed by seq: `source_seq,t_s,qw,qx,qy,qz,flags`.
 fn rows(p: &Path) -> Vec<(u64, Vec<String>)> {
     std::fs::read_to_string(p)

@@ -4,19 +4,11 @@
 use margbus_tests::*;
 use std::process::Command;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 #[test]
 fn a_demo_with_bridge_viz_and_mavlink_runs_them_and_stops_them_all() {
     let (dom, out) = (domain("netdemo"), scratch("netdemo"));
     let _clean = DomainGuard(dom.clone());
-    let (zp, wp, mp) = (free_port(), free_port(), free_port());
+    let (zp, wp, mp) = (free_tcp_port(), free_tcp_port(), free_tcp_port());
     let o = Command::new(bin("margbus"))
         .args(["demo", "--seconds", "4", "--domain", &dom])
         .args(["--bridge", &format!("tcp/127.0.0.1:{zp}")])

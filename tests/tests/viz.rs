@@ -10,14 +10,6 @@ use std::time::Duration;
 
 type Msg = serde_json::Value;
 
-fn free_tcp_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 #[test]
 fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_rate() {
     let (dom, out) = (domain("viz"), scratch("viz"));
