@@ -27,12 +27,23 @@ fn a_demo_with_bridge_viz_and_mavlink_runs_them_and_stops_them_all() {
         ex["key"],
         format!("margbus/{}/attitude/{DEFAULT_FILTER}", hostname())
     );
-    // 4 s at 2 kHz, decimated to 100 Hz
-    let sent = ex["sent"].as_u64().unwrap();
-    assert!((300..=420).contains(&sent), "bridge sent {sent}");
+    // 4 s of samples at 2 kHz, decimated to 100 Hz on the sample clock: one in 20
+    let (sent, got) = (
+        ex["sent"].as_u64().unwrap(),
+        ex["received"].as_u64().unwrap(),
+    );
+    assert!(
+        sent >= 300 && sent <= got / 20 + 2,
+        "bridge sent {sent} of {got}"
+    );
+    // the latest attitude at most 50 times a second, for as long as the server ran
     let viz = read_json(&out.join("viz.json"));
-    let shown = viz["sent"][DEFAULT_FILTER].as_u64().unwrap();
-    assert!((150..=210).contains(&shown), "viz sent {shown} at 50 Hz");
+    let shown = viz["sent"][DEFAULT_FILTER].as_u64().unwrap() as f64;
+    let up = viz["seconds"].as_f64().unwrap();
+    assert!(
+        shown >= 150.0 && shown <= 50.0 * up + 1.0,
+        "viz sent {shown} in {up} s at 50 Hz"
+    );
     let mav = read_json(&out.join("mavlink.json"));
     assert!(
         mav["sent"]["ATTITUDE_QUATERNION"].as_u64().unwrap() > 100,
