@@ -46,7 +46,7 @@ fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
     let (dom, out) = (domain("iox2"), scratch("iox2"));
     let _clean = DomainGuard(dom.clone());
     let mut demo = Command::new(bin("margbus"))
-        .args(["demo", "--seconds", "8", "--domain", &dom, "--out"])
+        .args(["demo", "--seconds", "10", "--domain", &dom, "--out"])
         .arg(&out)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -55,20 +55,28 @@ fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
     let guard = scopeguard(&mut demo);
     let t = Instant::now();
     let att = format!("margbus/attitude/{DEFAULT_FILTER}");
+    let wanted = ["margbus/marg", att.as_str(), "margbus/actuator"];
+    // the demo is up: every service exists and its four processes are alive (slow under
+    // emulation, so a generous start-up wait, not a timing check)
     let list = loop {
         std::thread::sleep(Duration::from_millis(300));
         if out.join("config/iceoryx2.toml").exists() {
             let l = run(&iox2, &out, &["service", "list"]);
-            if l.contains(&format!("PublishSubscribe(\"{att}\")")) {
+            let all = wanted
+                .iter()
+                .all(|s| l.contains(&format!("PublishSubscribe(\"{s}\")")));
+            if all && margbus_runtime::alive_nodes(&dom).unwrap_or(0) >= 4 {
                 break l;
             }
         }
         assert!(
-            t.elapsed() < Duration::from_secs(6),
+            t.elapsed() < Duration::from_secs(40),
             "the demo's services never appeared"
         );
     };
-    for s in ["margbus/marg", att.as_str(), "margbus/actuator"] {
+    // the ingest, the last to start, is publishing
+    std::thread::sleep(Duration::from_millis(1000));
+    for s in wanted {
         assert!(
             list.contains(&format!("PublishSubscribe(\"{s}\")")),
             "{list}"
