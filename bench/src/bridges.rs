@@ -331,6 +331,9 @@ pub fn run(o: &Opts) -> Result<Value, String> {
     let (board, ground_m, ground_t) = (format!("bb{pid}"), format!("bm{pid}"), format!("bt{pid}"));
     let _ = std::fs::remove_dir_all(&o.out);
     std::fs::create_dir_all(&o.out).map_err(|e| e.to_string())?;
+    // set on every way out, so no receiver or relay thread still holds a node when the
+    // domains are cleaned
+    let stop = Arc::new(AtomicBool::new(false));
     let result = (|| -> Result<Value, String> {
         let dir = |d: &str| o.out.join(d).display().to_string();
         let est = {
@@ -392,7 +395,6 @@ pub fn run(o: &Opts) -> Result<Value, String> {
                    "scouting": scout}),
             &o.tunnel_wake,
         )?;
-        let stop = Arc::new(AtomicBool::new(false));
         let rx = |domain: String, service: &'static str| {
             let stop = stop.clone();
             std::thread::spawn(move || receive(&domain, service, &stop))
@@ -465,8 +467,17 @@ pub fn run(o: &Opts) -> Result<Value, String> {
             "tunnel_on_the_margbus_topic": tunnel_refusal(&o.out.join("tunnel-board/tunnel.log")),
         }))
     })();
+    if !stop.swap(true, Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(200)); // the threads see it and let go
+    }
     for d in [&board, &ground_m, &ground_t] {
-        let _ = margbus_runtime::cleanup_domain(d);
+        match margbus_runtime::cleanup_domain(d) {
+            Ok(left) if !left.is_empty() => {
+                eprintln!("margbus-bench bridges: left in domain {d}: {left:?}")
+            }
+            Err(e) => eprintln!("margbus-bench bridges: cleaning domain {d}: {e}"),
+            _ => {}
+        }
     }
     let r = result?;
     write_json(&o.out.join("results.json"), &r).map_err(|e| e.to_string())?;
