@@ -102,23 +102,10 @@ impl Kid {
             .spawn()
             .map_err(|e| format!("cannot start {name}: {e}"))?;
         if ready_line {
-            use std::io::BufRead;
-            let out = child.stdout.take().expect("piped");
-            let (tx, rx) = std::sync::mpsc::channel();
-            std::thread::spawn(move || {
-                for l in std::io::BufReader::new(out).lines().map_while(Result::ok) {
-                    if l.trim() == "READY" {
-                        let _ = tx.send(());
-                    }
-                }
-            });
-            if rx.recv_timeout(Duration::from_secs(15)).is_err() {
+            if let Err(e) = crate::latency::wait_ready(&mut child, name) {
                 let _ = child.kill();
                 let out = child.wait_with_output().map_err(|e| e.to_string())?;
-                return Err(format!(
-                    "{name} never became ready: {}",
-                    String::from_utf8_lossy(&out.stderr)
-                ));
+                return Err(format!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
             }
         }
         Ok(Kid {

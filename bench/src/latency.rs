@@ -129,7 +129,8 @@ pub(crate) fn sibling(name: &str) -> Result<PathBuf, String> {
     }
 }
 
-fn wait_ready(child: &mut Child, what: &str) -> Result<(), String> {
+/// Waits (10 s at most) for a child's `READY` line on its piped stdout.
+pub(crate) fn wait_ready(child: &mut Child, what: &str) -> Result<(), String> {
     use std::io::BufRead;
     let out = child.stdout.take().expect("piped");
     let (tx, rx) = std::sync::mpsc::channel();

@@ -63,9 +63,10 @@ pub fn start(name: &str, args: &[&str]) -> Proc {
     start_cmd(name, c)
 }
 
-/// The python of the pinned venv a `setup.sh` (relative to this crate) creates on first use:
-/// this is how `cargo test` sets up what a test's Python side needs.
-pub fn venv_python(setup: &str) -> PathBuf {
+/// Runs a set-up script (relative to this crate) that installs what a test needs on first
+/// use and prints its path: this is how `cargo test` sets up a test's Python side (a pinned
+/// venv's python) and iceoryx2's tools.
+pub fn set_up(setup: &str) -> PathBuf {
     let setup = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(setup);
     let out = Command::new(&setup)
         .stderr(Stdio::inherit())
@@ -77,12 +78,18 @@ pub fn venv_python(setup: &str) -> PathBuf {
 
 /// The plug-ins' Python (plugins/python/setup.sh).
 pub fn plugin_python() -> PathBuf {
-    venv_python("../plugins/python/setup.sh")
+    set_up("../plugins/python/setup.sh")
 }
 
 /// The foreign clients' Python: pymavlink and the like (tests/clients/setup.sh).
 pub fn clients_python() -> PathBuf {
-    venv_python("clients/setup.sh")
+    set_up("clients/setup.sh")
+}
+
+/// iceoryx2's `iox2` 0.10.0 (tests/clients/iox2.sh: the one on PATH, or installed into
+/// target/tools).
+pub fn iox2() -> PathBuf {
+    set_up("clients/iox2.sh")
 }
 
 /// `plugins/python/<script>`.

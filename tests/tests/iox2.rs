@@ -4,19 +4,9 @@
 //! writes the iceoryx2 configuration of its domain.
 
 use margbus_tests::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn iox2() -> PathBuf {
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("clients/iox2.sh");
-    let out = Command::new(&script)
-        .stderr(Stdio::inherit())
-        .output()
-        .unwrap_or_else(|e| panic!("{}: {e}", script.display()));
-    assert!(out.status.success(), "{} failed", script.display());
-    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
-}
 
 /// `iox2 ARGS` run in `dir` (its `config/iceoryx2.toml` names the domain): stdout.
 fn run(iox2: &Path, dir: &Path, args: &[&str]) -> String {
@@ -45,14 +35,17 @@ fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
     let iox2 = iox2();
     let (dom, out) = (domain("iox2"), scratch("iox2"));
     let _clean = DomainGuard(dom.clone());
-    let mut demo = Command::new(bin("margbus"))
-        .args(["demo", "--seconds", "10", "--domain", &dom, "--out"])
-        .arg(&out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let guard = scopeguard(&mut demo);
+    // a Proc: killed if the test fails before the demo ends
+    let mut demo = Proc {
+        name: "margbus demo".into(),
+        child: Command::new(bin("margbus"))
+            .args(["demo", "--seconds", "10", "--domain", &dom, "--out"])
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    };
     let t = Instant::now();
     let att = format!("margbus/attitude/{DEFAULT_FILTER}");
     let wanted = ["margbus/marg", att.as_str(), "margbus/actuator"];
@@ -108,22 +101,7 @@ fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
     let n = sub.matches("\"payload_len\"").count();
     eprintln!("iox2 service subscribe {att}: {n} samples in 1 s");
     assert!(n > 1000, "{n} samples in 1 s from a 2 kHz topic");
-    drop(guard);
-    let st = demo.wait().unwrap();
+    let st = demo.child.wait().unwrap();
     assert!(st.success(), "the demo failed");
     assert_domain_clean(&dom);
-}
-
-/// Kills the demo if the test fails before it ends.
-struct Guard<'a>(&'a mut std::process::Child, bool);
-fn scopeguard(c: &mut std::process::Child) -> Guard<'_> {
-    Guard(c, true)
-}
-impl Drop for Guard<'_> {
-    fn drop(&mut self) {
-        if std::thread::panicking() && self.1 {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
 }
