@@ -3,6 +3,7 @@
 
 pub mod accuracy;
 pub mod bridges;
+pub mod cv;
 pub mod eval;
 pub mod iio;
 pub mod latency;

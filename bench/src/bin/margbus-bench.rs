@@ -81,6 +81,11 @@ enum Cmd {
         /// Where every filter starts: the whole recording, or in flight.
         #[command(flatten)]
         start: margbus_bench::eval::StartArgs,
+        /// Cross-validate afcf-plus by trial in K folds over the 15 trials instead: its
+        /// parameters chosen on the other folds, its held-out figures beside VQF's at every
+        /// start (rest, +2, +5, +10 s, reset every 4 s). The other options do not apply.
+        #[arg(long, value_name = "K", value_parser = clap::value_parser!(u8).range(2..=15))]
+        cv: Option<u8>,
         #[arg(long, default_value = "target/bench-accuracy")]
         out: PathBuf,
     },
@@ -240,10 +245,34 @@ fn main() -> ExitCode {
         }),
         Cmd::Accuracy {
             data,
+            cv: Some(k),
+            out,
+            ..
+        } => {
+            let data = data.unwrap_or_else(|| data_dir().join("broad"));
+            margbus_bench::cv::load_trials(&data).and_then(|trials| {
+                let (md, json) = margbus_bench::cv::report(&trials, usize::from(k));
+                std::fs::create_dir_all(&out)
+                    .and_then(|_| std::fs::write(out.join("cv.md"), &md))
+                    .and_then(|_| {
+                        std::fs::write(
+                            out.join("cv.json"),
+                            serde_json::to_string_pretty(&json).expect("json"),
+                        )
+                    })
+                    .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+                println!("{md}");
+                println!("cv.md and cv.json in {}", out.display());
+                Ok(())
+            })
+        }
+        Cmd::Accuracy {
+            data,
             trials,
             filters,
             start,
             out,
+            cv: None,
         } => {
             let start = margbus_bench::eval::Start::from(start);
             let data = data.unwrap_or_else(|| data_dir().join("broad"));
