@@ -1,6 +1,6 @@
 //! `afcf-plus`: AFCF's first-sample switching, then corrections that do not starve on real
-//! data (issue 7) and that recover from a start in motion (issue 13). `docs/accuracy.md` has
-//! its accuracy on BROAD from rest and in flight, the ablations and the tuning records.
+//! data and that recover from a start in motion. `docs/accuracy.md` has its cross-validated
+//! accuracy on BROAD (from rest and in flight), the held-out ablation and the tuning record.
 //!
 //! - **Start:** the first valid sample goes through AFCF's switching step (the two-vector
 //!   solution), so the attitude is valid at the first sample exactly as with `afcf`. Taken
@@ -11,34 +11,26 @@
 //!   acceleration averages out in that frame, so the correction never has to be gated off; the
 //!   attitude is turned each step so that the filtered vector points up. While the rest
 //!   detector says still, the time constant is `tau_acc_rest_s` (1 s): the specific force is
-//!   then gravity alone (BROAD's final rests: inclination 0.08–0.31° RMS against 0.11–1.04°
-//!   without it; VQF 0.07–0.25°).
+//!   then gravity alone.
 //! - **Heading:** the field, in the navigation frame, turns the attitude about the vertical
-//!   only (never roll/pitch) toward magnetic north with time constant `tau_mag_s`. The field's
-//!   norm and dip are tracked slowly; a sample whose norm or dip is off the tracked reference
-//!   is rejected, and after `mag_recover_s` of continuous rejection the reference is reset to
-//!   the present field. Within the limit, the heading gain falls linearly from full at
-//!   half the norm limit to zero at the limit.
+//!   only (never roll/pitch) toward magnetic north with time constant `tau_mag_s`. Within the
+//!   norm limit the gain falls linearly from full at half the limit to zero at the limit.
 //! - **Start-up schedule:** a start is *unsettled*: the tilt and heading time constants are
-//!   `tau_start_s` and `tau_start_mag_s`, and grow to their nominal values as the filter
-//!   settles. The tilt settles with the time since the start (over `ramp_s`); its residual is
-//!   no guide, since sustained translation looks like tens of degrees of tilt error. The
-//!   heading settles over `ramp_mag_s` only while its own residual (the low-passed heading
-//!   error) is below `settle_heading`, holds while it is above, and starts again above
-//!   `unsettle_heading`; while unsettled it turns by the whole heading angle rather than its
-//!   saturated sine, so a heading 180° off is as quick as one 10° off.
-//! - **Provisional field reference:** until the tilt has settled, the dip reference follows
-//!   the present dip and is not tested (`provisional_dip`). One taken from a start in motion
-//!   (a wrong tilt) rejected every right sample afterwards for `mag_recover_s` (60 s): BROAD
-//!   trial 16 from 10 s into its motion stayed 122–135° off in heading for a minute.
+//!   `tau_start_s` and `tau_start_mag_s` and grow linearly, with the time since the start, to
+//!   their nominal values over `ramp_s` and `ramp_mag_s`. While unsettled the heading turns by
+//!   its whole angle rather than its saturated sine (a heading 180° off is as quick as one
+//!   10° off), every field is used, and the field's reference (norm and dip) follows the
+//!   present field: a start can be taken in a disturbance or with a wrong tilt, and a
+//!   reference taken then would reject every right sample after it.
+//! - **Magnetic disturbances** (once settled; VQF's rules): a field whose norm or dip is off
+//!   the tracked reference is rejected, and one that passes is trusted only after it has
+//!   passed for 0.5 s without a break. A rejected field is a candidate for a new reference,
+//!   taken once it has stayed consistent for `mag_recover_s` while the unit turned (≥ 20°/s):
+//!   a magnet carried with the sensor is never consistent while turning, so it is never taken.
 //! - **Gyro bias:** at rest (gyro and specific force steady for `rest_s`) the bias follows the
-//!   mean gyro reading with time constant `tau_bias_rest_s`. In motion, once settled
-//!   (`bias_settle`), an integral term takes the part of the corrections the gyro missed:
-//!   the tilt's (`k_bias_motion`) while fewer than 30 % of recent samples have `|f|` off
-//!   gravity by `bias_acc_dev_m_s2` (translation leans the attitude in step with the motion,
-//!   and the corrections that follow do not average out in body axes: without the gate BROAD
-//!   trial 16 learnt −1 °/s that was not there), and the heading's (`k_bias_heading`) while
-//!   the field is undisturbed. A flight that never rests learns its bias this way.
+//!   mean gyro reading with time constant `tau_bias_rest_s`. There is no bias estimate in
+//!   motion: the two that were tried (integrals on the tilt's and the heading's corrections)
+//!   did not improve the held-out figures and went.
 //!
 //! All gains come from time constants in seconds, so one parameter set serves any rate.
 //!
@@ -51,9 +43,7 @@
 //! settling change over seconds, not milliseconds; their gains are worked out once per
 //! interval length. The heading stage keeps its own clock, so a magnetometer slower than the
 //! gyro is used at each fresh reading (a sample without a field leaves the heading alone).
-//! The in-flight mechanisms add two additions per sample (the tilt corrections summed for
-//! the bias), the heading's clock one more and a compare: 527 instructions per update on
-//! x86-64 against 512 before them (`bench/callgrind.sh`), 0.19 of VQF's.
+//! `bench/callgrind.sh afcf-plus vqf` gives the instructions per update (docs/accuracy.md).
 
 use crate::afcf::{self, Afcf};
 use crate::flags::Flags;
@@ -81,19 +71,6 @@ pub struct Params {
     pub rest_s: f64,
     /// Bias time constant at rest, s.
     pub tau_bias_rest_s: f64,
-    /// Bias in motion (an integral term beside the corrections): bias rate, rad/s per s, per
-    /// rad/s of tilt correction (in body axes) while there is no translation; 0 disables.
-    pub k_bias_motion: f64,
-    /// The same for the heading correction (the bias about the vertical, which the tilt
-    /// cannot see) while the field is undisturbed; 0 disables.
-    pub k_bias_heading: f64,
-    /// Bias in motion starts once the tilt (for `k_bias_motion`) or the heading (for
-    /// `k_bias_heading`) is this settled, 0 to 1: the large corrections of a start are the
-    /// start's error, not the gyro's bias.
-    pub bias_settle: f64,
-    /// Bias in motion learns from the tilt only while the low-passed deviation of the
-    /// specific force's norm from gravity stays below this, m/s² (no translation).
-    pub bias_acc_dev_m_s2: f64,
     /// Largest bias estimate, rad/s per axis.
     pub bias_max_rad_s: f64,
     /// Magnetic disturbance: the field's norm limit, relative to the tracked norm.
@@ -103,7 +80,10 @@ pub struct Params {
     pub mag_dip_tol_rad: f64,
     /// Time constant of the tracked field reference, s.
     pub tau_mag_ref_s: f64,
-    /// Continuous rejection after which the reference is reset to the present field, s.
+    /// A new field replaces the reference once it has stayed consistent (norm and dip
+    /// within the limits of each other) for this long while the unit turned (the rest
+    /// detector's gyro at least 20°/s), s. A field that moves with the attitude (a magnet
+    /// carried with the sensor) is never consistent while turning, so it is never taken.
     pub mag_recover_s: f64,
     /// Gap after which the filter restarts as at power-up, s.
     pub dt_max_s: f64,
@@ -117,25 +97,6 @@ pub struct Params {
     pub ramp_s: f64,
     /// The heading's ramp, s (the tilt's is `ramp_s`).
     pub ramp_mag_s: f64,
-    /// How settled the heading is comes from its own residual (the sine of the heading
-    /// error), low-passed with this time constant, s. Below `settle_heading` the heading
-    /// settles; above `unsettle_heading` it starts again; between the two it holds. (The
-    /// tilt settles with the time since the start: its residual, the navigation-frame tilt
-    /// of the specific force, reads sustained translation as tens of degrees of error, and
-    /// gains sped up by it made BROAD's translation trial worse; see docs/accuracy.md.)
-    pub tau_settle_s: f64,
-    /// The heading residual below which the heading settles.
-    pub settle_heading: f64,
-    /// The heading residual above which the heading starts again.
-    pub unsettle_heading: f64,
-    /// While the heading is unsettled, a field reference rejected for this long is replaced
-    /// by the present field (instead of after `mag_recover_s`), s.
-    pub mag_recover_start_s: f64,
-    /// The field's dip is tested only against a reference taken once the tilt has settled
-    /// (until then the reference follows the present dip). `false` tests it from the first
-    /// sample, as the first version did: after a start in motion every right sample then
-    /// looks disturbed (an ablation switch).
-    pub provisional_dip: bool,
     /// The magnetometer stage and the rest detector run once per this interval, s, on the
     /// sample that ends it (with that interval's gains); the gyro and the tilt correction run
     /// on every sample. 0 runs them on every sample. The field and the bias change over
@@ -147,32 +108,23 @@ pub struct Params {
 impl Default for Params {
     fn default() -> Self {
         Params {
-            tau_acc_s: 6.0,
-            tau_mag_s: 16.0,
+            tau_acc_s: 5.0,
+            tau_mag_s: 10.0,
             tau_acc_rest_s: 1.0,
             rest_gyro_rad_s: 2.0 * math::DEG,
             rest_acc_m_s2: 0.5,
             rest_s: 1.5,
             tau_bias_rest_s: 6.0,
-            k_bias_motion: 0.06,
-            k_bias_heading: 0.02,
-            bias_settle: 0.5,
-            bias_acc_dev_m_s2: 2.0,
             bias_max_rad_s: 2.0 * math::DEG,
             mag_norm_tol: 0.1,
             mag_dip_tol_rad: 0.15,
             tau_mag_ref_s: 20.0,
-            mag_recover_s: 60.0,
+            mag_recover_s: 20.0,
             dt_max_s: 1.0,
             tau_start_s: 0.1,
             tau_start_mag_s: 0.05,
             ramp_s: 10.0,
             ramp_mag_s: 40.0,
-            tau_settle_s: 1.0,
-            settle_heading: 0.05,
-            unsettle_heading: 0.5,
-            mag_recover_start_s: 3.0,
-            provisional_dip: true,
             slow_period_s: 0.02,
         }
     }
@@ -191,7 +143,6 @@ impl Params {
             (self.rest_s, "rest_s"),
             (self.tau_bias_rest_s, "tau_bias_rest_s"),
             (self.bias_max_rad_s, "bias_max_rad_s"),
-            (self.bias_acc_dev_m_s2, "bias_acc_dev_m_s2"),
             (self.mag_norm_tol, "mag_norm_tol"),
             (self.mag_dip_tol_rad, "mag_dip_tol_rad"),
             (self.tau_mag_ref_s, "tau_mag_ref_s"),
@@ -201,10 +152,6 @@ impl Params {
             (self.tau_start_mag_s, "tau_start_mag_s"),
             (self.ramp_s, "ramp_s"),
             (self.ramp_mag_s, "ramp_mag_s"),
-            (self.tau_settle_s, "tau_settle_s"),
-            (self.settle_heading, "settle_heading"),
-            (self.unsettle_heading, "unsettle_heading"),
-            (self.mag_recover_start_s, "mag_recover_start_s"),
         ] {
             if !pos(v) {
                 return Err(ParamError::new(key, "must be finite and > 0"));
@@ -215,17 +162,6 @@ impl Params {
                 "slow_period_s",
                 "must be within [0, 0.1] s",
             ));
-        }
-        for (v, key) in [
-            (self.k_bias_motion, "k_bias_motion"),
-            (self.k_bias_heading, "k_bias_heading"),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ParamError::new(key, "must be finite and >= 0"));
-            }
-        }
-        if !(self.bias_settle >= 0.0 && self.bias_settle <= 1.0) {
-            return Err(ParamError::new("bias_settle", "must be within [0, 1]"));
         }
         Ok(())
     }
@@ -252,23 +188,21 @@ pub struct State {
     rest_w: Vec3,
     rest_f: Vec3,
     rest_t: f64,
-    /// Tracked field norm (µT) and sine of its dip; time rejected.
+    /// Tracked field norm (µT) and sine of its dip.
     mag_norm: f64,
     mag_dip: f64,
-    mag_rejected_t: f64,
     /// How settled the tilt is, 0 (just started) to 1 (nominal gains).
     pub settle_acc: f64,
-    /// How settled the heading is, 0 (just started, or a large residual) to 1.
+    /// How settled the heading is, 0 (just started) to 1.
     pub settle_mag: f64,
-    /// The low-passed heading residual (the heading error's sine).
-    res_heading: f64,
-    /// Tilt correction applied since the slow stage last ran (navigation frame, rad).
-    tilt_sum: (f64, f64),
-    /// The dip reference was taken with a settled tilt (until then it is not tested).
-    dip_ref_ok: bool,
-    /// Low-passed fraction of slow-stage samples whose specific-force norm is off gravity by
-    /// more than `bias_acc_dev_m_s2`.
-    acc_dev: f64,
+    /// Time the field has passed the reference's test without a break, s (it is trusted
+    /// from [`MAG_MIN_UNDISTURBED_S`] on).
+    mag_ok_t: f64,
+    /// The candidate for a new field reference: norm, sine of dip, time consistent while
+    /// turning.
+    cand_norm: f64,
+    cand_dip: f64,
+    cand_t: f64,
     /// Time since the slow stage (rest, settling, bias) last ran, s.
     slow_t: f64,
     /// Time since the heading stage last ran, s, and its last field verdict. The heading
@@ -277,8 +211,6 @@ pub struct State {
     /// reading (a sample without a field leaves the heading alone).
     mag_t: f64,
     mag_disturbed: bool,
-    /// Heading corrections since the slow stage last ran (for the bias in motion), rad.
-    heading_sum: f64,
 }
 
 impl State {
@@ -295,17 +227,15 @@ impl State {
         rest_t: 0.0,
         mag_norm: 0.0,
         mag_dip: 0.0,
-        mag_rejected_t: 0.0,
         settle_acc: 0.0,
         settle_mag: 0.0,
-        res_heading: 0.0,
-        tilt_sum: (0.0, 0.0),
-        dip_ref_ok: false,
-        acc_dev: 0.0,
+        mag_ok_t: 0.0,
+        cand_norm: 0.0,
+        cand_dip: 0.0,
+        cand_t: 0.0,
         slow_t: 0.0,
         mag_t: 0.0,
         mag_disturbed: false,
-        heading_sum: 0.0,
     };
 }
 
@@ -315,14 +245,17 @@ struct Coefficients {
     /// (acc, mag, bias at rest, rest low-pass, field reference, residuals, tilt ramp,
     /// heading ramp)
     inv_tau: [f64; 8],
-    /// Either bias-in-motion gain is on.
-    bias_in_motion: bool,
 }
 
-/// Bias in motion learns from the tilt while fewer than this fraction of recent samples have
-/// a specific-force norm off gravity by more than `bias_acc_dev_m_s2` (tried: 0.1, 0.3, 0.5;
-/// 0.5 let trial 16's translation in).
-const BIAS_OFF_FRACTION: f64 = 0.3;
+/// A field that passes the reference's test is trusted only after it has passed for this
+/// long without a break, s (VQF's value): a field that moves with the attitude passes now and
+/// then, for a moment, and must not steer the heading when it does.
+const MAG_MIN_UNDISTURBED_S: f64 = 0.5;
+
+/// A candidate field counts time toward replacing the reference only while the unit turns at
+/// least this fast (the rest detector's gyro), rad/s (VQF's 20°/s): at rest any field is
+/// consistent with itself.
+const MAG_NEW_MIN_RATE_RAD_S: f64 = 20.0 * math::DEG;
 
 /// Time constant of the rest detector's low-pass, s.
 const TAU_REST_LP_S: f64 = 0.5;
@@ -511,11 +444,10 @@ impl AfcfPlus {
                 1.0 / p.tau_bias_rest_s,
                 1.0 / TAU_REST_LP_S,
                 1.0 / p.tau_mag_ref_s,
-                1.0 / p.tau_settle_s,
+                0.0,
                 1.0 / p.ramp_s,
                 1.0 / p.ramp_mag_s,
             ],
-            bias_in_motion: p.k_bias_motion > 0.0 || p.k_bias_heading > 0.0,
         };
         Ok(AfcfPlus {
             p,
@@ -533,24 +465,6 @@ impl AfcfPlus {
     fn tau_now(tau: f64, tau_start: f64, settle: f64) -> f64 {
         let t0 = if tau_start < tau { tau_start } else { tau };
         t0 + (tau - t0) * settle
-    }
-
-    /// One slow step of a settledness: down to 0 when the residual is beyond the unsettle
-    /// limit, held when it is beyond the settle limit, else up toward 1 over `ramp_s`.
-    #[inline(always)]
-    fn settle(v: f64, r: f64, lim: f64, unlim: f64, dts: f64, inv_ramp: f64) -> f64 {
-        if r > unlim {
-            0.0
-        } else if r > lim {
-            v
-        } else {
-            let v = v + dts * inv_ramp;
-            if v < 1.0 {
-                v
-            } else {
-                1.0
-            }
-        }
     }
 
     /// The state.
@@ -574,15 +488,7 @@ impl AfcfPlus {
 
     /// The first sample with a valid accelerometer: AFCF's switching step.
     #[cold]
-    fn start(
-        a: &mut Afcf,
-        s: &mut State,
-        w: Option<&Vec3>,
-        f: &Vec3,
-        h: &Vec3,
-        dt: f64,
-        provisional_dip: bool,
-    ) {
+    fn start(a: &mut Afcf, s: &mut State, w: Option<&Vec3>, f: &Vec3, h: &Vec3, dt: f64) {
         a.reset();
         let e = a.step(&Vec3::zeros(), f, h, dt);
         s.q = e.q;
@@ -592,22 +498,22 @@ impl AfcfPlus {
         s.inv_acc_lp = 1.0 / s.acc_lp;
         s.rest_w = w.copied().unwrap_or_else(Vec3::zeros);
         s.rest_f = *f;
-        s.dip_ref_ok = !provisional_dip;
         if s.heading_init {
             let h_n = s.q.rotate(h);
             s.mag_norm = h_n.norm();
             s.mag_dip = h_n.z / s.mag_norm;
+            s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
         }
     }
 
     /// The tilt correction for a large angle (after a start at a low rate, or a filtered
-    /// vector far from up): the exact rotation taking `lp` to up. Returns the new attitude,
-    /// the filtered magnitude, and the rotation vector applied (rad, navigation frame).
+    /// vector far from up): the exact rotation taking `lp` to up. Returns the new attitude
+    /// and the filtered magnitude.
     #[cold]
-    fn tilt_exact(q: &Quat, lp: &Vec3) -> (Quat, f64, Vec3) {
+    fn tilt_exact(q: &Quat, lp: &Vec3) -> (Quat, f64) {
         let n = lp.norm();
         if !(n > 1e-6) {
-            return (*q, n, Vec3::zeros());
+            return (*q, n);
         }
         let u = lp / n;
         // specific force at rest points up: −z in NED; d is the half-angle quaternion of
@@ -616,9 +522,9 @@ impl AfcfPlus {
         let d = Quat::new(1.0 - u.z, axis.x, axis.y, 0.0);
         let dn = d.norm();
         if !(dn > 1e-9) {
-            return (*q, n, Vec3::zeros());
+            return (*q, n);
         }
-        (d.scale(1.0 / dn).mul(q).normalize(), n, axis)
+        (d.scale(1.0 / dn).mul(q).normalize(), n)
     }
 
     /// One step: gyro `w` (rad/s), specific force `f`, field `h`, interval `dt` (s). No
@@ -655,8 +561,7 @@ impl AfcfPlus {
         // start: AFCF's switching step on the first sample with a valid accelerometer
         if !s.init {
             if acc_ok {
-                let pd = p.provisional_dip;
-                Self::start(&mut self.first, s, w_ok.then_some(w), f, h, dt, pd);
+                Self::start(&mut self.first, s, w_ok.then_some(w), f, h, dt);
                 fl.insert(Flags::ACC_INIT);
                 // a start is unsettled: the fast tilt gain
                 self.tilt_gain.set(p, dt, 0.0, false);
@@ -701,7 +606,6 @@ impl AfcfPlus {
         let mut corr = Vec3::zeros();
         let mut exact_tilt = false;
         if acc_ok {
-            let tilt;
             // tilt: low-pass the navigation-frame specific force and turn the attitude so that
             // the filtered vector points up (−z, NED). It pointed up, (0, 0, −acc_lp), after the
             // last step, so the new vector is (k f_x, k f_y, −((1 − k) acc_lp − k f_z)).
@@ -716,24 +620,21 @@ impl AfcfPlus {
                 // 1/acc_lp, known before this step; they differ by a factor 1 + O(k), a
                 // change of this step's gain by 0.1 % at most.
                 let inv = s.inv_acc_lp;
-                tilt = Vec3::new(-ly * inv, lx * inv, 0.0);
-                corr = tilt;
+                corr = Vec3::new(-ly * inv, lx * inv, 0.0);
                 // |(lx, ly, −nz)| = nz √(1 + (xy/nz)²)
                 let r2 = xy2 * inv * inv;
                 s.acc_lp = nz * (1.0 + r2 * (0.5 - r2 * 0.125));
             } else {
-                let (qe, n, axis) = Self::tilt_exact(&q1, &Vec3::new(lx, ly, -nz));
+                let (qe, n) = Self::tilt_exact(&q1, &Vec3::new(lx, ly, -nz));
                 q = qe;
                 s.acc_lp = n;
-                tilt = axis;
                 exact_tilt = true;
             }
             s.inv_acc_lp = if s.acc_lp > 1e-3 { 1.0 / s.acc_lp } else { 0.0 };
-            s.tilt_sum.0 += tilt.x;
-            s.tilt_sum.1 += tilt.y;
         }
         if slow {
-            Self::slow_tilt(s, p, c, nf2, dts, sg.residual);
+            let v = s.settle_acc + dts * c.inv_tau[6];
+            s.settle_acc = if v < 1.0 { v } else { 1.0 };
         }
         // heading: about the navigation vertical only
         if mag_ok && !heading_now && s.mag_disturbed {
@@ -752,7 +653,6 @@ impl AfcfPlus {
                 }
                 &self.mag_gains
             };
-            let iramp = c.inv_tau[7];
             let k_mag = if s.settle_mag >= 1.0 {
                 mg.mag
             } else {
@@ -775,29 +675,26 @@ impl AfcfPlus {
             if !s.heading_init {
                 s.mag_norm = n;
                 s.mag_dip = dip;
+                s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
             }
             // how far the norm is off the reference, in units of the limit; the dip is tested
             // only against a reference taken with a settled tilt (one taken from a wrong
             // attitude would reject every right sample after it)
             let dn = (n - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
-            let disturbed =
-                dn > 1.0 || (s.dip_ref_ok && (dip - s.mag_dip).abs() > p.mag_dip_tol_rad);
+            let pass = dn <= 1.0 && (dip - s.mag_dip).abs() <= p.mag_dip_tol_rad;
+            s.mag_ok_t = if pass { s.mag_ok_t + dtm } else { 0.0 };
+            // while the tilt settles every field is used and the reference follows it (a
+            // start can be in a disturbance or with a wrong tilt, and so a wrong dip); tested
+            // from then on
+            let starting = s.settle_acc < 1.0;
+            let disturbed = !starting && s.mag_ok_t < MAG_MIN_UNDISTURBED_S;
             s.mag_disturbed = disturbed;
+            // the heading settles with the time since the start
+            let v = s.settle_mag + dtm * c.inv_tau[7];
+            s.settle_mag = if v < 1.0 { v } else { 1.0 };
             if disturbed {
                 fl.insert(Flags::MAG_REJECTED);
-                s.mag_rejected_t += dtm;
-                // a reference taken before the heading settled is provisional: replaced soon
-                let recover = if s.settle_mag < 1.0 {
-                    p.mag_recover_start_s
-                } else {
-                    p.mag_recover_s
-                };
-                if s.mag_rejected_t > recover {
-                    s.mag_norm = n;
-                    s.mag_dip = dip;
-                    s.mag_rejected_t = 0.0;
-                    s.dip_ref_ok = !p.provisional_dip || s.settle_acc >= 1.0;
-                }
+                Self::field_candidate(s, p, n, dip, dtm, mg.field_ref);
             } else {
                 if s.heading_init {
                     // heading error: the field's horizontal part should point north (+x).
@@ -809,33 +706,25 @@ impl AfcfPlus {
                     let y0 = 1.0 / (n * math::sqrt(if c2 > 1e-6 { c2 } else { 1e-6 }));
                     let hxy2 = h_n.x * h_n.x + h_n.y * h_n.y;
                     let inv_xy = y0 * (1.5 - 0.5 * hxy2 * y0 * y0);
-                    let e = if h_n.x > 0.0 {
-                        limit(h_n.y * inv_xy, 1.0)
-                    } else {
-                        h_n.y.signum()
-                    };
                     // unsettled: the whole angle, so that a heading far off is turned at
                     // once rather than at the saturated rate (50 Hz, off the hot path)
                     let e_turn = if s.settle_mag < 1.0 {
                         math::atan2(h_n.y, h_n.x)
+                    } else if h_n.x > 0.0 {
+                        limit(h_n.y * inv_xy, 1.0)
                     } else {
-                        e
+                        h_n.y.signum()
                     };
                     // trust falls off linearly from half the norm limit to the limit, so
                     // there is no cliff at the limit (measured in the first version of this
                     // filter: a hard 10 % gate 1.73° mean on BROAD, this ramp 1.70°)
-                    let wgt = if dn <= 0.5 { 1.0 } else { 2.0 * (1.0 - dn) };
+                    let wgt = if starting || dn <= 0.5 {
+                        1.0
+                    } else {
+                        2.0 * (1.0 - dn)
+                    };
                     // a turn of −e k about the vertical
                     corr.z = -e_turn * k_mag * wgt;
-                    s.res_heading += (e - s.res_heading) * mg.residual;
-                    s.settle_mag = Self::settle(
-                        s.settle_mag,
-                        s.res_heading.abs(),
-                        p.settle_heading,
-                        p.unsettle_heading,
-                        dtm,
-                        iramp,
-                    );
                 } else if h_n.x * h_n.x + h_n.y * h_n.y > 1e-18 {
                     q = exp_half(&corr).mul(&q);
                     corr = Vec3::zeros();
@@ -843,19 +732,15 @@ impl AfcfPlus {
                     q = Quat::new(math::cos(half), 0.0, 0.0, math::sin(half)).mul(&q);
                     s.heading_init = true;
                 }
-                s.mag_rejected_t = 0.0;
-                let k_ref = mg.field_ref;
-                s.mag_norm += (n - s.mag_norm) * k_ref;
-                if s.dip_ref_ok {
-                    s.mag_dip += (dip - s.mag_dip) * k_ref;
+                s.cand_t = 0.0;
+                let k_ref = if starting {
+                    gain(dtm / p.tau_start_s)
                 } else {
-                    // the dip of a tilt that is still converging: followed closely until the
-                    // tilt has settled, then tracked and tested
-                    s.mag_dip += (dip - s.mag_dip) * gain(dtm / p.tau_start_s);
-                    s.dip_ref_ok = s.settle_acc >= 1.0;
-                }
+                    mg.field_ref
+                };
+                s.mag_norm += (n - s.mag_norm) * k_ref;
+                s.mag_dip += (dip - s.mag_dip) * k_ref;
             }
-            s.heading_sum += corr.z;
         }
         let q = exp_half(&corr).mul(&q);
         // gyro bias: at rest the estimate follows the mean gyro reading
@@ -878,12 +763,7 @@ impl AfcfPlus {
                 s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
             }
         }
-        if slow && w_ok && acc_ok && s.rest_t < p.rest_s && c.bias_in_motion {
-            Self::bias_in_motion(s, p, &q, s.heading_sum);
-        }
         if slow {
-            s.tilt_sum = (0.0, 0.0);
-            s.heading_sum = 0.0;
             // the tilt gain follows the settledness and the rest detector
             self.tilt_gain.follow(p, s.settle_acc, s.rest_t >= p.rest_s);
         }
@@ -908,49 +788,32 @@ impl AfcfPlus {
         self.estimate(fl)
     }
 
-    /// The slow stage of the tilt: how settled it is (with the time since the start), and
-    /// how much of the recent motion was translation (for the bias in motion).
-    fn slow_tilt(s: &mut State, p: &Params, c: &Coefficients, nf2: f64, dts: f64, k: f64) {
-        let iramp = c.inv_tau[6];
-        // |f| − g from |f|² − g² = (|f| − g)(|f| + g), on this sample; the fraction of
-        // samples off by more than the limit (robust to taps, which are brief)
-        let d = (nf2 - s.acc_lp * s.acc_lp) * 0.5 * s.inv_acc_lp;
-        let off = if d.abs() > p.bias_acc_dev_m_s2 {
-            1.0
-        } else {
-            0.0
-        };
-        s.acc_dev += (off - s.acc_dev) * k;
-        let v = s.settle_acc + dts * iramp;
-        s.settle_acc = if v < 1.0 { v } else { 1.0 };
-    }
-
-    /// Bias in motion, once per slow step: the corrections since the last one (tilt while
-    /// the tilt is settled, heading while the heading is), in body axes, are the part of the
-    /// bias the gyro step missed. An integral term beside the proportional corrections.
+    /// A rejected field, as a candidate for a new reference: one that stays consistent (norm
+    /// and dip within the limits of the candidate) for `mag_recover_s` while the unit turns
+    /// replaces the reference.
     #[cold]
-    fn bias_in_motion(s: &mut State, p: &Params, q: &Quat, heading: f64) {
-        // the tilt's corrections only without translation: the attitude leans toward a
-        // sustained acceleration, in step with the motion, and the corrections that follow
-        // do not average out in body axes
-        let quiet = s.acc_dev < BIAS_OFF_FRACTION;
-        let t = if s.settle_acc >= p.bias_settle && quiet {
-            (
-                s.tilt_sum.0 * p.k_bias_motion,
-                s.tilt_sum.1 * p.k_bias_motion,
-            )
+    fn field_candidate(s: &mut State, p: &Params, n: f64, dip: f64, dtm: f64, k_ref: f64) {
+        let consistent = (n - s.cand_norm).abs() <= p.mag_norm_tol * s.cand_norm
+            && (dip - s.cand_dip).abs() <= p.mag_dip_tol_rad;
+        if consistent {
+            let turning =
+                s.rest_w.norm_squared() >= MAG_NEW_MIN_RATE_RAD_S * MAG_NEW_MIN_RATE_RAD_S;
+            if turning {
+                s.cand_t += dtm;
+            }
+            s.cand_norm += (n - s.cand_norm) * k_ref;
+            s.cand_dip += (dip - s.cand_dip) * k_ref;
         } else {
-            (0.0, 0.0)
-        };
-        let z = if s.settle_mag >= p.bias_settle {
-            heading * p.k_bias_heading
-        } else {
-            0.0
-        };
-        let m = p.bias_max_rad_s;
-        let e_b = q.rotate_inv(&Vec3::new(t.0, t.1, z));
-        let b = |b: f64, e: f64| limit(b - e, m);
-        s.bias = Vec3::new(b(s.bias.x, e_b.x), b(s.bias.y, e_b.y), b(s.bias.z, e_b.z));
+            s.cand_norm = n;
+            s.cand_dip = dip;
+            s.cand_t = 0.0;
+        }
+        if s.cand_t >= p.mag_recover_s {
+            s.mag_norm = s.cand_norm;
+            s.mag_dip = s.cand_dip;
+            s.cand_t = 0.0;
+            s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
+        }
     }
 
     #[cold]
@@ -1098,61 +961,64 @@ mod tests {
     }
 
     #[test]
-    fn a_field_reference_taken_at_power_up_in_a_disturbance_is_replaced_within_seconds() {
-        // the first sample's norm is the reference; every true sample after it is 50 % off
-        // and rejected, until the provisional reference gives way (mag_recover_start_s, 3 s)
+    fn powered_up_in_a_disturbed_field_the_heading_recovers_while_it_settles() {
+        // while the start settles every field is used and the reference follows it, so a
+        // reference taken in a disturbance at power-up gives way to the true field
         let e = start_in_a_disturbed_field(Params::default(), 6.0);
         assert!(e < 5.0, "heading {e:.1} deg off after 6 s");
-        let settled_rule = Params {
-            mag_recover_start_s: 60.0,
-            ..Params::default()
-        };
-        let e = start_in_a_disturbed_field(settled_rule, 6.0);
-        assert!(
-            e > 80.0,
-            "heading {e:.1} deg off after 6 s with a 60 s recovery"
-        );
+    }
+
+    /// Settled at rest facing north for 60 s, then turning about the vertical at `rate`
+    /// (rad/s, gyro exact) for `secs` with the field `field(yaw)` in body axes. Returns the
+    /// heading error (deg) at the end and the fraction of updates flagged `MAG_REJECTED` over
+    /// the last 5 s.
+    fn turn_in(field: impl Fn(f64) -> Vec3, rate: f64, secs: f64) -> (f64, f64) {
+        let mut a = AfcfPlus::new(Params::default()).unwrap();
+        let (f, h_n) = (Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
+        let dt = 0.01;
+        for _ in 0..6000 {
+            a.step(&Vec3::zeros(), &f, &h_n, dt);
+        }
+        let n = (secs / dt) as usize;
+        let (mut q, mut rejected) = (Quat::IDENTITY, 0);
+        for k in 0..n {
+            let yaw = rate * (k + 1) as f64 * dt;
+            let e = a.step(&Vec3::new(0.0, 0.0, rate), &f, &field(yaw), dt);
+            q = Quat::from_euler(0.0, 0.0, -yaw).mul(&e.q);
+            if k >= n - 500 && e.flags.contains(Flags::MAG_REJECTED) {
+                rejected += 1;
+            }
+        }
+        (heading_error_deg(&q), rejected as f64 / 500.0)
     }
 
     #[test]
-    fn the_bias_about_the_vertical_is_learned_from_the_heading_without_rest() {
-        // turning steadily about the vertical (never at rest), a gyro bias of 0.5 deg/s on
-        // z: the heading correction's integral takes it into the estimate
-        let mut a = AfcfPlus::new(Params::default()).unwrap();
-        let dt = 0.01;
-        let (rate, bias) = (0.5, 0.5 * math::DEG);
-        let (f, h_n) = (Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
-        for k in 0..(240.0 / dt) as usize {
-            let yaw = rate * k as f64 * dt;
-            let q = Quat::from_euler(0.0, 0.0, yaw);
-            let h = q.rotate_inv(&h_n);
-            a.step(&Vec3::new(0.0, 0.0, rate + bias), &f, &h, dt);
-        }
-        let b = a.state().bias.z;
-        assert!(
-            (b - bias).abs() < 0.2 * bias,
-            "bias z {:.3} deg/s, true {:.3}",
-            b / math::DEG,
-            bias / math::DEG
-        );
-        let off = Params {
-            k_bias_heading: 0.0,
-            ..Params::default()
-        };
-        let mut a = AfcfPlus::new(off).unwrap();
-        for k in 0..(240.0 / dt) as usize {
-            let q = Quat::from_euler(0.0, 0.0, rate * k as f64 * dt);
-            a.step(
-                &Vec3::new(0.0, 0.0, rate + bias),
-                &f,
-                &q.rotate_inv(&h_n),
-                dt,
-            );
-        }
-        assert!(
-            a.state().bias.z.abs() < 0.01 * bias,
-            "learnt without the integral"
-        );
+    fn a_magnet_carried_with_the_sensor_never_becomes_the_reference() {
+        // a body-fixed offset as large as the field: as the unit turns, the measured field
+        // swings by 20 % in norm and by its dip; it is never consistent while turning, so it
+        // neither steers the heading nor replaces the reference (an offset that leaves the
+        // field within the limits for part of each turn does steer it then: those readings
+        // cannot be told from the true field)
+        let h_n = Vec3::new(20.0, 0.0, 40.0);
+        let offset = Vec3::new(30.0, 0.0, 30.0);
+        let field = |yaw: f64| Quat::from_euler(0.0, 0.0, yaw).rotate_inv(&h_n) + offset;
+        let (e, rejected) = turn_in(field, 30.0 * math::DEG, 60.0);
+        assert!(e < 0.5, "heading {e:.2} deg off after 60 s of turning");
+        assert!(rejected > 0.9, "only {rejected:.2} rejected");
+    }
+
+    #[test]
+    fn a_new_field_that_holds_while_turning_becomes_the_reference() {
+        // the field changes for good (30 % stronger, as after moving to another place): it is
+        // rejected at first, and taken as the new reference once it has held for
+        // mag_recover_s (20 s) while the unit turned
+        let h_new = Vec3::new(26.0, 0.0, 52.0);
+        let field = |yaw: f64| Quat::from_euler(0.0, 0.0, yaw).rotate_inv(&h_new);
+        let (_, rejected) = turn_in(field, 30.0 * math::DEG, 10.0);
+        assert!(rejected > 0.9, "after 10 s: {rejected:.2} rejected");
+        let (e, rejected) = turn_in(field, 30.0 * math::DEG, 40.0);
+        assert_eq!(rejected, 0.0, "after 40 s");
+        assert!(e < 0.5, "heading {e:.2} deg off");
     }
 
     #[test]
@@ -1179,17 +1045,10 @@ mod tests {
         for (p, key) in [
             (
                 Params {
-                    bias_settle: 1.5,
+                    mag_recover_s: -1.0,
                     ..Params::default()
                 },
-                "bias_settle",
-            ),
-            (
-                Params {
-                    k_bias_heading: -0.1,
-                    ..Params::default()
-                },
-                "k_bias_heading",
+                "mag_recover_s",
             ),
             (
                 Params {
@@ -1211,7 +1070,8 @@ mod tests {
         let f = Vec3::new(0.0, 0.0, -9.81);
         let h = Vec3::new(20.0, 0.0, 40.0);
         let dt = 1.0 / 500.0;
-        for _ in 0..500 {
+        // settled first: while a start settles every field is used
+        for _ in 0..25_000 {
             a.step(&Vec3::zeros(), &f, &h, dt);
         }
         let mut rejected = 0;
