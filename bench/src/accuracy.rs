@@ -126,7 +126,8 @@ pub fn markdown(rows: &[Row], filters: &[String], published: &Value) -> String {
     markdown_for(rows, filters, published, &eval::Start::default())
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The median (NaN of none).
+pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     match v.len() {
         0 => f64::NAN,

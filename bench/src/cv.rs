@@ -186,18 +186,9 @@ pub fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len() as f64
 }
 
-/// The median, a `None` counted as `length`.
+/// The median of convergence times, a run that never converges counted as its whole length.
 fn median_conv(v: &[(Option<f64>, f64)]) -> f64 {
-    let mut x: Vec<f64> = v.iter().map(|(c, len)| c.unwrap_or(*len)).collect();
-    x.sort_by(f64::total_cmp);
-    let n = x.len();
-    if n == 0 {
-        f64::NAN
-    } else if n % 2 == 1 {
-        x[n / 2]
-    } else {
-        0.5 * (x[n / 2 - 1] + x[n / 2])
-    }
+    accuracy::median(v.iter().map(|(c, len)| c.unwrap_or(*len)).collect())
 }
 
 /// What cross-validation chose and measured.

@@ -2,7 +2,7 @@
 //! BROAD metrics (total / heading / inclination RMSE over `movement == 1`), the first-sample
 //! error and the convergence time of SPEC §10.
 //!
-//! In-flight starts (issue 13): [`Start`] crops a recording so the filter's first sample is
+//! In-flight starts: [`Start`] crops a recording so the filter's first sample is
 //! taken in motion (`--start-at`, `--start-after-motion`), or resets the filter every few
 //! seconds over the whole recording (`--restart-every`, the seed paper's experiment). The
 //! report then says how long the heading and the inclination took to converge after the

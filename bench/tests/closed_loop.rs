@@ -213,7 +213,7 @@ fn ekf_tracks_the_swing_below_one_degree() {
     }
 }
 
-// ---- afcf-plus (issue 7): the same checks where they apply -------------------------------
+// ---- afcf-plus: the same checks where they apply -----------------------------------------
 
 fn plus() -> margbus_filters::plus::AfcfPlus {
     margbus_filters::plus::AfcfPlus::new(margbus_filters::plus::Params::default()).unwrap()

@@ -1,4 +1,4 @@
-//! Power-up in flight on real data (issue 13): the harness's crops and restarts, and afcf-plus
+//! Power-up in flight on real data: the harness's crops and restarts, and afcf-plus
 //! started in motion on the BROAD trials against VQF on the same crops. The bounds are the
 //! issue's acceptance, with VQF's figures computed here, not copied.
 

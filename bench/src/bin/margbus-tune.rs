@@ -1,23 +1,20 @@
-//! `margbus-tune`: how the defaults were chosen. Runs a grid of rate-independent parameters
-//! over the BROAD trials in `../shared/data/broad`, prints the best sets by mean total RMSE,
-//! and a leave-one-out check (choose on four trials, score on the fifth) so the choice is seen
-//! to generalise rather than fit one file.
+//! `margbus-tune`: how the defaults were chosen.
 //!
 //! - `cargo run --release -p margbus-bench --bin margbus-tune [-- --top 15]`: AFCF's gains and
-//!   ramp.
-//! - `… -- --filter afcf-plus`: afcf-plus's time constants and limits, then an ablation (each
-//!   mechanism removed from the default, and each alone on a bare filter).
-//! - `… -- --filter afcf-plus --in-flight`: the start-up schedule and the bias in motion
-//!   (issue 13), scored against VQF on the same runs: from rest, started in motion at seven
-//!   offsets after the first moving sample, and reset every 4 s; leave-one-out held-out
-//!   figures and an ablation of the in-flight mechanisms.
+//!   ramp over the five original BROAD trials, with a leave-one-out check (AFCF's defaults
+//!   predate the 15 trials and are the spec filter's, not tuned further).
+//! - `… -- --filter afcf-plus [--cv K] [--ablate]`: afcf-plus cross-validated by trial over
+//!   the 15 trials (`margbus_bench::cv`): the candidate each fold chooses on the others, the
+//!   held-out figures beside VQF's at every start, the set chosen on all 15 (the shipped
+//!   default), and with `--ablate` each mechanism switched off in the whole grid and
+//!   cross-validated again.
 
 use clap::Parser;
-use margbus_bench::{cv, data_dir, eval, BROAD_TRIALS};
+use margbus_bench::cv::{self, mean, par_map};
+use margbus_bench::{data_dir, eval, BROAD_TRIALS};
 use margbus_filters::afcf::{AccOn, Adapt, Params};
 use margbus_filters::{Afcf, AttitudeFilter};
 use margbus_publisher::Recording;
-use std::sync::Mutex;
 
 #[derive(Parser)]
 struct Cli {
@@ -37,15 +34,17 @@ struct Cli {
 
 fn main() {
     let cli = Cli::parse();
-    let trials: Vec<_> = BROAD_TRIALS
-        .iter()
-        .map(|t| {
-            margbus_publisher::read_recording(&data_dir().join(format!("broad/{t}.csv")))
-                .unwrap_or_else(|e| panic!("{e}"))
-        })
-        .collect();
     match cli.filter.as_str() {
-        "afcf" => afcf_grid(&trials, cli.top),
+        "afcf" => {
+            let trials: Vec<_> = BROAD_TRIALS
+                .iter()
+                .map(|t| {
+                    margbus_publisher::read_recording(&data_dir().join(format!("broad/{t}.csv")))
+                        .unwrap_or_else(|e| panic!("{e}"))
+                })
+                .collect();
+            afcf_grid(&trials, cli.top)
+        }
         "afcf-plus" => {
             let all = cv::load_trials(&data_dir().join("broad")).unwrap_or_else(|e| panic!("{e}"));
             plus_cv::run(&all, usize::from(cli.cv), cli.ablate)
@@ -55,25 +54,6 @@ fn main() {
             std::process::exit(2);
         }
     }
-}
-
-/// `f` of every item of `grid`, on all cores, in grid order.
-fn par_map<P: Sync, R: Send>(grid: &[P], f: impl Fn(&P) -> R + Sync) -> Vec<R> {
-    let results = Mutex::new(Vec::new());
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    std::thread::scope(|s| {
-        for _ in 0..std::thread::available_parallelism().map_or(2, |n| n.get()) {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(p) = grid.get(i) else { break };
-                let r = f(p);
-                results.lock().unwrap().push((i, r));
-            });
-        }
-    });
-    let mut r = results.into_inner().unwrap();
-    r.sort_by_key(|x| x.0);
-    r.into_iter().map(|x| x.1).collect()
 }
 
 /// Total RMSE per trial (degrees) of every parameter set, on all cores, best mean first.
@@ -92,10 +72,6 @@ fn score<P: Copy + Send + Sync, F: AttitudeFilter>(
     let mut r: Vec<_> = grid.iter().copied().zip(per).collect();
     r.sort_by(|a, b| mean(&a.1).total_cmp(&mean(&b.1)));
     r
-}
-
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len() as f64
 }
 
 /// Leave-one-out: for each trial, the set that is best on the other four, and its score on

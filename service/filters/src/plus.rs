@@ -242,9 +242,8 @@ impl State {
 /// Coefficients derived once from the parameters: inverse time constants, 1/s.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Coefficients {
-    /// (acc, mag, bias at rest, rest low-pass, field reference, residuals, tilt ramp,
-    /// heading ramp)
-    inv_tau: [f64; 8],
+    /// (acc, mag, bias at rest, rest low-pass, field reference, tilt ramp, heading ramp)
+    inv_tau: [f64; 7],
 }
 
 /// A field that passes the reference's test is trusted only after it has passed for this
@@ -265,13 +264,11 @@ const TAU_REST_LP_S: f64 = 0.5;
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct SlowGains {
     dts: f64,
-    /// heading at its nominal time constant, field reference, bias at rest, rest low-pass,
-    /// residual low-pass
+    /// heading at its nominal time constant, field reference, bias at rest, rest low-pass
     mag: f64,
     field_ref: f64,
     bias_rest: f64,
     rest: f64,
-    residual: f64,
 }
 
 impl SlowGains {
@@ -281,19 +278,17 @@ impl SlowGains {
         field_ref: 0.0,
         bias_rest: 0.0,
         rest: 0.0,
-        residual: 0.0,
     };
 
     #[cold]
     fn new(dts: f64, c: &Coefficients) -> SlowGains {
-        let [_, im, ib, ir, iref, ires, _, _] = c.inv_tau;
+        let [_, im, ib, ir, iref, _, _] = c.inv_tau;
         SlowGains {
             dts,
             mag: gain(dts * im),
             field_ref: gain(dts * iref),
             bias_rest: gain(dts * ib),
             rest: gain(dts * ir),
-            residual: gain(dts * ires),
         }
     }
 }
@@ -444,7 +439,6 @@ impl AfcfPlus {
                 1.0 / p.tau_bias_rest_s,
                 1.0 / TAU_REST_LP_S,
                 1.0 / p.tau_mag_ref_s,
-                0.0,
                 1.0 / p.ramp_s,
                 1.0 / p.ramp_mag_s,
             ],
@@ -633,7 +627,7 @@ impl AfcfPlus {
             s.inv_acc_lp = if s.acc_lp > 1e-3 { 1.0 / s.acc_lp } else { 0.0 };
         }
         if slow {
-            let v = s.settle_acc + dts * c.inv_tau[6];
+            let v = s.settle_acc + dts * c.inv_tau[5];
             s.settle_acc = if v < 1.0 { v } else { 1.0 };
         }
         // heading: about the navigation vertical only
@@ -677,9 +671,7 @@ impl AfcfPlus {
                 s.mag_dip = dip;
                 s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
             }
-            // how far the norm is off the reference, in units of the limit; the dip is tested
-            // only against a reference taken with a settled tilt (one taken from a wrong
-            // attitude would reject every right sample after it)
+            // how far the norm is off the reference, in units of the limit
             let dn = (n - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
             let pass = dn <= 1.0 && (dip - s.mag_dip).abs() <= p.mag_dip_tol_rad;
             s.mag_ok_t = if pass { s.mag_ok_t + dtm } else { 0.0 };
@@ -690,7 +682,7 @@ impl AfcfPlus {
             let disturbed = !starting && s.mag_ok_t < MAG_MIN_UNDISTURBED_S;
             s.mag_disturbed = disturbed;
             // the heading settles with the time since the start
-            let v = s.settle_mag + dtm * c.inv_tau[7];
+            let v = s.settle_mag + dtm * c.inv_tau[6];
             s.settle_mag = if v < 1.0 { v } else { 1.0 };
             if disturbed {
                 fl.insert(Flags::MAG_REJECTED);
