@@ -209,11 +209,9 @@ fn in_the_rest_after_the_motion_the_inclination_is_as_good_as_vqfs() {
 }
 
 /// A magnetometer at its own rate. The field on every 10th row (28.6 Hz on BROAD) moves
-/// afcf-plus's error by less than 0.2° on every trial; the rows between carry none. (It was
-/// 0.1° before the field test moved to VQF's rules; trial 01 is now 1.87° against 1.69°, an
-/// open regression in docs/accuracy.md.)
+/// afcf-plus's error by less than 0.1° on every trial; the rows between carry none.
 #[test]
-fn a_field_on_every_tenth_sample_keeps_afcf_plus_within_a_fifth_of_a_degree() {
+fn a_field_on_every_tenth_sample_keeps_afcf_plus_within_a_tenth_of_a_degree() {
     for t in BROAD_TRIALS {
         let rec = load(t);
         let tenth = eval::Start {
@@ -232,7 +230,7 @@ fn a_field_on_every_tenth_sample_keeps_afcf_plus_within_a_fifth_of_a_degree() {
         let part = eval::evaluate(&mut AfcfPlus::new(Params::default()).unwrap(), &dec).0;
         let d = part.total_rmse_deg - full.total_rmse_deg;
         assert!(
-            d.abs() < 0.2,
+            d.abs() < 0.1,
             "{t}: {:.3}° with the field on every 10th row, {:.3}° with every row",
             part.total_rmse_deg,
             full.total_rmse_deg

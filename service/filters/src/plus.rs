@@ -188,9 +188,13 @@ pub struct State {
     rest_w: Vec3,
     rest_f: Vec3,
     rest_t: f64,
-    /// Tracked field norm (µT) and sine of its dip.
+    /// Tracked field norm (µT) and sine of its dip: the reference.
     mag_norm: f64,
     mag_dip: f64,
+    /// The present field's norm and sine of dip, low-passed over [`TAU_MAG_TEST_S`]: what is
+    /// tested against the reference.
+    test_norm: f64,
+    test_dip: f64,
     /// How settled the tilt is, 0 (just started) to 1 (nominal gains).
     pub settle_acc: f64,
     /// How settled the heading is, 0 (just started) to 1.
@@ -227,6 +231,8 @@ impl State {
         rest_t: 0.0,
         mag_norm: 0.0,
         mag_dip: 0.0,
+        test_norm: 0.0,
+        test_dip: 0.0,
         settle_acc: 0.0,
         settle_mag: 0.0,
         mag_ok_t: 0.0,
@@ -251,6 +257,11 @@ struct Coefficients {
 /// then, for a moment, and must not steer the heading when it does.
 const MAG_MIN_UNDISTURBED_S: f64 = 0.5;
 
+/// The field is tested against the reference low-passed with this time constant, s (VQF's
+/// value): the verdict then does not depend on how often the heading stage runs, and one
+/// noisy reading does not restart the undisturbed time.
+const TAU_MAG_TEST_S: f64 = 0.05;
+
 /// A candidate field counts time toward replacing the reference only while the unit turns at
 /// least this fast (the rest detector's gyro), rad/s (VQF's 20°/s): at rest any field is
 /// consistent with itself.
@@ -264,11 +275,13 @@ const TAU_REST_LP_S: f64 = 0.5;
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct SlowGains {
     dts: f64,
-    /// heading at its nominal time constant, field reference, bias at rest, rest low-pass
+    /// heading at its nominal time constant, field reference, bias at rest, rest low-pass,
+    /// the tested field's low-pass
     mag: f64,
     field_ref: f64,
     bias_rest: f64,
     rest: f64,
+    test: f64,
 }
 
 impl SlowGains {
@@ -278,6 +291,7 @@ impl SlowGains {
         field_ref: 0.0,
         bias_rest: 0.0,
         rest: 0.0,
+        test: 0.0,
     };
 
     #[cold]
@@ -289,6 +303,7 @@ impl SlowGains {
             field_ref: gain(dts * iref),
             bias_rest: gain(dts * ib),
             rest: gain(dts * ir),
+            test: gain(dts / TAU_MAG_TEST_S),
         }
     }
 }
@@ -496,6 +511,8 @@ impl AfcfPlus {
             let h_n = s.q.rotate(h);
             s.mag_norm = h_n.norm();
             s.mag_dip = h_n.z / s.mag_norm;
+            s.test_norm = s.mag_norm;
+            s.test_dip = s.mag_dip;
             s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
         }
     }
@@ -669,11 +686,15 @@ impl AfcfPlus {
             if !s.heading_init {
                 s.mag_norm = n;
                 s.mag_dip = dip;
+                s.test_norm = n;
+                s.test_dip = dip;
                 s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
             }
+            s.test_norm += (n - s.test_norm) * mg.test;
+            s.test_dip += (dip - s.test_dip) * mg.test;
             // how far the norm is off the reference, in units of the limit
-            let dn = (n - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
-            let pass = dn <= 1.0 && (dip - s.mag_dip).abs() <= p.mag_dip_tol_rad;
+            let dn = (s.test_norm - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
+            let pass = dn <= 1.0 && (s.test_dip - s.mag_dip).abs() <= p.mag_dip_tol_rad;
             s.mag_ok_t = if pass { s.mag_ok_t + dtm } else { 0.0 };
             // while the tilt settles every field is used and the reference follows it (a
             // start can be in a disturbance or with a wrong tilt, and so a wrong dip); tested
