@@ -7,7 +7,9 @@
 use margbus_bench::{cv, data_dir};
 use margbus_filters::plus::{AfcfPlus, Params};
 
-/// Held-out total RMSE (deg) from rest, per trial, in `cv::ORDER`.
+/// Held-out total RMSE (deg) from rest, per trial, in `cv::ORDER` (measured figures; one of
+/// them happens to read like π).
+#[allow(clippy::approx_constant)]
 const HELD_OUT_REST: [(&str, f64); 15] = [
     ("01", 1.65),
     ("02", 1.45),

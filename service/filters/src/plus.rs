@@ -351,6 +351,15 @@ impl TiltGain {
     }
 }
 
+/// What one step turns the attitude by: the attitude so far (the gyro's, or after an exact
+/// tilt turn or the first heading), and the small navigation-frame rotation vector still to
+/// apply (tilt about x and y, heading about z).
+struct Turn {
+    q: Quat,
+    corr: Vec3,
+    exact: bool,
+}
+
 /// The filter.
 #[derive(Clone, Debug)]
 pub struct AfcfPlus {
@@ -541,6 +550,10 @@ impl AfcfPlus {
     /// One step: gyro `w` (rad/s), specific force `f`, field `h`, interval `dt` (s). No
     /// allocation, no panic, no lock; the transcendental functions run only on the rare paths
     /// (first heading, a gap longer than `dt_max_s`, angles beyond the series' range).
+    ///
+    /// After the checks and the start, as VQF splits its update: `gyro_step` and `acc_step`
+    /// on every sample, `mag_step` on the heading's clock and `rest_step` on the slow one;
+    /// the tilt and heading turns are applied together.
     pub fn step(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
         let mut fl = Flags::EMPTY;
         if !(dt.is_finite() && dt > 0.0) {
@@ -599,55 +612,22 @@ impl AfcfPlus {
         // moves it to the next sample that has one)
         s.mag_t += dt;
         let heading_now = mag_ok && s.mag_t + 0.25 * dt >= p.slow_period_s;
-        // gyro: the exact rotation of the bias-corrected rate over dt, q1 = q ⊗ exp(θ/2)
-        let th = if w_ok {
-            Vec3::new(
-                (w.x - s.bias.x) * dt,
-                (w.y - s.bias.y) * dt,
-                (w.z - s.bias.z) * dt,
-            )
-        } else {
-            Vec3::zeros()
-        };
-        let q1 = s.q.mul(&exp_half(&th));
-        let mut q = q1;
+        let q1 = Self::gyro_step(s, w, w_ok, dt);
         // the small corrections of this step, as one navigation-frame rotation vector applied
         // to q at the end (tilt about x and y, heading about z; the two are ~1e-4 rad, so
         // applying them together rather than one after the other differs by ~1e-8 rad)
-        let mut corr = Vec3::zeros();
-        let mut exact_tilt = false;
+        let mut t = Turn {
+            q: q1,
+            corr: Vec3::zeros(),
+            exact: false,
+        };
         if acc_ok {
-            // tilt: low-pass the navigation-frame specific force and turn the attitude so that
-            // the filtered vector points up (−z, NED). It pointed up, (0, 0, −acc_lp), after the
-            // last step, so the new vector is (k f_x, k f_y, −((1 − k) acc_lp − k f_z)).
-            let f_n = q1.rotate(f);
-            let lx = k_acc * f_n.x;
-            let ly = k_acc * f_n.y;
-            let nz = (1.0 - k_acc) * s.acc_lp - k_acc * f_n.z;
-            let xy2 = lx * lx + ly * ly;
-            if s.acc_lp > 1e-3 && nz > 0.0 && xy2 < 1e-4 * nz * nz {
-                // small angle (< 0.01 rad; it is k times the tilt of f, k ≈ dt/τ): the rotation
-                // vector taking the vector up is (−ly, lx, 0) / nz. 1/nz is taken as
-                // 1/acc_lp, known before this step; they differ by a factor 1 + O(k), a
-                // change of this step's gain by 0.1 % at most.
-                let inv = s.inv_acc_lp;
-                corr = Vec3::new(-ly * inv, lx * inv, 0.0);
-                // |(lx, ly, −nz)| = nz √(1 + (xy/nz)²)
-                let r2 = xy2 * inv * inv;
-                s.acc_lp = nz * (1.0 + r2 * (0.5 - r2 * 0.125));
-            } else {
-                let (qe, n) = Self::tilt_exact(&q1, &Vec3::new(lx, ly, -nz));
-                q = qe;
-                s.acc_lp = n;
-                exact_tilt = true;
-            }
-            s.inv_acc_lp = if s.acc_lp > 1e-3 { 1.0 / s.acc_lp } else { 0.0 };
+            Self::acc_step(s, &q1, f, k_acc, &mut t);
         }
         if slow {
             let v = s.settle_acc + dts * c.inv_tau[5];
             s.settle_acc = if v < 1.0 { v } else { 1.0 };
         }
-        // heading: about the navigation vertical only
         if mag_ok && !heading_now && s.mag_disturbed {
             fl.insert(Flags::MAG_REJECTED);
         }
@@ -664,117 +644,13 @@ impl AfcfPlus {
                 }
                 &self.mag_gains
             };
-            let k_mag = if s.settle_mag >= 1.0 {
-                mg.mag
-            } else {
-                gain(dtm / Self::tau_now(p.tau_mag_s, p.tau_start_mag_s, s.settle_mag))
-            };
-            // the field after this step's tilt turn, to first order in the turn (its second
-            // order is below 1e-8 rad)
-            let h_n = if exact_tilt {
-                q.rotate(h)
-            } else {
-                let h1 = q1.rotate(h);
-                Vec3::new(
-                    h1.x + corr.y * h1.z,
-                    h1.y - corr.x * h1.z,
-                    h1.z + corr.x * h1.y - corr.y * h1.x,
-                )
-            };
-            let n = math::sqrt(nh2);
-            let dip = h_n.z / n;
-            if !s.heading_init {
-                s.mag_norm = n;
-                s.mag_dip = dip;
-                s.test_norm = n;
-                s.test_dip = dip;
-                s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
-            }
-            s.test_norm += (n - s.test_norm) * mg.test;
-            s.test_dip += (dip - s.test_dip) * mg.test;
-            // how far the norm is off the reference, in units of the limit
-            let dn = (s.test_norm - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
-            let pass = dn <= 1.0 && (s.test_dip - s.mag_dip).abs() <= p.mag_dip_tol_rad;
-            s.mag_ok_t = if pass { s.mag_ok_t + dtm } else { 0.0 };
-            // while the tilt settles every field is used and the reference follows it (a
-            // start can be in a disturbance or with a wrong tilt, and so a wrong dip); tested
-            // from then on
-            let starting = s.settle_acc < 1.0;
-            let disturbed = !starting && s.mag_ok_t < MAG_MIN_UNDISTURBED_S;
-            s.mag_disturbed = disturbed;
-            // the heading settles with the time since the start
-            let v = s.settle_mag + dtm * c.inv_tau[6];
-            s.settle_mag = if v < 1.0 { v } else { 1.0 };
-            if disturbed {
+            if Self::mag_step(s, p, c, mg, &q1, h, nh2, dtm, &mut t) {
                 fl.insert(Flags::MAG_REJECTED);
-                Self::field_candidate(s, p, n, dip, dtm, mg.field_ref);
-            } else {
-                if s.heading_init {
-                    // heading error: the field's horizontal part should point north (+x).
-                    // e = sin(error) = h_n.y / |h_xy|, saturated beyond 90°. 1/|h_xy| starts
-                    // from the field's norm and the tracked dip (worked out beside the
-                    // attitude's chain; the two dips differ by the 0.15 limit at most), then
-                    // one Newton step toward the measured |h_xy|.
-                    let c2 = 1.0 - s.mag_dip * s.mag_dip;
-                    let y0 = 1.0 / (n * math::sqrt(if c2 > 1e-6 { c2 } else { 1e-6 }));
-                    let hxy2 = h_n.x * h_n.x + h_n.y * h_n.y;
-                    let inv_xy = y0 * (1.5 - 0.5 * hxy2 * y0 * y0);
-                    // unsettled: the whole angle, so that a heading far off is turned at
-                    // once rather than at the saturated rate (50 Hz, off the hot path)
-                    let e_turn = if s.settle_mag < 1.0 {
-                        math::atan2(h_n.y, h_n.x)
-                    } else if h_n.x > 0.0 {
-                        limit(h_n.y * inv_xy, 1.0)
-                    } else {
-                        h_n.y.signum()
-                    };
-                    // trust falls off linearly from half the norm limit to the limit, so
-                    // there is no cliff at the limit (measured in the first version of this
-                    // filter: a hard 10 % gate 1.73° mean on BROAD, this ramp 1.70°)
-                    let wgt = if starting || dn <= 0.5 {
-                        1.0
-                    } else {
-                        2.0 * (1.0 - dn)
-                    };
-                    // a turn of −e k about the vertical
-                    corr.z = -e_turn * k_mag * wgt;
-                } else if h_n.x * h_n.x + h_n.y * h_n.y > 1e-18 {
-                    q = exp_half(&corr).mul(&q);
-                    corr = Vec3::zeros();
-                    let half = -0.5 * math::atan2(h_n.y, h_n.x);
-                    q = Quat::new(math::cos(half), 0.0, 0.0, math::sin(half)).mul(&q);
-                    s.heading_init = true;
-                }
-                s.cand_t = 0.0;
-                let k_ref = if starting {
-                    gain(dtm / p.tau_start_s)
-                } else {
-                    mg.field_ref
-                };
-                s.mag_norm += (n - s.mag_norm) * k_ref;
-                s.mag_dip += (dip - s.mag_dip) * k_ref;
             }
         }
-        let q = exp_half(&corr).mul(&q);
-        // gyro bias: at rest the estimate follows the mean gyro reading
+        let q = exp_half(&t.corr).mul(&t.q);
         if w_ok && acc_ok && slow {
-            let (k_bias, k_rest) = (sg.bias_rest, sg.rest);
-            let lp = |m: &mut Vec3, v: &Vec3| {
-                m.x += (v.x - m.x) * k_rest;
-                m.y += (v.y - m.y) * k_rest;
-                m.z += (v.z - m.z) * k_rest;
-            };
-            lp(&mut s.rest_w, w);
-            lp(&mut s.rest_f, f);
-            let still = within(w, &s.rest_w, p.rest_gyro_rad_s)
-                & within(f, &s.rest_f, p.rest_acc_m_s2)
-                & within(w, &s.bias, p.rest_gyro_rad_s);
-            s.rest_t = if still { s.rest_t + dts } else { 0.0 };
-            if s.rest_t >= p.rest_s {
-                let m = p.bias_max_rad_s;
-                let b = |b: f64, w: f64| limit(b + (w - b) * k_bias, m);
-                s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
-            }
+            Self::rest_step(s, p, sg, w, f, dts);
         }
         if slow {
             // the tilt gain follows the settledness and the rest detector
@@ -786,6 +662,186 @@ impl AfcfPlus {
             return self.estimate(fl);
         }
         self.finish_renormalised(q, n2, fl)
+    }
+
+    /// Gyro stage: the exact rotation of the bias-corrected rate over `dt`,
+    /// `q ⊗ exp(θ/2)` (no rotation for an invalid reading).
+    #[inline(always)]
+    fn gyro_step(s: &State, w: &Vec3, w_ok: bool, dt: f64) -> Quat {
+        let th = if w_ok {
+            Vec3::new(
+                (w.x - s.bias.x) * dt,
+                (w.y - s.bias.y) * dt,
+                (w.z - s.bias.z) * dt,
+            )
+        } else {
+            Vec3::zeros()
+        };
+        s.q.mul(&exp_half(&th))
+    }
+
+    /// Accelerometer stage: low-pass the navigation-frame specific force and turn the
+    /// attitude so that the filtered vector points up (−z, NED); a small turn goes into
+    /// `t.corr`, a large one is applied to `t.q` exactly.
+    #[inline(always)]
+    fn acc_step(s: &mut State, q1: &Quat, f: &Vec3, k_acc: f64, t: &mut Turn) {
+        // it pointed up, (0, 0, −acc_lp), after the last step, so the new vector is
+        // (k f_x, k f_y, −((1 − k) acc_lp − k f_z))
+        let f_n = q1.rotate(f);
+        let lx = k_acc * f_n.x;
+        let ly = k_acc * f_n.y;
+        let nz = (1.0 - k_acc) * s.acc_lp - k_acc * f_n.z;
+        let xy2 = lx * lx + ly * ly;
+        if s.acc_lp > 1e-3 && nz > 0.0 && xy2 < 1e-4 * nz * nz {
+            // small angle (< 0.01 rad; it is k times the tilt of f, k ≈ dt/τ): the rotation
+            // vector taking the vector up is (−ly, lx, 0) / nz. 1/nz is taken as 1/acc_lp,
+            // known before this step; they differ by a factor 1 + O(k), a change of this
+            // step's gain by 0.1 % at most.
+            let inv = s.inv_acc_lp;
+            t.corr = Vec3::new(-ly * inv, lx * inv, 0.0);
+            // |(lx, ly, −nz)| = nz √(1 + (xy/nz)²)
+            let r2 = xy2 * inv * inv;
+            s.acc_lp = nz * (1.0 + r2 * (0.5 - r2 * 0.125));
+        } else {
+            let (qe, n) = Self::tilt_exact(q1, &Vec3::new(lx, ly, -nz));
+            t.q = qe;
+            s.acc_lp = n;
+            t.exact = true;
+        }
+        s.inv_acc_lp = if s.acc_lp > 1e-3 { 1.0 / s.acc_lp } else { 0.0 };
+    }
+
+    /// Magnetometer stage, on the heading's own clock (interval `dtm`): the field's verdict
+    /// against the reference, then a turn about the navigation vertical toward north into
+    /// `t.corr.z` (or the first heading, applied to `t.q`). Returns whether the field was
+    /// rejected.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn mag_step(
+        s: &mut State,
+        p: &Params,
+        c: &Coefficients,
+        mg: &SlowGains,
+        q1: &Quat,
+        h: &Vec3,
+        nh2: f64,
+        dtm: f64,
+        t: &mut Turn,
+    ) -> bool {
+        let k_mag = if s.settle_mag >= 1.0 {
+            mg.mag
+        } else {
+            gain(dtm / Self::tau_now(p.tau_mag_s, p.tau_start_mag_s, s.settle_mag))
+        };
+        // the field after this step's tilt turn, to first order in the turn (its second
+        // order is below 1e-8 rad)
+        let h_n = if t.exact {
+            t.q.rotate(h)
+        } else {
+            let h1 = q1.rotate(h);
+            let corr = &t.corr;
+            Vec3::new(
+                h1.x + corr.y * h1.z,
+                h1.y - corr.x * h1.z,
+                h1.z + corr.x * h1.y - corr.y * h1.x,
+            )
+        };
+        let n = math::sqrt(nh2);
+        let dip = h_n.z / n;
+        if !s.heading_init {
+            s.mag_norm = n;
+            s.mag_dip = dip;
+            s.test_norm = n;
+            s.test_dip = dip;
+            s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
+        }
+        s.test_norm += (n - s.test_norm) * mg.test;
+        s.test_dip += (dip - s.test_dip) * mg.test;
+        // how far the norm is off the reference, in units of the limit
+        let dn = (s.test_norm - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
+        let pass = dn <= 1.0 && (s.test_dip - s.mag_dip).abs() <= p.mag_dip_tol_rad;
+        s.mag_ok_t = if pass { s.mag_ok_t + dtm } else { 0.0 };
+        // while the tilt settles every field is used and the reference follows it (a start
+        // can be in a disturbance or with a wrong tilt, and so a wrong dip); tested from then
+        // on
+        let starting = s.settle_acc < 1.0;
+        let disturbed = !starting && s.mag_ok_t < MAG_MIN_UNDISTURBED_S;
+        s.mag_disturbed = disturbed;
+        // the heading settles with the time since the start
+        let v = s.settle_mag + dtm * c.inv_tau[6];
+        s.settle_mag = if v < 1.0 { v } else { 1.0 };
+        if disturbed {
+            Self::field_candidate(s, p, n, dip, dtm, mg.field_ref);
+            return true;
+        }
+        if s.heading_init {
+            // heading error: the field's horizontal part should point north (+x).
+            // e = sin(error) = h_n.y / |h_xy|, saturated beyond 90°. 1/|h_xy| starts from the
+            // field's norm and the tracked dip (worked out beside the attitude's chain; the
+            // two dips differ by the 0.15 limit at most), then one Newton step toward the
+            // measured |h_xy|.
+            let c2 = 1.0 - s.mag_dip * s.mag_dip;
+            let y0 = 1.0 / (n * math::sqrt(if c2 > 1e-6 { c2 } else { 1e-6 }));
+            let hxy2 = h_n.x * h_n.x + h_n.y * h_n.y;
+            let inv_xy = y0 * (1.5 - 0.5 * hxy2 * y0 * y0);
+            // unsettled: the whole angle, so that a heading far off is turned at once rather
+            // than at the saturated rate (50 Hz, off the hot path)
+            let e_turn = if s.settle_mag < 1.0 {
+                math::atan2(h_n.y, h_n.x)
+            } else if h_n.x > 0.0 {
+                limit(h_n.y * inv_xy, 1.0)
+            } else {
+                h_n.y.signum()
+            };
+            // trust falls off linearly from half the norm limit to the limit, so there is no
+            // cliff at the limit (measured in the first version of this filter: a hard 10 %
+            // gate 1.73° mean on BROAD, this ramp 1.70°)
+            let wgt = if starting || dn <= 0.5 {
+                1.0
+            } else {
+                2.0 * (1.0 - dn)
+            };
+            // a turn of −e k about the vertical
+            t.corr.z = -e_turn * k_mag * wgt;
+        } else if h_n.x * h_n.x + h_n.y * h_n.y > 1e-18 {
+            let q = exp_half(&t.corr).mul(&t.q);
+            t.corr = Vec3::zeros();
+            let half = -0.5 * math::atan2(h_n.y, h_n.x);
+            t.q = Quat::new(math::cos(half), 0.0, 0.0, math::sin(half)).mul(&q);
+            s.heading_init = true;
+        }
+        s.cand_t = 0.0;
+        let k_ref = if starting {
+            gain(dtm / p.tau_start_s)
+        } else {
+            mg.field_ref
+        };
+        s.mag_norm += (n - s.mag_norm) * k_ref;
+        s.mag_dip += (dip - s.mag_dip) * k_ref;
+        false
+    }
+
+    /// Rest stage, once per slow step (interval `dts`): the rest detector, and at rest the
+    /// bias estimate following the mean gyro reading.
+    #[inline(always)]
+    fn rest_step(s: &mut State, p: &Params, sg: &SlowGains, w: &Vec3, f: &Vec3, dts: f64) {
+        let (k_bias, k_rest) = (sg.bias_rest, sg.rest);
+        let lp = |m: &mut Vec3, v: &Vec3| {
+            m.x += (v.x - m.x) * k_rest;
+            m.y += (v.y - m.y) * k_rest;
+            m.z += (v.z - m.z) * k_rest;
+        };
+        lp(&mut s.rest_w, w);
+        lp(&mut s.rest_f, f);
+        let still = within(w, &s.rest_w, p.rest_gyro_rad_s)
+            & within(f, &s.rest_f, p.rest_acc_m_s2)
+            & within(w, &s.bias, p.rest_gyro_rad_s);
+        s.rest_t = if still { s.rest_t + dts } else { 0.0 };
+        if s.rest_t >= p.rest_s {
+            let m = p.bias_max_rad_s;
+            let b = |b: f64, w: f64| limit(b + (w - b) * k_bias, m);
+            s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
+        }
     }
 
     /// `|q|` drifted by more than 1e-12 (rounding over many steps, a large correction): one
