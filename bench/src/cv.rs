@@ -75,6 +75,9 @@ pub struct Run {
     pub incl_conv: Option<f64>,
     /// The recording's length after the crop, s (a run that never converges counts as this).
     pub length_s: f64,
+    /// The settled flags: `[tilt, heading]`, each (samples flagged, of those within the
+    /// convergence limit, first time flagged).
+    pub settled: [(u64, u64, Option<f64>); 2],
 }
 
 /// Runs per trial and start: `table[trial][start]`, in the order of the trials and [`STARTS`].
@@ -126,6 +129,18 @@ pub fn runs(make: &dyn Fn() -> Box<dyn AttitudeFilter>, rec: &Recording) -> Vec<
                 heading_conv: r.heading_converged_s,
                 incl_conv: r.inclination_converged_s,
                 length_s,
+                settled: [
+                    (
+                        r.tilt_settled_samples,
+                        r.tilt_settled_within,
+                        r.tilt_settled_s,
+                    ),
+                    (
+                        r.heading_settled_samples,
+                        r.heading_settled_within,
+                        r.heading_settled_s,
+                    ),
+                ],
             }
         })
         .collect()
@@ -280,6 +295,89 @@ pub fn summarise(t: &Table, vqf: &Table, names: &[String]) -> Vec<StartSummary> 
         .collect()
 }
 
+/// The settled flags of a table at one start, for one axis (0 tilt, 1 heading).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SettledSummary {
+    pub start: String,
+    pub axis: &'static str,
+    /// Flagged samples within the limit, of all flagged samples (pooled over the trials).
+    pub precision: f64,
+    pub flagged_samples: u64,
+    /// Median over the runs where both happened: first flagged minus the truth's
+    /// convergence time, s (negative: flagged before the truth converged).
+    pub median_delay_s: f64,
+    /// Runs flagged at some time, of the trials; runs whose truth converged but never flagged.
+    pub runs_flagged: usize,
+    pub runs_missed: usize,
+}
+
+/// Per start and axis: the settled flags' precision against the truth and their delay.
+pub fn settled_summary(t: &Table) -> Vec<SettledSummary> {
+    let mut out = Vec::new();
+    for (s, st) in STARTS.iter().enumerate() {
+        for (axis, name) in ["tilt", "heading"].into_iter().enumerate() {
+            let (mut n, mut ok, mut delays, mut flagged, mut missed) = (0, 0, Vec::new(), 0, 0);
+            for row in t {
+                let r = &row[s];
+                let (rn, rok, first) = r.settled[axis];
+                n += rn;
+                ok += rok;
+                let conv = if axis == 0 {
+                    r.incl_conv
+                } else {
+                    r.heading_conv
+                };
+                flagged += usize::from(rn > 0);
+                match (first, conv) {
+                    (Some(f), Some(c)) => delays.push(f - c),
+                    (None, Some(_)) if !matches!(st, StartKind::RestartEvery(_)) => missed += 1,
+                    _ => {}
+                }
+            }
+            out.push(SettledSummary {
+                start: st.label(),
+                axis: name,
+                precision: ok as f64 / n as f64,
+                flagged_samples: n,
+                median_delay_s: if delays.is_empty() {
+                    f64::NAN
+                } else {
+                    accuracy::median(delays)
+                },
+                runs_flagged: flagged,
+                runs_missed: missed,
+            });
+        }
+    }
+    out
+}
+
+/// The settled flags' table: per start and axis, precision, flagged samples, median delay.
+pub fn settled_markdown(t: &Table) -> String {
+    let mut s = format!(
+        "\n### The settled flags against the truth\n\nPrecision: of the samples with the flag \
+         set, those within {}° (tilt) or {}° (heading) of the truth. Delay: the first flagged \
+         sample minus the truth's convergence time (within the limit and staying there for {} s), \
+         median over the runs with both.\n\n| start | axis | precision | flagged samples | median delay s | runs flagged | converged, never flagged |\n|---|---|---:|---:|---:|---:|---:|\n",
+        eval::INCLINATION_CONVERGED_DEG,
+        eval::HEADING_CONVERGED_DEG,
+        eval::CONVERGED_HOLD_S
+    );
+    for m in settled_summary(t) {
+        s += &format!(
+            "| {} | {} | {:.2} % | {} | {:.1} | {} | {} |\n",
+            m.start,
+            m.axis,
+            100.0 * m.precision,
+            m.flagged_samples,
+            m.median_delay_s,
+            m.runs_flagged,
+            m.runs_missed
+        );
+    }
+    s
+}
+
 /// The held-out report as Markdown: per trial and start RMSE, VQF's, the ratio; then the
 /// per-start summary.
 pub fn markdown(t: &Table, vqf: &Table, names: &[String], title: &str) -> String {
@@ -384,6 +482,7 @@ pub fn report(trials: &[Recording], k: usize) -> (String, serde_json::Value) {
         &names,
         "afcf-plus held out, VQF on the same runs",
     );
+    md += &settled_markdown(&held.table);
     let per_trial: Vec<serde_json::Value> = names
         .iter()
         .enumerate()
@@ -409,6 +508,7 @@ pub fn report(trials: &[Recording], k: usize) -> (String, serde_json::Value) {
         "chosen": held.chosen.iter().map(|&c| g[c]).collect::<Vec<_>>(),
         "trials": per_trial,
         "summary": summarise(&held.table, &vqf, &names),
+        "settled": settled_summary(&held.table),
     });
     (md, json)
 }

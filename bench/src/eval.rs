@@ -10,7 +10,7 @@
 
 use margbus_filters::math::DEG;
 use margbus_filters::metrics::{broad_errors, convergence_time, ned_to_enu, Rms};
-use margbus_filters::{AttitudeFilter, Quat};
+use margbus_filters::{AttitudeFilter, Flags, Quat};
 use margbus_publisher::Recording;
 use serde::Serialize;
 
@@ -187,6 +187,18 @@ pub struct Report {
     /// Total error (deg) at [`ERROR_AT_S`] after the filter's first sample, keyed by the
     /// time (`"1"`, `"2"`, `"5"`, `"10"`): the first sample with ground truth at or after it.
     pub error_at_s: std::collections::BTreeMap<String, Option<f64>>,
+    /// The settled flags against the truth: samples with ground truth and the flag set, and
+    /// of those the ones within [`INCLINATION_CONVERGED_DEG`] (tilt) or
+    /// [`HEADING_CONVERGED_DEG`] (heading).
+    pub tilt_settled_samples: u64,
+    pub tilt_settled_within: u64,
+    pub heading_settled_samples: u64,
+    pub heading_settled_within: u64,
+    /// Time after the filter's first sample (s) when `TILT_SETTLED` was first set (on a
+    /// sample with ground truth); `None` if never or with restarts.
+    pub tilt_settled_s: Option<f64>,
+    /// The same for `HEADING_SETTLED`.
+    pub heading_settled_s: Option<f64>,
     /// Filter resets of `--restart-every` (0 without it).
     pub restarts: usize,
     /// Rows processed (one estimate each).
@@ -259,6 +271,7 @@ fn evaluate_restarting(
     let mut out: Vec<Quat> = Vec::with_capacity(rows.len());
     let mut errors_until_tq = Vec::new();
     let mut prev = Quat::IDENTITY;
+    let mut settled = [(0u64, 0u64, None::<f64>); 2];
     for (k, r) in rows.iter().enumerate() {
         let dt = if k == 0 { dt0 } else { r.t_s - rows[k - 1].t_s };
         if r.t_s >= next_restart {
@@ -280,6 +293,20 @@ fn evaluate_restarting(
         if let Some(q_ref) = r.q_sensor_to_enu {
             let (e_tot, e_head, e_incl) = broad_errors(&q, &q_ref);
             errors.push((r.t_s - t_start, e_head / DEG, e_incl / DEG, e_tot / DEG));
+            for (i, (flag, e, limit)) in [
+                (Flags::TILT_SETTLED, e_incl, INCLINATION_CONVERGED_DEG),
+                (Flags::HEADING_SETTLED, e_head, HEADING_CONVERGED_DEG),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                if est.flags.contains(flag) {
+                    let s = &mut settled[i];
+                    s.0 += 1;
+                    s.1 += u64::from(e / DEG <= limit);
+                    s.2.get_or_insert(r.t_s - t_start);
+                }
+            }
             if first_error.is_nan() {
                 first_error = e_tot / DEG;
                 first_truth = r.t_s;
@@ -322,6 +349,12 @@ fn evaluate_restarting(
             CONVERGED_HOLD_S,
         ),
         error_at_s,
+        tilt_settled_samples: settled[0].0,
+        tilt_settled_within: settled[0].1,
+        heading_settled_samples: settled[1].0,
+        heading_settled_within: settled[1].1,
+        tilt_settled_s: settled[0].2.filter(|_| restart_every_s.is_none()),
+        heading_settled_s: settled[1].2.filter(|_| restart_every_s.is_none()),
         restarts,
         samples: rows.len(),
         rmse_samples: tot.count(),

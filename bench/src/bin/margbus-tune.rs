@@ -229,6 +229,13 @@ mod plus_cv {
                 },
             ),
             (
+                "no bias estimate in motion",
+                Params {
+                    tau_bias_motion_s: 1e9,
+                    ..d
+                },
+            ),
+            (
                 "the tilt at rest as slow as in motion",
                 Params {
                     tau_acc_rest_s: 1e9,

@@ -28,9 +28,19 @@
 //!   taken once it has stayed consistent for `mag_recover_s` while the unit turned (≥ 20°/s):
 //!   a magnet carried with the sensor is never consistent while turning, so it is never taken.
 //! - **Gyro bias:** at rest (gyro and specific force steady for `rest_s`) the bias follows the
-//!   mean gyro reading with time constant `tau_bias_rest_s`. There is no bias estimate in
-//!   motion: the two that were tried (integrals on the tilt's and the heading's corrections)
-//!   did not improve the held-out figures and went.
+//!   mean gyro reading with time constant `tau_bias_rest_s`. In motion, once the tilt has
+//!   settled, it follows the bias error seen in the tilt's corrections (VQF's measurement:
+//!   the correction rate of a first-order tilt loop is the bias error low-passed through the
+//!   attitude's rotation, so that rotation is low-passed beside it) with time constant
+//!   `tau_bias_motion_s`. Started in motion there is no rest to learn the bias from, and
+//!   without this the tilt carries the bias times `tau_acc_s` (0.2–0.5°/s on BROAD: 1–2.5°).
+//!
+//! - **Settled flags** (`TILT_SETTLED`, `HEADING_SETTLED`), from the filter's own evidence:
+//!   the tilt error its corrections imply and the heading's correction angle, each averaged
+//!   over 2 s, stay within half the promise (1°, 2.5°) for 1 s. The tilt's evidence counts
+//!   only at rest or once its time constant is twice the averaging's (before, in motion, it
+//!   follows the specific force too closely to say anything); the heading's needs the tilt
+//!   settled and a trusted field within 10 s. `docs/accuracy.md` has how often they are right.
 //!
 //! All gains come from time constants in seconds, so one parameter set serves any rate.
 //!
@@ -71,6 +81,10 @@ pub struct Params {
     pub rest_s: f64,
     /// Bias time constant at rest, s.
     pub tau_bias_rest_s: f64,
+    /// Bias time constant in motion, s: how fast the estimate follows the bias error seen in
+    /// the tilt's corrections. 20 s is three to four times the tilt's 5–6 s: a
+    /// proportional-integral loop around a first-order one is critically damped at four.
+    pub tau_bias_motion_s: f64,
     /// Largest bias estimate, rad/s per axis.
     pub bias_max_rad_s: f64,
     /// Magnetic disturbance: the field's norm limit, relative to the tracked norm.
@@ -108,13 +122,14 @@ pub struct Params {
 impl Default for Params {
     fn default() -> Self {
         Params {
-            tau_acc_s: 5.0,
+            tau_acc_s: 6.0,
             tau_mag_s: 10.0,
             tau_acc_rest_s: 1.0,
             rest_gyro_rad_s: 2.0 * math::DEG,
             rest_acc_m_s2: 0.5,
             rest_s: 1.5,
             tau_bias_rest_s: 6.0,
+            tau_bias_motion_s: 20.0,
             bias_max_rad_s: 2.0 * math::DEG,
             mag_norm_tol: 0.1,
             mag_dip_tol_rad: 0.15,
@@ -142,6 +157,7 @@ impl Params {
             (self.rest_acc_m_s2, "rest_acc_m_s2"),
             (self.rest_s, "rest_s"),
             (self.tau_bias_rest_s, "tau_bias_rest_s"),
+            (self.tau_bias_motion_s, "tau_bias_motion_s"),
             (self.bias_max_rad_s, "bias_max_rad_s"),
             (self.mag_norm_tol, "mag_norm_tol"),
             (self.mag_dip_tol_rad, "mag_dip_tol_rad"),
@@ -209,6 +225,26 @@ pub struct State {
     cand_t: f64,
     /// Time since the slow stage (rest, settling, bias) last ran, s.
     slow_t: f64,
+    /// The tilt corrections since the slow stage last ran (navigation frame, rad).
+    corr_sum: Vec3,
+    /// The bias in motion: the first two rows of the attitude's rotation matrix (body →
+    /// navigation) and the same rows times the bias estimate, low-passed as the tilt is.
+    r_lp: [f64; 6],
+    rb_lp: [f64; 2],
+    /// The settled flags' evidence: the tilt error the corrections imply (navigation x and y,
+    /// rad) and the heading's correction angle (rad), each averaged over
+    /// [`TAU_SETTLED_TEST_S`]; how long each has been within its limit (s); the time since the
+    /// field was last trusted (s); the flags.
+    tilt_err: [f64; 2],
+    heading_err: f64,
+    tilt_ok_t: f64,
+    heading_ok_t: f64,
+    mag_untrusted_t: f64,
+    tilt_settled: bool,
+    heading_settled: bool,
+    /// `ATTITUDE_VALID`, `HEADING_VALID` and the settled flags as the four booleans say,
+    /// refreshed on the steps that can change them.
+    status: Flags,
     /// Time since the heading stage last ran, s, and its last field verdict. The heading
     /// stage runs on the first fresh field at least `slow_period_s` after the last one: at a
     /// full-rate field that is the slow stage's sample; at a magnetometer's own rate, each
@@ -240,6 +276,17 @@ impl State {
         cand_dip: 0.0,
         cand_t: 0.0,
         slow_t: 0.0,
+        corr_sum: Vec3::new(0.0, 0.0, 0.0),
+        r_lp: [0.0; 6],
+        rb_lp: [0.0; 2],
+        tilt_err: [0.0; 2],
+        heading_err: 0.0,
+        tilt_ok_t: 0.0,
+        heading_ok_t: 0.0,
+        mag_untrusted_t: 0.0,
+        tilt_settled: false,
+        heading_settled: false,
+        status: Flags::EMPTY,
         mag_t: 0.0,
         mag_disturbed: false,
     };
@@ -250,6 +297,7 @@ impl State {
 struct Coefficients {
     /// (acc, mag, bias at rest, rest low-pass, field reference, tilt ramp, heading ramp)
     inv_tau: [f64; 7],
+    inv_tau_bias_motion: f64,
 }
 
 /// A field that passes the reference's test is trusted only after it has passed for this
@@ -266,6 +314,26 @@ const TAU_MAG_TEST_S: f64 = 0.05;
 /// least this fast (the rest detector's gyro), rad/s (VQF's 20°/s): at rest any field is
 /// consistent with itself.
 const MAG_NEW_MIN_RATE_RAD_S: f64 = 20.0 * math::DEG;
+
+/// The settled flags' evidence is averaged with this time constant, s: long enough that the
+/// corrections of a vibration or a push average out, short against the tilt's own.
+const TAU_SETTLED_TEST_S: f64 = 2.0;
+
+/// The tilt is settled once the error its corrections imply has stayed within this for
+/// [`SETTLED_HOLD_S`] (rad, 1°: half the 2° a controller is promised), and unsettled when it
+/// leaves twice this.
+const TILT_SETTLED_RAD: f64 = 1.0 * math::DEG;
+
+/// The heading is settled once its averaged correction angle has stayed within this for
+/// [`SETTLED_HOLD_S`] (rad, 2.5°: half the 5° promised), and unsettled beyond twice this.
+const HEADING_SETTLED_RAD: f64 = 2.5 * math::DEG;
+
+/// How long the evidence must hold before a flag is set, s.
+const SETTLED_HOLD_S: f64 = 1.0;
+
+/// The heading stays settled without a trusted field for this long, s: the gyro alone holds
+/// it, and a bias error of 0.25°/s (BROAD's) turns it by 2.5° in 10 s.
+const HEADING_UNTRUSTED_MAX_S: f64 = 10.0;
 
 /// Time constant of the rest detector's low-pass, s.
 const TAU_REST_LP_S: f64 = 0.5;
@@ -315,6 +383,7 @@ struct TiltGain {
     dt: f64,
     settle: f64,
     rest: bool,
+    tau: f64,
     k: f64,
 }
 
@@ -323,6 +392,7 @@ impl TiltGain {
         dt: f64::NAN,
         settle: 0.0,
         rest: false,
+        tau: f64::NAN,
         k: 0.0,
     };
 
@@ -339,6 +409,7 @@ impl TiltGain {
             dt,
             settle,
             rest,
+            tau,
             k: gain(dt / tau),
         };
     }
@@ -347,6 +418,39 @@ impl TiltGain {
     fn follow(&mut self, p: &Params, settle: f64, rest: bool) {
         if settle != self.settle || rest != self.rest {
             self.set(p, self.dt, settle, rest);
+        }
+    }
+}
+
+/// The tilt's gain over a slow interval `dts` at time constant `tau`, for the bias in motion
+/// and the tilt's evidence, with the inverses they use.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SlowTilt {
+    dts: f64,
+    tau: f64,
+    k: f64,
+    inv_k: f64,
+    inv_dts: f64,
+}
+
+impl SlowTilt {
+    const NONE: SlowTilt = SlowTilt {
+        dts: f64::NAN,
+        tau: f64::NAN,
+        k: 0.0,
+        inv_k: 0.0,
+        inv_dts: 0.0,
+    };
+
+    #[cold]
+    fn new(dts: f64, tau: f64) -> SlowTilt {
+        let k = gain(dts / tau);
+        SlowTilt {
+            dts,
+            tau,
+            k,
+            inv_k: 1.0 / k,
+            inv_dts: 1.0 / dts,
         }
     }
 }
@@ -370,6 +474,7 @@ pub struct AfcfPlus {
     /// that a start neither allocates nor can fail).
     first: Afcf,
     tilt_gain: TiltGain,
+    slow_tilt: SlowTilt,
     slow_gains: SlowGains,
     /// The same gains for the heading stage's own interval (equal to `slow_gains` at a
     /// full-rate field, so then never worked out).
@@ -466,6 +571,7 @@ impl AfcfPlus {
                 1.0 / p.ramp_s,
                 1.0 / p.ramp_mag_s,
             ],
+            inv_tau_bias_motion: 1.0 / p.tau_bias_motion_s,
         };
         Ok(AfcfPlus {
             p,
@@ -473,6 +579,7 @@ impl AfcfPlus {
             s: State::POWER_ON,
             first: Afcf::new(afcf::Params::default())?,
             tilt_gain: TiltGain::NONE,
+            slow_tilt: SlowTilt::NONE,
             slow_gains: SlowGains::NONE,
             mag_gains: SlowGains::NONE,
         })
@@ -491,12 +598,9 @@ impl AfcfPlus {
     }
 
     fn estimate(&self, flags: Flags) -> Estimate {
-        let mut flags = flags;
-        flags.set(Flags::ATTITUDE_VALID, self.s.init);
-        flags.set(Flags::HEADING_VALID, self.s.heading_init);
         Estimate {
             q: self.s.q,
-            flags,
+            flags: flags | self.s.status,
             mu_a: f64::NAN,
             mu_m: f64::NAN,
             e_a: f64::NAN,
@@ -524,6 +628,7 @@ impl AfcfPlus {
             s.test_dip = s.mag_dip;
             s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
         }
+        Self::refresh_status(s);
     }
 
     /// The tilt correction for a large angle (after a start at a low rate, or a filtered
@@ -623,6 +728,8 @@ impl AfcfPlus {
         };
         if acc_ok {
             Self::acc_step(s, &q1, f, k_acc, &mut t);
+            s.corr_sum.x += t.corr.x;
+            s.corr_sum.y += t.corr.y;
         }
         if slow {
             let v = s.settle_acc + dts * c.inv_tau[5];
@@ -649,12 +756,24 @@ impl AfcfPlus {
             }
         }
         let q = exp_half(&t.corr).mul(&t.q);
+        if t.exact {
+            Self::unsettle_tilt(s);
+        }
         if w_ok && acc_ok && slow {
             Self::rest_step(s, p, sg, w, f, dts);
+            // the tilt's gain over the slow interval (at a fixed rate and settled: worked out once)
+            let tau = self.tilt_gain.tau;
+            if !(self.slow_tilt.dts == dts && self.slow_tilt.tau == tau) {
+                self.slow_tilt = SlowTilt::new(dts, tau);
+            }
+            Self::motion_bias_step(s, p, c, &q, &self.slow_tilt);
         }
         if slow {
             // the tilt gain follows the settledness and the rest detector
             self.tilt_gain.follow(p, s.settle_acc, s.rest_t >= p.rest_s);
+        }
+        if slow | heading_now | t.exact {
+            Self::refresh_status(s);
         }
         let n2 = q.norm_squared();
         if (n2 - 1.0).abs() < 1e-12 {
@@ -771,9 +890,14 @@ impl AfcfPlus {
         let v = s.settle_mag + dtm * c.inv_tau[6];
         s.settle_mag = if v < 1.0 { v } else { 1.0 };
         if disturbed {
+            s.mag_untrusted_t += dtm;
+            if s.mag_untrusted_t >= HEADING_UNTRUSTED_MAX_S {
+                s.heading_settled = false;
+            }
             Self::field_candidate(s, p, n, dip, dtm, mg.field_ref);
             return true;
         }
+        s.mag_untrusted_t = 0.0;
         if s.heading_init {
             // heading error: the field's horizontal part should point north (+x).
             // e = sin(error) = h_n.y / |h_xy|, saturated beyond 90°. 1/|h_xy| starts from the
@@ -803,6 +927,7 @@ impl AfcfPlus {
             };
             // a turn of −e k about the vertical
             t.corr.z = -e_turn * k_mag * wgt;
+            Self::heading_evidence(s, e_turn, dtm);
         } else if h_n.x * h_n.x + h_n.y * h_n.y > 1e-18 {
             let q = exp_half(&t.corr).mul(&t.q);
             t.corr = Vec3::zeros();
@@ -841,6 +966,121 @@ impl AfcfPlus {
             let m = p.bias_max_rad_s;
             let b = |b: f64, w: f64| limit(b + (w - b) * k_bias, m);
             s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
+        }
+    }
+
+    /// Bias in motion, once per slow step (VQF's measurement): the tilt loop is a first-order
+    /// low-pass, so its correction rate is `−LP(R (b − b̂))` with `R` the attitude's rotation;
+    /// with `LP(R)` and `LP(R b̂)` carried beside it, `−rate + LP(R b̂) − LP(R) b̂` is the bias
+    /// error seen through `LP(R)`, and b̂ follows it by gradient steps. Not at rest (the rest
+    /// estimate holds then) and not while the tilt settles (its corrections are then the
+    /// start's error, not the gyro's).
+    #[inline(always)]
+    fn motion_bias_step(s: &mut State, p: &Params, c: &Coefficients, q: &Quat, st: &SlowTilt) {
+        let (dts, k) = (st.dts, st.k);
+        let sum = s.corr_sum;
+        s.corr_sum = Vec3::zeros();
+        let (w, x, y, z) = (q.w, q.x, q.y, q.z);
+        let r = [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ];
+        let b = s.bias;
+        let rb = [
+            r[0] * b.x + r[1] * b.y + r[2] * b.z,
+            r[3] * b.x + r[4] * b.y + r[5] * b.z,
+        ];
+        for (m, v) in s.r_lp.iter_mut().zip(r) {
+            *m += (v - *m) * k;
+        }
+        for (m, v) in s.rb_lp.iter_mut().zip(rb) {
+            *m += (v - *m) * k;
+        }
+        let inv = st.inv_dts;
+        Self::tilt_evidence(s, p, &sum, st.inv_k, dts);
+        if s.rest_t >= p.rest_s || s.settle_acc < 1.0 {
+            return;
+        }
+        let m = &s.r_lp;
+        let ex = -sum.x * inv + s.rb_lp[0] - (m[0] * b.x + m[1] * b.y + m[2] * b.z);
+        let ey = -sum.y * inv + s.rb_lp[1] - (m[3] * b.x + m[4] * b.y + m[5] * b.z);
+        let g = dts * c.inv_tau_bias_motion;
+        let lim = p.bias_max_rad_s;
+        s.bias = Vec3::new(
+            limit(b.x + g * (m[0] * ex + m[3] * ey), lim),
+            limit(b.y + g * (m[1] * ex + m[4] * ey), lim),
+            limit(b.z + g * (m[2] * ex + m[5] * ey), lim),
+        );
+    }
+
+    /// The tilt's settled flag, once per slow step: the corrections since the last, times
+    /// the tilt's time constant over the interval (`tau_per_step` = τ/dts, so that `sum × tau_per_step` is the
+    /// error the filtered vector was off by on average), averaged over
+    /// [`TAU_SETTLED_TEST_S`]. Set once within [`TILT_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
+    /// while at rest or with the tilt's time constant at least twice the averaging's (before,
+    /// in motion, the filter follows the specific force too closely for its corrections to
+    /// say anything); cleared beyond twice the limit or on a large (exact) turn.
+    #[inline(always)]
+    fn tilt_evidence(s: &mut State, p: &Params, sum: &Vec3, tau_per_step: f64, dts: f64) {
+        let kt = dts * (1.0 / TAU_SETTLED_TEST_S);
+        s.tilt_err[0] += (sum.x * tau_per_step - s.tilt_err[0]) * kt;
+        s.tilt_err[1] += (sum.y * tau_per_step - s.tilt_err[1]) * kt;
+        let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
+        let may = s.rest_t >= p.rest_s || tau_per_step * dts >= 2.0 * TAU_SETTLED_TEST_S;
+        s.tilt_ok_t = if may && e2 <= TILT_SETTLED_RAD * TILT_SETTLED_RAD {
+            s.tilt_ok_t + dts
+        } else {
+            0.0
+        };
+        if s.tilt_ok_t >= SETTLED_HOLD_S {
+            s.tilt_settled = true;
+        } else if e2 > 4.0 * TILT_SETTLED_RAD * TILT_SETTLED_RAD {
+            s.tilt_settled = false;
+            s.heading_settled = false;
+        }
+    }
+
+    /// The status flags from the state's booleans.
+    #[inline(always)]
+    fn refresh_status(s: &mut State) {
+        let mut f = Flags::EMPTY;
+        f.set(Flags::ATTITUDE_VALID, s.init);
+        f.set(Flags::HEADING_VALID, s.heading_init);
+        f.set(Flags::TILT_SETTLED, s.tilt_settled);
+        f.set(Flags::HEADING_SETTLED, s.heading_settled);
+        s.status = f;
+    }
+
+    /// A large (exact) tilt turn: the tilt is not settled.
+    #[cold]
+    fn unsettle_tilt(s: &mut State) {
+        s.tilt_settled = false;
+        s.heading_settled = false;
+        s.tilt_ok_t = 0.0;
+        s.heading_ok_t = 0.0;
+    }
+
+    /// The heading's settled flag, on each trusted field: its correction angle averaged over
+    /// [`TAU_SETTLED_TEST_S`]; set once within [`HEADING_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
+    /// with the tilt settled; cleared beyond twice the limit, when the tilt is not settled,
+    /// or after [`HEADING_UNTRUSTED_MAX_S`] without a trusted field (in `mag_step`).
+    #[inline(always)]
+    fn heading_evidence(s: &mut State, e: f64, dtm: f64) {
+        s.heading_err += (e - s.heading_err) * (dtm * (1.0 / TAU_SETTLED_TEST_S));
+        let a = s.heading_err.abs();
+        s.heading_ok_t = if s.tilt_settled && a <= HEADING_SETTLED_RAD {
+            s.heading_ok_t + dtm
+        } else {
+            0.0
+        };
+        if s.heading_ok_t >= SETTLED_HOLD_S {
+            s.heading_settled = true;
+        } else if !s.tilt_settled || a > 2.0 * HEADING_SETTLED_RAD {
+            s.heading_settled = false;
         }
     }
 
