@@ -2,9 +2,14 @@
 //!
 //! Each valid attitude produces a torque demand `−Kp·2·sign(w)·v(q_sp* ⊗ q) − Kd·ω` on
 //! `margbus/actuator`. The controller is in one of three declared states:
-//! `waiting` (no attitude yet), `active`, and `failsafe`. It enters failsafe when the last valid
-//! attitude is older than `--stale-ms` (default 20 ms) or arrives flagged invalid or stale. In
-//! failsafe it commands zero torque, and it returns to `active` on the next fresh valid attitude.
+//! `waiting` (no attitude it may act on yet), `active`, and `failsafe`. It leaves `waiting` on
+//! the first valid attitude whose tilt is settled (the filter's `TILT_SETTLED`; `--engage valid`
+//! takes the first valid one, for a filter that keeps no such evidence). Once active, a valid
+//! attitude is enough: an estimator restarted in flight is valid from its first sample, and a
+//! controller held in failsafe for the seconds its tilt takes to settle would be worse. It
+//! enters failsafe when the last valid attitude is older than `--stale-ms` (default 20 ms) or
+//! arrives flagged invalid or stale. In failsafe it commands zero torque, and it returns to
+//! `active` on the next fresh valid attitude.
 //! It measures the attitude age and the end-to-end latency (sensor timestamp → controller receive).
 
 use clap::Parser;
@@ -50,12 +55,25 @@ pub struct Cli {
     /// Loop rate of `timer` mode.
     #[arg(long, default_value_t = 2000.0)]
     pub rate_hz: f64,
+    /// What the first attitude acted on must have: `tilt-settled` (the filter's own evidence
+    /// says the tilt is within about a degree) or `valid` (any valid attitude).
+    #[arg(long, value_enum, default_value_t = Engage::TiltSettled)]
+    pub engage: Engage,
     /// Pin to this CPU id (keep a polling controller off the estimator's core).
     #[arg(long)]
     pub cpu: Option<usize>,
     /// Directory for the JSON summary and .hgrm files.
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// What the controller waits for before it first acts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Engage {
+    /// A valid attitude with `TILT_SETTLED` set.
+    TiltSettled,
+    /// Any valid attitude.
+    Valid,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -149,7 +167,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let mut st = Tracker::new(now_ns());
     let mut v = Validator::default();
     let mut last_valid_pub: Option<u64> = None;
-    let (mut received, mut commands) = (0u64, 0u64);
+    let (mut received, mut commands, mut unsettled) = (0u64, 0u64, 0u64);
     let mut age = Stage::new("attitude age at use");
     let mut hop = Stage::new("attitude publish -> controller");
     let mut e2e = Stage::new("end to end");
@@ -175,7 +193,12 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
         let now = now_ns();
         if let Some(a) = newest {
-            if a.is_valid() {
+            let engaged = st.state != State::Waiting
+                || cli.engage == Engage::Valid
+                || a.flags & margbus_msg::attitude_flags::TILT_SETTLED != 0;
+            if a.is_valid() && !engaged {
+                unsettled += 1;
+            } else if a.is_valid() {
                 last_valid_pub = Some(a.t_publish_ns);
                 age.record(now.saturating_sub(a.t_publish_ns));
                 st.set(State::Active, now);
@@ -224,6 +247,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "attitude": cli.attitude,
         "attitudes_received": received,
         "commands_published": commands,
+        "engage": match cli.engage {
+            Engage::TiltSettled => "tilt-settled",
+            Engage::Valid => "valid",
+        },
+        "waited_unsettled": unsettled,
         "sequence_gaps": v.gaps,
         "rejected": v.rejected(),
         "failsafe_ms": failsafe_ns as f64 / 1e6,

@@ -80,6 +80,7 @@ pub fn attitude_schema() -> (&'static str, Value) {
                 "estimator": {"type": "string"},
                 "roll_deg": num(), "pitch_deg": num(), "yaw_deg": num(),
                 "attitude_valid": {"type": "boolean"}, "heading_valid": {"type": "boolean"},
+                "tilt_settled": {"type": "boolean"}, "heading_settled": {"type": "boolean"},
                 "input_stale": {"type": "boolean"}
             }
         }),
@@ -98,6 +99,8 @@ pub fn attitude(a: &Attitude) -> Value {
         "roll_deg": r.to_degrees(), "pitch_deg": p.to_degrees(), "yaw_deg": y.to_degrees(),
         "attitude_valid": a.flags & f::ATTITUDE_VALID != 0,
         "heading_valid": a.flags & f::HEADING_VALID != 0,
+        "tilt_settled": a.flags & f::TILT_SETTLED != 0,
+        "heading_settled": a.flags & f::HEADING_SETTLED != 0,
         "input_stale": a.flags & f::INPUT_STALE != 0,
     })
 }

@@ -475,6 +475,13 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 domain.clone(),
                 s("--attitude"),
                 d.filters[0].clone(),
+                // afcf-plus says when its tilt is settled; the other filters never do
+                s("--engage"),
+                s(if d.filters[0] == "afcf-plus" {
+                    "tilt-settled"
+                } else {
+                    "valid"
+                }),
                 s("--mode"),
                 s(controller_mode(&d).name()),
                 s("--rate-hz"),

@@ -58,7 +58,10 @@ fn error_deg(row: &Row, truth: &HashMap<u64, Quat>) -> f64 {
 fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f64) {
     let (dom, out) = (domain(test), scratch(test));
     let o = out.to_str().unwrap();
-    let ctl = start("margbus-controller", &["--domain", &dom, "--out", o]);
+    let ctl = start(
+        "margbus-controller",
+        &["--domain", &dom, "--engage", "valid", "--out", o],
+    );
     let log = start("margbus-logger", &["--domain", &dom, "--out", o]);
     let est = start(
         "margbus-estimator",
@@ -149,7 +152,10 @@ fn a_restarted_estimator_is_within_6_degrees_at_its_first_sample_while_swinging(
 fn a_dead_ingest_is_flagged_stale_and_a_new_ingest_restarts_the_filter() {
     let (dom, out) = (domain("kingest"), scratch("kingest"));
     let o = out.to_str().unwrap();
-    let ctl = start("margbus-controller", &["--domain", &dom, "--out", o]);
+    let ctl = start(
+        "margbus-controller",
+        &["--domain", &dom, "--engage", "valid", "--out", o],
+    );
     let log = start("margbus-logger", &["--domain", &dom, "--out", o]);
     let est = start(
         "margbus-estimator",
@@ -216,7 +222,10 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
     let (dom, out) = (domain("kcons"), scratch("kcons"));
     let (out1, out2) = (out.join("1"), out.join("2"));
     let (o1, o2) = (out1.to_str().unwrap(), out2.to_str().unwrap());
-    let ctl = start("margbus-controller", &["--domain", &dom, "--out", o1]);
+    let ctl = start(
+        "margbus-controller",
+        &["--domain", &dom, "--engage", "valid", "--out", o1],
+    );
     let log = start("margbus-logger", &["--domain", &dom, "--out", o1]);
     let est = start(
         "margbus-estimator",
@@ -239,7 +248,10 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
     log.kill9();
     ctl.kill9();
     sleep_ms(200);
-    let ctl2 = start("margbus-controller", &["--domain", &dom, "--out", o2]);
+    let ctl2 = start(
+        "margbus-controller",
+        &["--domain", &dom, "--engage", "valid", "--out", o2],
+    );
     let log2 = start("margbus-logger", &["--domain", &dom, "--out", o2]);
     sleep_ms(600);
     let ctl_err = ctl2.stop();

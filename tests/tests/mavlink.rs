@@ -3,6 +3,7 @@
 //! estimator's input goes stale.
 
 use margbus_tests::*;
+use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
@@ -112,6 +113,37 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
 
     // every quaternion is one the estimator logged (float32: within 1e-6)
     let (_, rows) = read_csv(&out.join(format!("attitude_{DEFAULT_FILTER}.csv")));
+
+    // the settled flags at 1 Hz, as ESTIMATOR_STATUS and NAMED_VALUE_INT SETTLED, each a
+    // value the estimator logged (its flags column), the two agreeing on the tilt
+    let logged: BTreeSet<i64> = rows
+        .iter()
+        .map(|r| ((r[7] as u32 >> 20) & 3) as i64)
+        .collect();
+    let status = of("ESTIMATOR_STATUS");
+    let settled = of("NAMED_VALUE_INT");
+    assert!(
+        status.len() >= 2 && settled.len() >= 2,
+        "{} ESTIMATOR_STATUS, {} NAMED_VALUE_INT",
+        status.len(),
+        settled.len()
+    );
+    for m in &settled {
+        assert_eq!(m["name"], "SETTLED", "{m:?}");
+        let v = m["value"].as_i64().unwrap();
+        assert!(
+            logged.contains(&v),
+            "SETTLED {v}: the estimator logged {logged:?}"
+        );
+    }
+    let tilt: BTreeSet<i64> = status
+        .iter()
+        .map(|m| m["flags"].as_i64().unwrap() & 1)
+        .collect();
+    assert!(
+        tilt.iter().all(|t| logged.iter().any(|l| l & 1 == *t)),
+        "{tilt:?} {logged:?}"
+    );
     let quats = of("ATTITUDE_QUATERNION");
     assert!(quats.len() > 100, "{} ATTITUDE_QUATERNION", quats.len());
     for m in &quats {

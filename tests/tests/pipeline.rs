@@ -270,7 +270,10 @@ fn the_controller_leaves_and_reenters_failsafe_with_the_attitude_stream() {
     // estimator stopped mid-run: the controller goes to failsafe; a new estimator brings it back
     let (dom, out) = (domain("fs"), scratch("fs"));
     let o = out.to_str().unwrap();
-    let ctl = start("margbus-controller", &["--domain", &dom, "--out", o]);
+    let ctl = start(
+        "margbus-controller",
+        &["--domain", &dom, "--engage", "valid", "--out", o],
+    );
     let est = start(
         "margbus-estimator",
         &["--domain", &dom, "--report-every-s", "0"],
@@ -309,4 +312,39 @@ fn the_tests_know_the_estimators_default_filter() {
         DEFAULT_FILTER,
         margbus_estimator::FilterKind::default().name()
     );
+}
+
+#[test]
+fn the_controller_waits_until_the_filter_says_the_tilt_is_settled() {
+    // held still: afcf-plus is valid at the first sample, and says the tilt is settled once
+    // it has seen the rest (1.5 s) and its corrections have stayed small for 1 s
+    let (dom, out) = (domain("engage"), scratch("engage"));
+    let o = out.to_str().unwrap();
+    let ctl = start("margbus-controller", &["--domain", &dom, "--out", o]);
+    let est = start(
+        "margbus-estimator",
+        &["--domain", &dom, "--report-every-s", "0"],
+    );
+    let ingest = start(
+        "margbus-ingest",
+        &["--domain", &dom, "--wait-subscribers", "1", "sim", "--rest"],
+    );
+    std::thread::sleep(Duration::from_millis(5000));
+    let err = ctl.stop();
+    est.stop();
+    ingest.stop();
+    assert_domain_clean(&dom);
+    let c = read_json(&out.join("controller.json"));
+    assert_eq!(c["engage"], "tilt-settled", "{c}");
+    // it waited through the valid but unsettled attitudes of the first seconds ...
+    let waited = c["waited_unsettled"].as_u64().unwrap();
+    assert!(waited > 2000, "{c}\n{err}");
+    // ... and then acted (on the newest attitude of each wake, as it does once active)
+    let commands = c["commands_published"].as_u64().unwrap();
+    assert!(commands > 1000, "{c}\n{err}");
+    assert!(
+        commands + waited <= c["attitudes_received"].as_u64().unwrap(),
+        "{c}"
+    );
+    assert_eq!(c["final_state"], "active", "{c}\n{err}");
 }

@@ -24,7 +24,10 @@ fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_ra
         "margbus-logger",
         &["--domain", &dom, "--attitude", DEFAULT_FILTER, "--out", o],
     );
-    let ctl = start("margbus-controller", &["--domain", &dom, "--out", o]);
+    let ctl = start(
+        "margbus-controller",
+        &["--domain", &dom, "--engage", "valid", "--out", o],
+    );
     let viz = start(
         "margbus-viz",
         &[
@@ -110,6 +113,15 @@ fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_ra
         assert!((d["roll_deg"].as_f64().unwrap() - r.to_degrees()).abs() < 1e-9);
         assert!((d["pitch_deg"].as_f64().unwrap() - p.to_degrees()).abs() < 1e-9);
         assert!((d["yaw_deg"].as_f64().unwrap() - y.to_degrees()).abs() < 1e-9);
+        // the settled flags spelled out, as the flags say
+        let flags = d["flags"].as_u64().unwrap() as u32;
+        use margbus_msg::attitude_flags as af;
+        assert_eq!(d["tilt_settled"], flags & af::TILT_SETTLED != 0, "{d}");
+        assert_eq!(
+            d["heading_settled"],
+            flags & af::HEADING_SETTLED != 0,
+            "{d}"
+        );
         assert_eq!(d["estimator"], DEFAULT_FILTER);
     }
     // the configured 50 Hz (±10 %) over the middle second, and never above 100 Hz

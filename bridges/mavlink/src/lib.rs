@@ -10,6 +10,10 @@
 //!   magnetometer at its own rate updates the field bits only when it has a new reading.
 //! * `HEARTBEAT` (#0) at 1 Hz: `MAV_TYPE_ONBOARD_CONTROLLER`, `MAV_AUTOPILOT_INVALID`. Its
 //!   system status is `MAV_STATE_ACTIVE`, or `MAV_STATE_CRITICAL` while the attitude is stale.
+//! * `ESTIMATOR_STATUS` (#230) and `NAMED_VALUE_INT` (#252) `SETTLED` at 1 Hz, from the
+//!   attitude's settled flags: `ESTIMATOR_ATTITUDE` is set while the filter says its tilt is
+//!   settled, and `SETTLED` is 1 (tilt) + 2 (heading), so a ground station sees both. Not sent
+//!   while the attitude is stale.
 //! * **Stale input sends no attitude.** That is an attitude older than `--stale-ms`, or one
 //!   the estimator flagged `INPUT_STALE` or not valid. A ground station then sees the
 //!   attitude stop, not freeze.
@@ -74,13 +78,17 @@ enum Out {
     AttitudeQuaternion,
     Attitude,
     HighresImu,
+    EstimatorStatus,
+    Settled,
 }
 
-const OUTS: [Out; 4] = [
+const OUTS: [Out; 6] = [
     Out::Heartbeat,
     Out::AttitudeQuaternion,
     Out::Attitude,
     Out::HighresImu,
+    Out::EstimatorStatus,
+    Out::Settled,
 ];
 
 fn rate_ok(name: &str, hz: f64) -> Result<(), String> {
@@ -118,6 +126,35 @@ pub fn attitude(a: &Attitude) -> mav::ATTITUDE_DATA {
         rollspeed: a.rate_rad_s[0] as f32,
         pitchspeed: a.rate_rad_s[1] as f32,
         yawspeed: a.rate_rad_s[2] as f32,
+    }
+}
+
+/// The settled flags of `a` as `NAMED_VALUE_INT`'s value: 1 the tilt, 2 the heading.
+pub fn settled(a: &Attitude) -> i32 {
+    use margbus_msg::attitude_flags as f;
+    i32::from(a.flags & f::TILT_SETTLED != 0) | (i32::from(a.flags & f::HEADING_SETTLED != 0) << 1)
+}
+
+/// `ESTIMATOR_STATUS` for `a`: `ESTIMATOR_ATTITUDE` while the tilt is settled; the ratios and
+/// accuracies margbus does not estimate are 0.
+pub fn estimator_status(a: &Attitude) -> mav::ESTIMATOR_STATUS_DATA {
+    mav::ESTIMATOR_STATUS_DATA {
+        time_usec: a.t_sample_ns / 1000,
+        flags: if settled(a) & 1 != 0 {
+            mav::EstimatorStatusFlags::ESTIMATOR_ATTITUDE
+        } else {
+            mav::EstimatorStatusFlags::empty()
+        },
+        ..Default::default()
+    }
+}
+
+/// `NAMED_VALUE_INT` `SETTLED` for `a`.
+pub fn settled_value(a: &Attitude) -> mav::NAMED_VALUE_INT_DATA {
+    mav::NAMED_VALUE_INT_DATA {
+        time_boot_ms: (a.t_sample_ns / 1_000_000) as u32,
+        value: settled(a),
+        name: "SETTLED".into(),
     }
 }
 
@@ -210,10 +247,12 @@ pub fn run(cli: Cli) -> Result<(), String> {
         period(cli.attitude_quaternion_hz),
         period(cli.attitude_hz),
         period(cli.highres_imu_hz),
+        period(1.0),
+        period(1.0),
     ];
     let start = now_ns();
     let mut due: Vec<Option<u64>> = periods.iter().map(|p| p.map(|_| start)).collect();
-    let mut sent = [0u64; 4];
+    let mut sent = [0u64; 6];
     let (mut stale_skipped, mut send_errors) = (0u64, 0u64);
     let mut last_att: Option<Attitude> = None;
     let mut last_marg: Option<MargSample> = None;
@@ -253,15 +292,18 @@ pub fn run(cli: Cli) -> Result<(), String> {
             due[i] = Some(next);
             let msg = match out {
                 Out::Heartbeat => MavMessage::HEARTBEAT(heartbeat(fresh.is_none())),
-                Out::AttitudeQuaternion | Out::Attitude => {
+                Out::AttitudeQuaternion | Out::Attitude | Out::EstimatorStatus | Out::Settled => {
                     let Some(a) = fresh else {
                         stale_skipped += 1;
                         continue;
                     };
-                    if *out == Out::Attitude {
-                        MavMessage::ATTITUDE(attitude(&a))
-                    } else {
-                        MavMessage::ATTITUDE_QUATERNION(attitude_quaternion(&a))
+                    match out {
+                        Out::Attitude => MavMessage::ATTITUDE(attitude(&a)),
+                        Out::AttitudeQuaternion => {
+                            MavMessage::ATTITUDE_QUATERNION(attitude_quaternion(&a))
+                        }
+                        Out::EstimatorStatus => MavMessage::ESTIMATOR_STATUS(estimator_status(&a)),
+                        _ => MavMessage::NAMED_VALUE_INT(settled_value(&a)),
                     }
                 }
                 Out::HighresImu => {
@@ -289,6 +331,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
             "ATTITUDE_QUATERNION": sent[1],
             "ATTITUDE": sent[2],
             "HIGHRES_IMU": sent[3],
+            "ESTIMATOR_STATUS": sent[4],
+            "NAMED_VALUE_INT": sent[5],
         },
         "attitude_withheld_stale": stale_skipped,
         "send_errors": send_errors,

@@ -187,7 +187,8 @@ pub struct Attitude {
     pub q_body_to_ned: [f64; 4],
     /// Angular rate used, body FRD, rad/s.
     pub rate_rad_s: [f64; 3],
-    /// The filter's `Flags` bits (`ATTITUDE_VALID` = bit 18, `HEADING_VALID` = bit 19, …),
+    /// The filter's `Flags` bits (`ATTITUDE_VALID` = bit 18, `HEADING_VALID` = 19,
+    /// `TILT_SETTLED` = 20, `HEADING_SETTLED` = 21, …),
     /// plus [`attitude_flags`].
     pub flags: u32,
     /// Filter compute time for this update, ns.
@@ -218,12 +219,18 @@ pub struct ActuatorCommand {
 /// The service the controller stub publishes [`ActuatorCommand`]s on.
 pub const ACTUATOR_SERVICE: &str = "margbus/actuator";
 
-/// `Attitude::flags` bits set by the estimator process (the filter uses bits 0–19).
+/// `Attitude::flags` bits set by the filter (18–21) or the estimator process (24–26); the filter's
+/// reasons are bits 0–17.
 pub mod attitude_flags {
     /// The filter's tilt is valid (same bit as the filter's `ATTITUDE_VALID`).
     pub const ATTITUDE_VALID: u32 = 1 << 18;
     /// The filter's heading is valid.
     pub const HEADING_VALID: u32 = 1 << 19;
+    /// The filter's own evidence says the tilt is settled (within about a degree; afcf-plus
+    /// sets it, a filter without such evidence never does).
+    pub const TILT_SETTLED: u32 = 1 << 20;
+    /// The filter's own evidence says the heading is settled.
+    pub const HEADING_SETTLED: u32 = 1 << 21;
     /// No sample arrived within the estimator's input deadline: this attitude is the last
     /// estimate, republished, and is not fresh.
     pub const INPUT_STALE: u32 = 1 << 24;

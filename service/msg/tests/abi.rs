@@ -121,6 +121,8 @@ fn the_documented_constants_are_the_code_s() {
         ("5 `STREAM_START`", v::STREAM_START == 1 << 5),
         ("**18 `ATTITUDE_VALID`**", af::ATTITUDE_VALID == 1 << 18),
         ("**19 `HEADING_VALID`**", af::HEADING_VALID == 1 << 19),
+        ("**20\n`TILT_SETTLED`**", af::TILT_SETTLED == 1 << 20),
+        ("**21 `HEADING_SETTLED`**", af::HEADING_SETTLED == 1 << 21),
         ("24 `INPUT_STALE`", af::INPUT_STALE == 1 << 24),
         ("25 `STREAM_RESTART`", af::STREAM_RESTART == 1 << 25),
         ("26 `WARM_START`", af::WARM_START == 1 << 26),
