@@ -2,49 +2,50 @@
 //! (docs/accuracy.md, `margbus-bench accuracy --cv 5`): each trial within a quarter (plus
 //! 0.1°) of its held-out total RMSE, and the mean within 5 % of the held-out mean. The shipped
 //! default was chosen on all 15; where a fold chose another set its trials differ from their
-//! held-out figures by up to a fifth (trial 01: τ_mag 16 s held out, 10 s shipped).
+//! held-out figures by up to a fifth. The settled flags are checked against the truth on the
+//! same runs.
 
 use margbus_bench::{cv, data_dir};
 use margbus_filters::plus::{AfcfPlus, Params};
 
-/// Held-out total RMSE (deg) from rest, per trial, in `cv::ORDER` (measured figures; one of
-/// them happens to read like π).
-#[allow(clippy::approx_constant)]
+/// Held-out total RMSE (deg) from rest, per trial, in `cv::ORDER` (measured figures).
 const HELD_OUT_REST: [(&str, f64); 15] = [
-    ("01", 1.65),
-    ("02", 1.45),
-    ("05", 1.01),
-    ("07", 1.86),
+    ("01", 1.73),
+    ("02", 1.44),
+    ("05", 1.00),
+    ("07", 1.73),
     ("09", 1.42),
-    ("11", 1.28),
-    ("15", 3.14),
-    ("12", 1.35),
-    ("16", 1.33),
-    ("27", 6.56),
-    ("29", 2.37),
-    ("33", 1.74),
-    ("24", 1.47),
-    ("35", 3.04),
-    ("30", 2.49),
+    ("11", 0.99),
+    ("15", 3.18),
+    ("12", 1.28),
+    ("16", 1.14),
+    ("27", 6.69),
+    ("29", 2.66),
+    ("33", 1.64),
+    ("24", 1.52),
+    ("35", 2.93),
+    ("30", 2.39),
 ];
 
-/// Held-out total RMSE (deg) started 2 s after the first moving sample, in `cv::ORDER`.
+/// Held-out total RMSE (deg) started 2 s after the first moving sample, in `cv::ORDER`
+/// (measured figures; one of them happens to read like π).
+#[allow(clippy::approx_constant)]
 const HELD_OUT_PLUS_2: [(&str, f64); 15] = [
-    ("01", 2.37),
-    ("02", 2.39),
-    ("05", 2.08),
-    ("07", 6.41),
-    ("09", 1.66),
-    ("11", 5.40),
-    ("15", 3.88),
-    ("12", 2.91),
-    ("16", 9.78),
-    ("27", 6.65),
-    ("29", 3.88),
-    ("33", 14.26),
-    ("24", 2.89),
-    ("35", 7.50),
-    ("30", 10.93),
+    ("01", 2.04),
+    ("02", 2.14),
+    ("05", 2.09),
+    ("07", 5.47),
+    ("09", 1.65),
+    ("11", 4.21),
+    ("15", 3.70),
+    ("12", 3.14),
+    ("16", 9.32),
+    ("27", 7.96),
+    ("29", 3.64),
+    ("33", 14.25),
+    ("24", 2.24),
+    ("35", 3.83),
+    ("30", 10.88),
 ];
 
 fn default_table() -> (Vec<String>, cv::Table, cv::Table) {
@@ -100,6 +101,34 @@ fn started_in_motion_the_heading_converges_no_later_than_vqfs() {
                 m.start,
                 m.median_heading_conv_s,
                 m.vqf_median_heading_conv_s
+            );
+        }
+    }
+}
+
+/// Per start, the settled flags' precision against the truth with the shipped default
+/// (`margbus-bench accuracy --cv 5` reports it held out): measured tilt 98.96–99.96 %, heading
+/// 96.5–100 % (trial 27's field points 4.6° off the truth's north with a consistent norm and
+/// dip, which no evidence the filter keeps can see). The bounds are those figures less half a
+/// point; the target (99 % on both) is not met on the heading.
+#[test]
+fn when_the_settled_flags_are_set_the_truth_is_within_the_promise_almost_always() {
+    let (_, t, _) = default_table();
+    for m in cv::settled_summary(&t) {
+        let bound = if m.axis == "tilt" { 0.985 } else { 0.96 };
+        assert!(
+            m.precision >= bound,
+            "{} {}: {:.2} % of {} flagged samples within the promise",
+            m.start,
+            m.axis,
+            100.0 * m.precision,
+            m.flagged_samples
+        );
+        if m.axis == "tilt" {
+            assert_eq!(
+                m.runs_flagged, 15,
+                "{}: the tilt was never settled on a trial",
+                m.start
             );
         }
     }

@@ -754,6 +754,7 @@ impl AfcfPlus {
             if Self::mag_step(s, p, c, mg, &q1, h, nh2, dtm, &mut t) {
                 fl.insert(Flags::MAG_REJECTED);
             }
+            Self::refresh_status(s);
         }
         let q = exp_half(&t.corr).mul(&t.q);
         if t.exact {
@@ -771,8 +772,6 @@ impl AfcfPlus {
         if slow {
             // the tilt gain follows the settledness and the rest detector
             self.tilt_gain.follow(p, s.settle_acc, s.rest_t >= p.rest_s);
-        }
-        if slow | heading_now | t.exact {
             Self::refresh_status(s);
         }
         let n2 = q.norm_squared();
@@ -1062,6 +1061,7 @@ impl AfcfPlus {
         s.heading_settled = false;
         s.tilt_ok_t = 0.0;
         s.heading_ok_t = 0.0;
+        Self::refresh_status(s);
     }
 
     /// The heading's settled flag, on each trusted field: its correction angle averaged over
