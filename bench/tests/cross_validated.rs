@@ -1,51 +1,49 @@
-//! afcf-plus on all 15 BROAD trials against bounds from its cross-validated figures
-//! (docs/accuracy.md, `margbus-bench accuracy --cv 5`): each trial within a quarter (plus
-//! 0.1°) of its held-out total RMSE, and the mean within 5 % of the held-out mean. The shipped
-//! default was chosen on all 15; where a fold chose another set its trials differ from their
-//! held-out figures by up to a fifth. The settled flags are checked against the truth on the
-//! same runs.
+//! afcf-plus on all 15 BROAD trials, cross-validated as `margbus-bench accuracy --cv 5` does
+//! (docs/accuracy.md), against bounds from the held-out figures recorded there: each trial
+//! within a quarter (plus 0.1°) of its recorded figure, and the mean within 5 %. The settled
+//! flags are checked against the truth with the shipped default.
 
 use margbus_bench::{cv, data_dir};
 use margbus_filters::plus::{AfcfPlus, Params};
 
 /// Held-out total RMSE (deg) from rest, per trial, in `cv::ORDER` (measured figures).
 const HELD_OUT_REST: [(&str, f64); 15] = [
-    ("01", 1.73),
+    ("01", 1.65),
     ("02", 1.44),
-    ("05", 1.00),
-    ("07", 1.73),
-    ("09", 1.42),
-    ("11", 0.99),
-    ("15", 3.18),
-    ("12", 1.28),
-    ("16", 1.14),
-    ("27", 6.69),
-    ("29", 2.66),
-    ("33", 1.64),
-    ("24", 1.52),
+    ("05", 0.88),
+    ("07", 1.70),
+    ("09", 1.31),
+    ("11", 0.88),
+    ("15", 2.58),
+    ("12", 1.42),
+    ("16", 0.68),
+    ("27", 6.82),
+    ("29", 2.05),
+    ("33", 1.62),
+    ("24", 1.37),
     ("35", 2.93),
-    ("30", 2.39),
+    ("30", 1.75),
 ];
 
 /// Held-out total RMSE (deg) started 2 s after the first moving sample, in `cv::ORDER`
 /// (measured figures; one of them happens to read like π).
 #[allow(clippy::approx_constant)]
 const HELD_OUT_PLUS_2: [(&str, f64); 15] = [
-    ("01", 2.04),
-    ("02", 2.14),
-    ("05", 2.09),
-    ("07", 5.47),
-    ("09", 1.65),
-    ("11", 4.21),
-    ("15", 3.70),
-    ("12", 3.14),
-    ("16", 9.32),
-    ("27", 7.96),
-    ("29", 3.64),
-    ("33", 14.25),
-    ("24", 2.24),
+    ("01", 2.02),
+    ("02", 2.17),
+    ("05", 2.34),
+    ("07", 5.19),
+    ("09", 1.54),
+    ("11", 4.14),
+    ("15", 3.22),
+    ("12", 4.37),
+    ("16", 9.17),
+    ("27", 9.24),
+    ("29", 3.93),
+    ("33", 14.30),
+    ("24", 1.92),
     ("35", 3.83),
-    ("30", 10.88),
+    ("30", 12.75),
 ];
 
 fn default_table() -> (Vec<String>, cv::Table, cv::Table) {
@@ -58,8 +56,21 @@ fn default_table() -> (Vec<String>, cv::Table, cv::Table) {
     (names, t, cv::vqf_table(&trials))
 }
 
+/// The held-out table: each fold's trials run with the set chosen on the other folds.
+fn held_out() -> &'static (Vec<String>, cv::Table) {
+    static HELD: std::sync::OnceLock<(Vec<String>, cv::Table)> = std::sync::OnceLock::new();
+    HELD.get_or_init(|| {
+        let trials = cv::load_trials(&data_dir().join("broad")).expect("the 15 BROAD trials");
+        let names = trials.iter().map(cv::stem).collect();
+        let vqf = cv::vqf_table(&trials);
+        let g = cv::grid(Params::default());
+        let t = cv::cross_validate(&cv::tables(&g, &trials), &vqf, 5).table;
+        (names, t)
+    })
+}
+
 fn within_held_out(start: usize, bounds: &[(&str, f64); 15]) {
-    let (names, t, _) = default_table();
+    let (names, t) = held_out();
     let mut sum = 0.0;
     for (i, (n, b)) in bounds.iter().enumerate() {
         assert!(names[i].starts_with(n), "{} is not trial {n}", names[i]);
@@ -107,15 +118,20 @@ fn started_in_motion_the_heading_converges_no_later_than_vqfs() {
 }
 
 /// Per start, the settled flags' precision against the truth with the shipped default
-/// (`margbus-bench accuracy --cv 5` reports it held out): measured tilt 98.96–99.96 %, heading
-/// 96.5–100 % (trial 27's field points 4.6° off the truth's north with a consistent norm and
-/// dip, which no evidence the filter keeps can see). The bounds are those figures less half a
-/// point; the target (99 % on both) is not met on the heading.
+/// (`margbus-bench accuracy --cv 5` reports it held out): measured tilt 99.15–99.97 %, heading
+/// 99.31–100 % in motion and 96.95 % from rest, where trial 27's field points 4.6° off the
+/// truth's north with a norm and dip as steady as an undisturbed one's, which no evidence the
+/// filter keeps can see. The bounds are the 99 % target, and half a point under the measured
+/// figure for the heading from rest, which misses it.
 #[test]
 fn when_the_settled_flags_are_set_the_truth_is_within_the_promise_almost_always() {
     let (_, t, _) = default_table();
     for m in cv::settled_summary(&t) {
-        let bound = if m.axis == "tilt" { 0.985 } else { 0.96 };
+        let bound = if m.axis == "heading" && m.start == "rest" {
+            0.965
+        } else {
+            0.99
+        };
         assert!(
             m.precision >= bound,
             "{} {}: {:.2} % of {} flagged samples within the promise",

@@ -7,11 +7,14 @@
 //!   in motion, that sample can be anything up to 165° off (BROAD, 2–10 s into the motion).
 //! - **Gyro:** strapdown with the bias estimate removed.
 //! - **Tilt:** the specific force is carried into the navigation frame with the current
-//!   attitude and low-pass filtered there (time constant `tau_acc_s`). Translational
-//!   acceleration averages out in that frame, so the correction never has to be gated off; the
-//!   attitude is turned each step so that the filtered vector points up. While the rest
-//!   detector says still, the time constant is `tau_acc_rest_s` (1 s): the specific force is
-//!   then gravity alone.
+//!   attitude, averaged over each slow interval (20 ms), and low-pass filtered there by two
+//!   first-order stages (time constant `tau_acc_s` in all: once settled, τ/2 each, the same
+//!   mean delay as one stage and 4.7 times its rejection at 0.5 Hz; at the start one stage,
+//!   the second growing in as the tilt settles). Translational acceleration averages out in
+//!   that frame, so the correction never has to be gated off; the attitude is turned at each
+//!   slow step so that the filtered vector points up, and the first stage turns with it.
+//!   While the rest detector says still, the time constant is `tau_acc_rest_s` (1 s): the
+//!   specific force is then gravity alone.
 //! - **Heading:** the field, in the navigation frame, turns the attitude about the vertical
 //!   only (never roll/pitch) toward magnetic north with time constant `tau_mag_s`. Within the
 //!   norm limit the gain falls linearly from full at half the limit to zero at the limit.
@@ -30,28 +33,30 @@
 //! - **Gyro bias:** at rest (gyro and specific force steady for `rest_s`) the bias follows the
 //!   mean gyro reading with time constant `tau_bias_rest_s`. In motion, once the tilt has
 //!   settled, it follows the bias error seen in the tilt's corrections (VQF's measurement:
-//!   the correction rate of a first-order tilt loop is the bias error low-passed through the
-//!   attitude's rotation, so that rotation is low-passed beside it) with time constant
-//!   `tau_bias_motion_s`. Started in motion there is no rest to learn the bias from, and
-//!   without this the tilt carries the bias times `tau_acc_s` (0.2–0.5°/s on BROAD: 1–2.5°).
-//!
+//!   the correction rate of the tilt loop is the bias error low-passed, by the tilt's own
+//!   stages, through the attitude's rotation, so that rotation is low-passed beside it) with
+//!   time constant `tau_bias_motion_s`. Started in motion there is no rest to learn the bias
+//!   from, and without this the tilt carries the bias times `tau_acc_s` (0.2–0.5°/s on
+//!   BROAD: 1–2.5°).
 //! - **Settled flags** (`TILT_SETTLED`, `HEADING_SETTLED`), from the filter's own evidence:
-//!   the tilt error its corrections imply and the heading's correction angle, each averaged
-//!   over 2 s, stay within half the promise (1°, 2.5°) for 1 s. The tilt's evidence counts
+//!   the tilt of the specific force against the attitude's vertical and the heading's
+//!   correction angle, each averaged over 2 s, stay within half the promise (1°, 2.5°) for
+//!   1 s. The tilt's evidence counts
 //!   only at rest or once its time constant is twice the averaging's (before, in motion, it
 //!   follows the specific force too closely to say anything); the heading's needs the tilt
 //!   settled and a trusted field within 10 s. `docs/accuracy.md` has how often they are right.
 //!
 //! All gains come from time constants in seconds, so one parameter set serves any rate.
 //!
-//! **Cost.** Per sample: one quaternion product for the gyro, two vector rotations, and one
-//! product for the corrections. No sqrt, division or trigonometry sits on the attitude's
-//! chain from one step to the next. Unit quaternions come from series that are exact to
-//! 1e-15 at these angles, and `|q|` gets a Newton step only when rounding has moved it by
-//! 1e-12. The magnetometer stage, the rest detector, the start-up schedule and the bias in
-//! motion run once per `slow_period_s` (20 ms), because the field, the bias and the
-//! settling change over seconds, not milliseconds; their gains are worked out once per
-//! interval length. The heading stage keeps its own clock, so a magnetometer slower than the
+//! **Cost.** Per sample: one quaternion product for the gyro, one vector rotation (the
+//! specific force into the navigation frame, summed), and one product for the corrections.
+//! No sqrt, division or trigonometry sits on the attitude's chain from one step to the next.
+//! Unit quaternions come from series that are exact to 1e-15 at these angles, and `|q|` gets
+//! a Newton step only when rounding has moved it by 1e-12. The tilt's low-pass and turn, the
+//! magnetometer stage, the rest detector, the start-up schedule and the bias in motion run
+//! once per `slow_period_s` (20 ms), because gravity's direction, the field, the bias and the
+//! settling change over seconds, not milliseconds (a tilt turn at τ 5 s is 0.4 % of the error
+//! per 20 ms); their gains are worked out once per interval length. The heading stage keeps its own clock, so a magnetometer slower than the
 //! gyro is used at each fresh reading (a sample without a field leaves the heading alone).
 //! `bench/callgrind.sh afcf-plus vqf` gives the instructions per update (docs/accuracy.md).
 
@@ -82,8 +87,8 @@ pub struct Params {
     /// Bias time constant at rest, s.
     pub tau_bias_rest_s: f64,
     /// Bias time constant in motion, s: how fast the estimate follows the bias error seen in
-    /// the tilt's corrections. 20 s is three to four times the tilt's 5–6 s: a
-    /// proportional-integral loop around a first-order one is critically damped at four.
+    /// the tilt's corrections. 20 s is four times `tau_acc_s`: a proportional-integral
+    /// loop around a first-order one is critically damped there.
     pub tau_bias_motion_s: f64,
     /// Largest bias estimate, rad/s per axis.
     pub bias_max_rad_s: f64,
@@ -122,8 +127,8 @@ pub struct Params {
 impl Default for Params {
     fn default() -> Self {
         Params {
-            tau_acc_s: 6.0,
-            tau_mag_s: 10.0,
+            tau_acc_s: 5.0,
+            tau_mag_s: 16.0,
             tau_acc_rest_s: 1.0,
             rest_gyro_rad_s: 2.0 * math::DEG,
             rest_acc_m_s2: 0.5,
@@ -196,6 +201,12 @@ pub struct State {
     pub acc_lp: f64,
     /// `1 / acc_lp` (0 when it is below 1e-3 m/s²).
     inv_acc_lp: f64,
+    /// The first of the tilt's two low-pass stages (navigation frame, m/s²).
+    lp1: Vec3,
+    /// The navigation-frame specific force summed over the samples since the tilt stage last
+    /// ran, each times its interval (m/s), and the sum of those intervals (s).
+    f_sum: Vec3,
+    f_t: f64,
     /// The first sample has been taken: the attitude is valid.
     pub init: bool,
     /// The heading has been set from the field.
@@ -225,14 +236,17 @@ pub struct State {
     cand_t: f64,
     /// Time since the slow stage (rest, settling, bias) last ran, s.
     slow_t: f64,
-    /// The tilt corrections since the slow stage last ran (navigation frame, rad).
+    /// The tilt's last turn (navigation frame, rad), for the bias in motion.
     corr_sum: Vec3,
     /// The bias in motion: the first two rows of the attitude's rotation matrix (body →
-    /// navigation) and the same rows times the bias estimate, low-passed as the tilt is.
+    /// navigation) and the same rows times the bias estimate, low-passed by the tilt's two
+    /// stages (`_lp1` the first, `_lp` the second).
     r_lp: [f64; 6],
     rb_lp: [f64; 2],
-    /// The settled flags' evidence: the tilt error the corrections imply (navigation x and y,
-    /// rad) and the heading's correction angle (rad), each averaged over
+    r_lp1: [f64; 6],
+    rb_lp1: [f64; 2],
+    /// The settled flags' evidence: the tilt of the specific force against the attitude's
+    /// vertical (navigation x and y, rad) and the heading's correction angle (rad), each averaged over
     /// [`TAU_SETTLED_TEST_S`]; how long each has been within its limit (s); the time since the
     /// field was last trusted (s); the flags.
     tilt_err: [f64; 2],
@@ -260,6 +274,9 @@ impl State {
         bias: Vec3::new(0.0, 0.0, 0.0),
         acc_lp: 0.0,
         inv_acc_lp: 0.0,
+        lp1: Vec3::new(0.0, 0.0, 0.0),
+        f_sum: Vec3::new(0.0, 0.0, 0.0),
+        f_t: 0.0,
         init: false,
         heading_init: false,
         rest_w: Vec3::new(0.0, 0.0, 0.0),
@@ -279,6 +296,8 @@ impl State {
         corr_sum: Vec3::new(0.0, 0.0, 0.0),
         r_lp: [0.0; 6],
         rb_lp: [0.0; 2],
+        r_lp1: [0.0; 6],
+        rb_lp1: [0.0; 2],
         tilt_err: [0.0; 2],
         heading_err: 0.0,
         tilt_ok_t: 0.0,
@@ -376,80 +395,45 @@ impl SlowGains {
     }
 }
 
-/// The tilt gain per sample and what it was worked out for: the interval, how settled the
-/// tilt was, and whether it was at rest (at a fixed rate, once settled and in motion: once).
+/// The tilt's gains for one slow interval: its two low-pass stages' and its evidence's,
+/// worked out for the interval, the time constant and how far the tilt has settled (at a
+/// fixed rate, once settled: once, and once more for each change of the rest state).
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct TiltGain {
-    dt: f64,
-    settle: f64,
-    rest: bool,
-    tau: f64,
-    k: f64,
-}
-
-impl TiltGain {
-    const NONE: TiltGain = TiltGain {
-        dt: f64::NAN,
-        settle: 0.0,
-        rest: false,
-        tau: f64::NAN,
-        k: 0.0,
-    };
-
-    /// The gain for `dt`, the settledness and the rest state.
-    #[cold]
-    fn set(&mut self, p: &Params, dt: f64, settle: f64, rest: bool) {
-        let tau = AfcfPlus::tau_now(p.tau_acc_s, p.tau_start_s, settle);
-        let tau = if rest && p.tau_acc_rest_s < tau {
-            p.tau_acc_rest_s
-        } else {
-            tau
-        };
-        *self = TiltGain {
-            dt,
-            settle,
-            rest,
-            tau,
-            k: gain(dt / tau),
-        };
-    }
-
-    /// Worked out again if the settledness or the rest state changed (once per slow step).
-    fn follow(&mut self, p: &Params, settle: f64, rest: bool) {
-        if settle != self.settle || rest != self.rest {
-            self.set(p, self.dt, settle, rest);
-        }
-    }
-}
-
-/// The tilt's gain over a slow interval `dts` at time constant `tau`, for the bias in motion
-/// and the tilt's evidence, with the inverses they use.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct SlowTilt {
+struct TiltGains {
     dts: f64,
     tau: f64,
-    k: f64,
-    inv_k: f64,
+    settle: f64,
+    k1: f64,
+    k2: f64,
+    kt: f64,
     inv_dts: f64,
 }
 
-impl SlowTilt {
-    const NONE: SlowTilt = SlowTilt {
+impl TiltGains {
+    const NONE: TiltGains = TiltGains {
         dts: f64::NAN,
         tau: f64::NAN,
-        k: 0.0,
-        inv_k: 0.0,
+        settle: f64::NAN,
+        k1: 0.0,
+        k2: 0.0,
+        kt: 0.0,
         inv_dts: 0.0,
     };
 
+    /// The stages split the time constant `tau` as `settle`·τ/2 and the rest: one stage at
+    /// the start (so that the first seconds follow as fast as a single low-pass would), two
+    /// equal ones once settled (the same mean delay, and at 0.5 Hz 4.7 times the rejection of
+    /// one stage at τ 6 s).
     #[cold]
-    fn new(dts: f64, tau: f64) -> SlowTilt {
-        let k = gain(dts / tau);
-        SlowTilt {
+    fn new(dts: f64, tau: f64, settle: f64) -> TiltGains {
+        let t1 = 0.5 * settle * tau;
+        TiltGains {
             dts,
             tau,
-            k,
-            inv_k: 1.0 / k,
+            settle,
+            k1: if t1 > 0.0 { gain(dts / t1) } else { 1.0 },
+            k2: gain(dts / (tau - t1)),
+            kt: gain(dts / TAU_SETTLED_TEST_S),
             inv_dts: 1.0 / dts,
         }
     }
@@ -473,8 +457,7 @@ pub struct AfcfPlus {
     /// AFCF with its defaults, for the switching step of the first sample (built once, so
     /// that a start neither allocates nor can fail).
     first: Afcf,
-    tilt_gain: TiltGain,
-    slow_tilt: SlowTilt,
+    tilt: TiltGains,
     slow_gains: SlowGains,
     /// The same gains for the heading stage's own interval (equal to `slow_gains` at a
     /// full-rate field, so then never worked out).
@@ -578,8 +561,7 @@ impl AfcfPlus {
             c,
             s: State::POWER_ON,
             first: Afcf::new(afcf::Params::default())?,
-            tilt_gain: TiltGain::NONE,
-            slow_tilt: SlowTilt::NONE,
+            tilt: TiltGains::NONE,
             slow_gains: SlowGains::NONE,
             mag_gains: SlowGains::NONE,
         })
@@ -618,6 +600,7 @@ impl AfcfPlus {
         s.heading_init = e.flags.contains(Flags::HEADING_VALID);
         s.acc_lp = f.norm();
         s.inv_acc_lp = 1.0 / s.acc_lp;
+        s.lp1 = s.q.rotate(f);
         s.rest_w = w.copied().unwrap_or_else(Vec3::zeros);
         s.rest_f = *f;
         if s.heading_init {
@@ -664,10 +647,6 @@ impl AfcfPlus {
         if !(dt.is_finite() && dt > 0.0) {
             return self.estimate(Flags::REJECTED_DT);
         }
-        if dt != self.tilt_gain.dt {
-            let rest = self.s.rest_t >= self.p.rest_s;
-            self.tilt_gain.set(&self.p, dt, self.s.settle_acc, rest);
-        }
         let p = &self.p;
         let c = &self.c;
         let s = &mut self.s;
@@ -692,12 +671,9 @@ impl AfcfPlus {
             if acc_ok {
                 Self::start(&mut self.first, s, w_ok.then_some(w), f, h, dt);
                 fl.insert(Flags::ACC_INIT);
-                // a start is unsettled: the fast tilt gain
-                self.tilt_gain.set(p, dt, 0.0, false);
             }
             return self.estimate(fl);
         }
-        let k_acc = self.tilt_gain.k;
         // the slow stage runs on this sample, over the interval `dts` since it last ran
         // (a quarter sample early: at 2 kHz the 40th sample ends 20 ms whichever way the
         // sum of the 40 intervals rounds, so a replay of logged timestamps takes the same
@@ -727,9 +703,25 @@ impl AfcfPlus {
             exact: false,
         };
         if acc_ok {
-            Self::acc_step(s, &q1, f, k_acc, &mut t);
-            s.corr_sum.x += t.corr.x;
-            s.corr_sum.y += t.corr.y;
+            let f_n = q1.rotate(f);
+            s.f_sum.x += f_n.x * dt;
+            s.f_sum.y += f_n.y * dt;
+            s.f_sum.z += f_n.z * dt;
+            s.f_t += dt;
+        }
+        if slow && s.f_t > 0.0 {
+            // the tilt's time constant now: settling from the start, shorter at rest
+            let tau = Self::tau_now(p.tau_acc_s, p.tau_start_s, s.settle_acc);
+            let tau = if s.rest_t >= p.rest_s && p.tau_acc_rest_s < tau {
+                p.tau_acc_rest_s
+            } else {
+                tau
+            };
+            let g = &self.tilt;
+            if !(g.dts == s.f_t && g.tau == tau && g.settle == s.settle_acc) {
+                self.tilt = TiltGains::new(s.f_t, tau, s.settle_acc);
+            }
+            Self::acc_step(s, p, &self.tilt, &q1, &mut t);
         }
         if slow {
             let v = s.settle_acc + dts * c.inv_tau[5];
@@ -762,16 +754,9 @@ impl AfcfPlus {
         }
         if w_ok && acc_ok && slow {
             Self::rest_step(s, p, sg, w, f, dts);
-            // the tilt's gain over the slow interval (at a fixed rate and settled: worked out once)
-            let tau = self.tilt_gain.tau;
-            if !(self.slow_tilt.dts == dts && self.slow_tilt.tau == tau) {
-                self.slow_tilt = SlowTilt::new(dts, tau);
-            }
-            Self::motion_bias_step(s, p, c, &q, &self.slow_tilt);
+            Self::motion_bias_step(s, p, c, &q, &self.tilt);
         }
         if slow {
-            // the tilt gain follows the settledness and the rest detector
-            self.tilt_gain.follow(p, s.settle_acc, s.rest_t >= p.rest_s);
             Self::refresh_status(s);
         }
         let n2 = q.norm_squared();
@@ -798,30 +783,49 @@ impl AfcfPlus {
         s.q.mul(&exp_half(&th))
     }
 
-    /// Accelerometer stage: low-pass the navigation-frame specific force and turn the
-    /// attitude so that the filtered vector points up (−z, NED); a small turn goes into
-    /// `t.corr`, a large one is applied to `t.q` exactly.
+    /// Accelerometer stage, once per slow interval: the mean navigation-frame specific force
+    /// over it goes through the two low-pass stages, and the attitude is turned so that the
+    /// second points up (−z, NED); a small turn goes into `t.corr`, a large one is applied to
+    /// `t.q` exactly. The first stage turns with it. Then the tilt's settled evidence.
     #[inline(always)]
-    fn acc_step(s: &mut State, q1: &Quat, f: &Vec3, k_acc: f64, t: &mut Turn) {
-        // it pointed up, (0, 0, −acc_lp), after the last step, so the new vector is
-        // (k f_x, k f_y, −((1 − k) acc_lp − k f_z))
-        let f_n = q1.rotate(f);
-        let lx = k_acc * f_n.x;
-        let ly = k_acc * f_n.y;
-        let nz = (1.0 - k_acc) * s.acc_lp - k_acc * f_n.z;
+    fn acc_step(s: &mut State, p: &Params, g: &TiltGains, q1: &Quat, t: &mut Turn) {
+        let u = s.f_sum * g.inv_dts;
+        s.f_sum = Vec3::zeros();
+        s.f_t = 0.0;
+        let ia = s.inv_acc_lp;
+        s.tilt_err[0] += (u.x * ia - s.tilt_err[0]) * g.kt;
+        s.tilt_err[1] += (u.y * ia - s.tilt_err[1]) * g.kt;
+        Self::tilt_evidence(s, p, g.dts, g.tau);
+        let v = &mut s.lp1;
+        v.x += (u.x - v.x) * g.k1;
+        v.y += (u.y - v.y) * g.k1;
+        v.z += (u.z - v.z) * g.k1;
+        // the second stage pointed up, (0, 0, −acc_lp), after the last step
+        let k = g.k2;
+        let lx = k * s.lp1.x;
+        let ly = k * s.lp1.y;
+        let nz = (1.0 - k) * s.acc_lp - k * s.lp1.z;
         let xy2 = lx * lx + ly * ly;
-        if s.acc_lp > 1e-3 && nz > 0.0 && xy2 < 1e-4 * nz * nz {
-            // small angle (< 0.01 rad; it is k times the tilt of f, k ≈ dt/τ): the rotation
-            // vector taking the vector up is (−ly, lx, 0) / nz. 1/nz is taken as 1/acc_lp,
-            // known before this step; they differ by a factor 1 + O(k), a change of this
-            // step's gain by 0.1 % at most.
-            let inv = s.inv_acc_lp;
-            t.corr = Vec3::new(-ly * inv, lx * inv, 0.0);
+        if nz > 1e-3 && xy2 < 1e-4 * nz * nz {
+            // small angle (< 0.01 rad): the rotation vector taking the vector up
+            let inv = 1.0 / nz;
+            let c = Vec3::new(-ly * inv, lx * inv, 0.0);
+            t.corr = c;
+            s.corr_sum = c;
+            // the first stage turns with the frame: v + c × v
+            let v = s.lp1;
+            s.lp1 = Vec3::new(
+                v.x + c.y * v.z,
+                v.y - c.x * v.z,
+                v.z + c.x * v.y - c.y * v.x,
+            );
             // |(lx, ly, −nz)| = nz √(1 + (xy/nz)²)
             let r2 = xy2 * inv * inv;
             s.acc_lp = nz * (1.0 + r2 * (0.5 - r2 * 0.125));
         } else {
             let (qe, n) = Self::tilt_exact(q1, &Vec3::new(lx, ly, -nz));
+            s.lp1 = qe.mul(&q1.conj()).rotate(&s.lp1);
+            s.corr_sum = Vec3::zeros();
             t.q = qe;
             s.acc_lp = n;
             t.exact = true;
@@ -975,8 +979,9 @@ impl AfcfPlus {
     /// estimate holds then) and not while the tilt settles (its corrections are then the
     /// start's error, not the gyro's).
     #[inline(always)]
-    fn motion_bias_step(s: &mut State, p: &Params, c: &Coefficients, q: &Quat, st: &SlowTilt) {
-        let (dts, k) = (st.dts, st.k);
+    #[allow(clippy::needless_range_loop)] // three arrays indexed alike
+    fn motion_bias_step(s: &mut State, p: &Params, c: &Coefficients, q: &Quat, g: &TiltGains) {
+        let (dts, k1, k2) = (g.dts, g.k1, g.k2);
         let sum = s.corr_sum;
         s.corr_sum = Vec3::zeros();
         let (w, x, y, z) = (q.w, q.x, q.y, q.z);
@@ -993,14 +998,18 @@ impl AfcfPlus {
             r[0] * b.x + r[1] * b.y + r[2] * b.z,
             r[3] * b.x + r[4] * b.y + r[5] * b.z,
         ];
-        for (m, v) in s.r_lp.iter_mut().zip(r) {
-            *m += (v - *m) * k;
+        // the tilt's two stages, on each of the eight values
+        let (r1, r2) = (&mut s.r_lp1, &mut s.r_lp);
+        for i in 0..6 {
+            r1[i] += (r[i] - r1[i]) * k1;
+            r2[i] += (r1[i] - r2[i]) * k2;
         }
-        for (m, v) in s.rb_lp.iter_mut().zip(rb) {
-            *m += (v - *m) * k;
+        let (b1, b2) = (&mut s.rb_lp1, &mut s.rb_lp);
+        for i in 0..2 {
+            b1[i] += (rb[i] - b1[i]) * k1;
+            b2[i] += (b1[i] - b2[i]) * k2;
         }
-        let inv = st.inv_dts;
-        Self::tilt_evidence(s, p, &sum, st.inv_k, dts);
+        let inv = g.inv_dts;
         if s.rest_t >= p.rest_s || s.settle_acc < 1.0 {
             return;
         }
@@ -1016,20 +1025,16 @@ impl AfcfPlus {
         );
     }
 
-    /// The tilt's settled flag, once per slow step: the corrections since the last, times
-    /// the tilt's time constant over the interval (`tau_per_step` = τ/dts, so that `sum × tau_per_step` is the
-    /// error the filtered vector was off by on average), averaged over
-    /// [`TAU_SETTLED_TEST_S`]. Set once within [`TILT_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
+    /// The tilt's settled flag, once per slow step, from `tilt_err` (the tilt of the specific
+    /// force against the attitude's vertical, averaged over [`TAU_SETTLED_TEST_S`], worked
+    /// out in `acc_step`). Set once within [`TILT_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
     /// while at rest or with the tilt's time constant at least twice the averaging's (before,
     /// in motion, the filter follows the specific force too closely for its corrections to
     /// say anything); cleared beyond twice the limit or on a large (exact) turn.
     #[inline(always)]
-    fn tilt_evidence(s: &mut State, p: &Params, sum: &Vec3, tau_per_step: f64, dts: f64) {
-        let kt = dts * (1.0 / TAU_SETTLED_TEST_S);
-        s.tilt_err[0] += (sum.x * tau_per_step - s.tilt_err[0]) * kt;
-        s.tilt_err[1] += (sum.y * tau_per_step - s.tilt_err[1]) * kt;
+    fn tilt_evidence(s: &mut State, p: &Params, dts: f64, tau: f64) {
         let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
-        let may = s.rest_t >= p.rest_s || tau_per_step * dts >= 2.0 * TAU_SETTLED_TEST_S;
+        let may = s.rest_t >= p.rest_s || tau >= 2.0 * TAU_SETTLED_TEST_S;
         s.tilt_ok_t = if may && e2 <= TILT_SETTLED_RAD * TILT_SETTLED_RAD {
             s.tilt_ok_t + dts
         } else {
