@@ -58,9 +58,9 @@ flag_bits! {
     ATTITUDE_VALID = 18;
     /// The output heading is valid: the magnetometer has been used since (re)start.
     HEADING_VALID = 19;
-    /// The tilt is settled: the filter's own evidence (its corrections, averaged) says the
-    /// tilt agrees with gravity to about a degree, and has for a while. A filter that keeps
-    /// no such evidence never sets it.
+    /// The tilt is settled: the filter's own evidence (the specific force's tilt against its
+    /// vertical, averaged) says the tilt agrees with gravity to about a degree, and has for a
+    /// while. A filter that keeps no such evidence never sets it.
     TILT_SETTLED = 20;
     /// The heading is settled: the tilt is, the field has been trusted recently, and the
     /// heading's corrections, averaged, say it agrees with the field.
