@@ -26,6 +26,8 @@ fn total_rmse(rec: &margbus_publisher::Recording, est: &[Option<Quat>]) -> (f64,
 #[test]
 fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as_offline_vqf() {
     let python = plugin_python();
+    // found before any process starts: a panic after would leave their services behind
+    let example = bin("examples/vqf_estimator");
     let (dom, out) = (domain("plug"), scratch("plug"));
     let o = out.to_str().unwrap();
     let trial = data_dir().join(TRIAL);
@@ -62,7 +64,6 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
         &["--domain", &dom, "--filter", "ekf", "--report-every-s", "0"],
     );
     // the Rust plug-in template: vqf-rs behind AttitudeFilter, run by the estimator runtime
-    let example = bin("examples/vqf_estimator");
     let mut c = Command::new(example);
     c.args([
         "--domain",
