@@ -46,31 +46,44 @@ const HELD_OUT_PLUS_2: [(&str, f64); 15] = [
     ("30", 12.75),
 ];
 
-fn default_table() -> (Vec<String>, cv::Table, cv::Table) {
-    let trials = cv::load_trials(&data_dir().join("broad")).expect("the 15 BROAD trials");
-    let names = trials.iter().map(cv::stem).collect();
-    let t = cv::table(
-        &|| Box::new(AfcfPlus::new(Params::default()).unwrap()),
-        &trials,
-    );
-    (names, t, cv::vqf_table(&trials))
+/// Every run the tests need, computed once (the suite also runs under qemu, where each table
+/// takes seconds): the trials' names, VQF's table, the shipped default's table (one of the
+/// grid's) and the held-out table (each fold's trials with the set chosen on the others).
+struct Runs {
+    names: Vec<String>,
+    vqf: cv::Table,
+    default: cv::Table,
+    held_out: cv::Table,
 }
 
-/// The held-out table: each fold's trials run with the set chosen on the other folds.
-fn held_out() -> &'static (Vec<String>, cv::Table) {
-    static HELD: std::sync::OnceLock<(Vec<String>, cv::Table)> = std::sync::OnceLock::new();
-    HELD.get_or_init(|| {
+fn runs() -> &'static Runs {
+    static RUNS: std::sync::OnceLock<Runs> = std::sync::OnceLock::new();
+    RUNS.get_or_init(|| {
         let trials = cv::load_trials(&data_dir().join("broad")).expect("the 15 BROAD trials");
         let names = trials.iter().map(cv::stem).collect();
         let vqf = cv::vqf_table(&trials);
         let g = cv::grid(Params::default());
-        let t = cv::cross_validate(&cv::tables(&g, &trials), &vqf, 5).table;
-        (names, t)
+        let mut tables = cv::tables(&g, &trials);
+        let held_out = cv::cross_validate(&tables, &vqf, 5).table;
+        let default = match g.iter().position(|p| *p == Params::default()) {
+            Some(i) => tables.swap_remove(i),
+            None => cv::table(
+                &|| Box::new(AfcfPlus::new(Params::default()).unwrap()),
+                &trials,
+            ),
+        };
+        Runs {
+            names,
+            vqf,
+            default,
+            held_out,
+        }
     })
 }
 
 fn within_held_out(start: usize, bounds: &[(&str, f64); 15]) {
-    let (names, t) = held_out();
+    let r = runs();
+    let (names, t) = (&r.names, &r.held_out);
     let mut sum = 0.0;
     for (i, (n, b)) in bounds.iter().enumerate() {
         assert!(names[i].starts_with(n), "{} is not trial {n}", names[i]);
@@ -103,8 +116,8 @@ fn started_2_s_into_the_motion_every_trial_stays_within_its_cross_validated_figu
 
 #[test]
 fn started_in_motion_the_heading_converges_no_later_than_vqfs() {
-    let (names, t, vqf) = default_table();
-    for m in cv::summarise(&t, &vqf, &names) {
+    let r = runs();
+    for m in cv::summarise(&r.default, &r.vqf, &r.names) {
         if m.start.starts_with('+') {
             assert!(
                 m.median_heading_conv_s <= m.vqf_median_heading_conv_s + 0.1,
@@ -125,8 +138,7 @@ fn started_in_motion_the_heading_converges_no_later_than_vqfs() {
 /// figure for the heading from rest, which misses it.
 #[test]
 fn when_the_settled_flags_are_set_the_truth_is_within_the_promise_almost_always() {
-    let (_, t, _) = default_table();
-    for m in cv::settled_summary(&t) {
+    for m in cv::settled_summary(&runs().default) {
         let bound = if m.axis == "heading" && m.start == "rest" {
             0.965
         } else {

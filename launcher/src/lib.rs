@@ -785,6 +785,10 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "sequence_gaps": gaps,
         "failsafe_ms": controller["failsafe_ms"],
         "controller_attitudes_received": controller["attitudes_received"],
+        "controller_engage": controller["engage"],
+        "controller_waited_unsettled": controller["waited_unsettled"],
+        "controller_commands": controller["commands_published"],
+        "controller_final_state": controller["final_state"],
         "ingest_deadline_misses": ingest["deadline_misses"],
         "ingest_realtime": ingest["realtime"],
         "restarts": restarts,
@@ -827,6 +831,13 @@ pub fn print_summary(s: &Value, out: &Path) {
     );
     println!("sequence gaps        {}", s["sequence_gaps"]);
     println!("controller failsafe  {} ms", s["failsafe_ms"]);
+    println!(
+        "controller           {} commands, {} valid attitudes waited through before it engaged ({}), ended {}",
+        s["controller_commands"],
+        s["controller_waited_unsettled"],
+        s["controller_engage"].as_str().unwrap_or("?"),
+        s["controller_final_state"].as_str().unwrap_or("?")
+    );
     if let Some(r) = s["restarts"].as_object().filter(|r| !r.is_empty()) {
         println!(
             "restarts             {} (counts above are the last instance's of each process)",

@@ -237,7 +237,7 @@ pub struct State {
     /// Time since the slow stage (rest, settling, bias) last ran, s.
     slow_t: f64,
     /// The tilt's last turn (navigation frame, rad), for the bias in motion.
-    corr_sum: Vec3,
+    tilt_turn: Vec3,
     /// The bias in motion: the first two rows of the attitude's rotation matrix (body →
     /// navigation) and the same rows times the bias estimate, low-passed by the tilt's two
     /// stages (`_lp1` the first, `_lp` the second).
@@ -293,7 +293,7 @@ impl State {
         cand_dip: 0.0,
         cand_t: 0.0,
         slow_t: 0.0,
-        corr_sum: Vec3::new(0.0, 0.0, 0.0),
+        tilt_turn: Vec3::new(0.0, 0.0, 0.0),
         r_lp: [0.0; 6],
         rb_lp: [0.0; 2],
         r_lp1: [0.0; 6],
@@ -811,7 +811,7 @@ impl AfcfPlus {
             let inv = 1.0 / nz;
             let c = Vec3::new(-ly * inv, lx * inv, 0.0);
             t.corr = c;
-            s.corr_sum = c;
+            s.tilt_turn = c;
             // the first stage turns with the frame: v + c × v
             let v = s.lp1;
             s.lp1 = Vec3::new(
@@ -825,7 +825,7 @@ impl AfcfPlus {
         } else {
             let (qe, n) = Self::tilt_exact(q1, &Vec3::new(lx, ly, -nz));
             s.lp1 = qe.mul(&q1.conj()).rotate(&s.lp1);
-            s.corr_sum = Vec3::zeros();
+            s.tilt_turn = Vec3::zeros();
             t.q = qe;
             s.acc_lp = n;
             t.exact = true;
@@ -972,8 +972,9 @@ impl AfcfPlus {
         }
     }
 
-    /// Bias in motion, once per slow step (VQF's measurement): the tilt loop is a first-order
-    /// low-pass, so its correction rate is `−LP(R (b − b̂))` with `R` the attitude's rotation;
+    /// Bias in motion, once per slow step (VQF's measurement): the tilt loop is a low-pass
+    /// (its two stages, `LP`), so its correction rate is `−LP(R (b − b̂))` with `R` the
+    /// attitude's rotation;
     /// with `LP(R)` and `LP(R b̂)` carried beside it, `−rate + LP(R b̂) − LP(R) b̂` is the bias
     /// error seen through `LP(R)`, and b̂ follows it by gradient steps. Not at rest (the rest
     /// estimate holds then) and not while the tilt settles (its corrections are then the
@@ -982,8 +983,8 @@ impl AfcfPlus {
     #[allow(clippy::needless_range_loop)] // three arrays indexed alike
     fn motion_bias_step(s: &mut State, p: &Params, c: &Coefficients, q: &Quat, g: &TiltGains) {
         let (dts, k1, k2) = (g.dts, g.k1, g.k2);
-        let sum = s.corr_sum;
-        s.corr_sum = Vec3::zeros();
+        let sum = s.tilt_turn;
+        s.tilt_turn = Vec3::zeros();
         let (w, x, y, z) = (q.w, q.x, q.y, q.z);
         let r = [
             1.0 - 2.0 * (y * y + z * z),
