@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The long fuzz run (issue 5): the CSV reader and the receive-side payload validation on
+# The long fuzz run: the CSV reader and the receive-side payload validation on
 # 10^6 generated inputs per property (CI runs 2000). proptest shrinks any failure to a
 # minimal input and prints it.
 # Usage: bench/fuzz.sh [cases]   (default 1000000)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The filter core on an emulated Cortex-M4F (issue 16): builds bench/cortex-m4 for
+# The filter core on an emulated Cortex-M4F: builds bench/cortex-m4 for
 # thumbv7em-none-eabihf (Debian's rustc with -Zbuild-std=core, linked by lld), runs it on
 # qemu's mps2-an386 with semihosting and -icount shift=0 (one instruction per virtual ns),
 # checks the golden AFCF vectors (qemu's exit status), and prints the instructions per update

@@ -1,7 +1,7 @@
 //! Real recordings from `../shared/data`: BROAD (optical ground truth) and x-io (uneven dt,
 //! repeated magnetometer values).
 //!
-//! Issue 2's acceptance asks AFCF with default params to reach a mean total RMSE at most the
+//! The seed's goal was AFCF with default params at a mean total RMSE at most the
 //! published Madgwick mean (4.61 deg) on the five BROAD trials. It does not: measured 7.28 deg
 //! (docs/accuracy.md; trial 16's sustained multi-g translation starves the norm-gated tilt
 //! correction while the gyro bias, which AFCF does not estimate, drifts it). The bounds below

@@ -1,4 +1,4 @@
-//! Bad input from any source (issue 5 item 5): a publisher in this test process feeds a real
+//! Bad input from any source: a publisher in this test process feeds a real
 //! estimator process NaN, ±inf, zero vectors, 1e30, saturated axes, timestamps that go back or
 //! jump by seconds, duplicated and skipped sequence numbers. Every attitude it publishes is
 //! finite and unit, what it rejected is flagged and counted, and it keeps running: clean

@@ -1,4 +1,4 @@
-//! `margbus calibrate` end to end (issue 8): a simulated calibration session with known sensor
+//! `margbus calibrate` end to end: a simulated calibration session with known sensor
 //! errors (`margbus-ingest sim --calibration-session`) → `margbus-calibrate
 //! --non-interactive` as real processes. The file it writes recovers the injected errors; a
 //! second session with the file applied by the ingest shows what is left; a bad session is

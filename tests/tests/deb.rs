@@ -1,4 +1,4 @@
-//! The Debian package (issue 16): `deploy/deb.sh amd64` builds it from the tested binary; its
+//! The Debian package: `deploy/deb.sh amd64` builds it from the tested binary; its
 //! contents are checked, dpkg unpacks it into a scratch root, and the binary runs from there.
 
 use margbus_tests::*;

@@ -1,4 +1,4 @@
-//! Faults with real processes (issue 5): every process survives the others dying, a
+//! Faults with real processes: every process survives the others dying, a
 //! restarted estimator is valid at its first sample, a dead ingest is flagged, a SIGKILLed
 //! logger leaves whole lines, garbage in never gives a bad attitude out, and nothing of a
 //! domain is left in shared memory afterwards. Each test runs on its own iceoryx2 domain.

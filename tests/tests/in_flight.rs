@@ -1,4 +1,4 @@
-//! A power-up in flight on real data, live (issue 13): a BROAD recording replayed through the
+//! A power-up in flight on real data, live: a BROAD recording replayed through the
 //! pipeline, the estimator SIGKILLed mid-motion and started again; after the restart its
 //! attitude converges as the offline `margbus-eval --start-at` run from the same sample says
 //! it should.

@@ -1,5 +1,5 @@
 //! `margbus demo` never leaves orphans: SIGTERM, SIGINT and SIGKILL of the launcher each end
-//! every child and leave no file of the domain (issue 16).
+//! every child and leave no file of the domain.
 
 use margbus_runtime::domain_resources;
 use margbus_tests::*;

@@ -1,4 +1,4 @@
-//! One writer per topic (issue 16): a second ingest, or a second estimator of the same name,
+//! One writer per topic: a second ingest, or a second estimator of the same name,
 //! in a running domain is refused at its start, and the running pipeline does not notice.
 
 use margbus_tests::*;

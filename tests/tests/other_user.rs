@@ -1,4 +1,4 @@
-//! Another local user can neither read nor inject (issue 5 item 6). iceoryx2 keeps a domain's
+//! Another local user can neither read nor inject. iceoryx2 keeps a domain's
 //! segments and sockets under its root path (`/tmp/iceoryx2`, mode 0750) and `/dev/shm` with
 //! mode 0600 for the user that created them. A process of another, unprivileged uid must be
 //! refused both subscribing to `margbus/marg` and publishing on `margbus/attitude/afcf`, with

@@ -1,4 +1,4 @@
-//! Plug-ins (issue 6): a Python estimator (the `vqf` package over iceoryx2's Python
+//! Plug-ins: a Python estimator (the `vqf` package over iceoryx2's Python
 //! bindings) runs beside margbus's AFCF and EKF on a replayed BROAD trial, all as separate
 //! processes; the comparison consumer gets every estimator's answer to every sample, and the
 //! Python plug-in is as accurate live as the `vqf` package run offline on the same file.
