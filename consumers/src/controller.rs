@@ -12,7 +12,7 @@
 //! `active` on the next fresh valid attitude.
 //! It measures the attitude age and the end-to-end latency (sensor timestamp → controller receive).
 
-use clap::Parser;
+use clap::{Parser, ValueEnum};
 use margbus_filters::Quat;
 use margbus_msg::{ActuatorCommand, Attitude, Validator};
 use margbus_runtime::stats::{write_json, Stage};
@@ -247,10 +247,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "attitude": cli.attitude,
         "attitudes_received": received,
         "commands_published": commands,
-        "engage": match cli.engage {
-            Engage::TiltSettled => "tilt-settled",
-            Engage::Valid => "valid",
-        },
+        "engage": cli.engage.to_possible_value().map(|v| v.get_name().to_owned()),
         "waited_unsettled": unsettled,
         "sequence_gaps": v.gaps,
         "rejected": v.rejected(),

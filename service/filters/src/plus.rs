@@ -9,10 +9,11 @@
 //! - **Tilt:** the specific force is carried into the navigation frame with the current
 //!   attitude, averaged over each slow interval (20 ms), and low-pass filtered there by two
 //!   first-order stages (time constant `tau_acc_s` in all: once settled, τ/2 each, the same
-//!   mean delay as one stage and 4.7 times its rejection at 0.5 Hz; at the start one stage,
-//!   the second growing in as the tilt settles). Translational acceleration averages out in
-//!   that frame, so the correction never has to be gated off; the attitude is turned at each
-//!   slow step so that the filtered vector points up, and the first stage turns with it.
+//!   mean delay as one stage and, at τ 5 s, 3.9 times its rejection at 0.5 Hz; at the start
+//!   one stage, the second growing in as the tilt settles). Translational acceleration
+//!   averages out in that frame, so the correction never has to be gated off; the attitude is
+//!   turned at each slow step so that the filtered vector points up, and the first stage turns
+//!   with it.
 //!   While the rest detector says still, the time constant is `tau_acc_rest_s` (1 s): the
 //!   specific force is then gravity alone.
 //! - **Heading:** the field, in the navigation frame, turns the attitude about the vertical
@@ -41,10 +42,10 @@
 //! - **Settled flags** (`TILT_SETTLED`, `HEADING_SETTLED`), from the filter's own evidence:
 //!   the tilt of the specific force against the attitude's vertical and the heading's
 //!   correction angle, each averaged over 2 s, stay within half the promise (1°, 2.5°) for
-//!   1 s. The tilt's evidence counts
-//!   only at rest or once its time constant is twice the averaging's (before, in motion, it
-//!   follows the specific force too closely to say anything); the heading's needs the tilt
-//!   settled and a trusted field within 10 s. `docs/accuracy.md` has how often they are right.
+//!   1 s. The tilt's evidence counts only at rest or once its time constant is twice the
+//!   averaging's (before, in motion, it follows the specific force too closely to say
+//!   anything); the heading's needs the tilt settled and a trusted field within 10 s.
+//!   `docs/accuracy.md` has how often they are right.
 //!
 //! All gains come from time constants in seconds, so one parameter set serves any rate.
 //!
@@ -56,8 +57,9 @@
 //! magnetometer stage, the rest detector, the start-up schedule and the bias in motion run
 //! once per `slow_period_s` (20 ms), because gravity's direction, the field, the bias and the
 //! settling change over seconds, not milliseconds (a tilt turn at τ 5 s is 0.4 % of the error
-//! per 20 ms); their gains are worked out once per interval length. The heading stage keeps its own clock, so a magnetometer slower than the
-//! gyro is used at each fresh reading (a sample without a field leaves the heading alone).
+//! per 20 ms); their gains are worked out once per interval length. The heading stage keeps
+//! its own clock, so a magnetometer slower than the gyro is used at each fresh reading (a
+//! sample without a field leaves the heading alone).
 //! `bench/callgrind.sh afcf-plus vqf` gives the instructions per update (docs/accuracy.md).
 
 use crate::afcf::{self, Afcf};
@@ -116,11 +118,13 @@ pub struct Params {
     pub ramp_s: f64,
     /// The heading's ramp, s (the tilt's is `ramp_s`).
     pub ramp_mag_s: f64,
-    /// The magnetometer stage and the rest detector run once per this interval, s, on the
-    /// sample that ends it (with that interval's gains); the gyro and the tilt correction run
-    /// on every sample. 0 runs them on every sample. The field and the bias change over
-    /// seconds, so 20 ms (50 Hz) loses nothing measurable (`docs/accuracy.md`) and saves most of their
-    /// cost at 2 kHz; an update that runs them costs what every update would.
+    /// The tilt's low-pass and turn, the magnetometer stage, the rest detector and the bias
+    /// in motion run once per this interval, s, on the sample that ends it (with that
+    /// interval's gains, the tilt on the interval's mean specific force); the gyro runs on
+    /// every sample. 0 runs them on every sample. Gravity's direction, the field and the bias
+    /// change over seconds, so 20 ms (50 Hz) loses nothing measurable (`docs/accuracy.md`)
+    /// and saves most of their cost at 2 kHz; an update that runs them costs what every
+    /// update would.
     pub slow_period_s: f64,
 }
 
@@ -246,9 +250,9 @@ pub struct State {
     r_lp1: [f64; 6],
     rb_lp1: [f64; 2],
     /// The settled flags' evidence: the tilt of the specific force against the attitude's
-    /// vertical (navigation x and y, rad) and the heading's correction angle (rad), each averaged over
-    /// [`TAU_SETTLED_TEST_S`]; how long each has been within its limit (s); the time since the
-    /// field was last trusted (s); the flags.
+    /// vertical (navigation x and y, rad) and the heading's correction angle (rad), each
+    /// averaged over [`TAU_SETTLED_TEST_S`]; how long each has been within its limit (s); the
+    /// time since the field was last trusted (s); the flags.
     tilt_err: [f64; 2],
     heading_err: f64,
     tilt_ok_t: f64,
@@ -334,11 +338,11 @@ const TAU_MAG_TEST_S: f64 = 0.05;
 /// consistent with itself.
 const MAG_NEW_MIN_RATE_RAD_S: f64 = 20.0 * math::DEG;
 
-/// The settled flags' evidence is averaged with this time constant, s: long enough that the
-/// corrections of a vibration or a push average out, short against the tilt's own.
+/// The settled flags' evidence is averaged with this time constant, s: long enough that a
+/// vibration or a push averages out, short against the tilt's own time constant.
 const TAU_SETTLED_TEST_S: f64 = 2.0;
 
-/// The tilt is settled once the error its corrections imply has stayed within this for
+/// The tilt is settled once its evidence (the specific force's tilt) has stayed within this for
 /// [`SETTLED_HOLD_S`] (rad, 1°: half the 2° a controller is promised), and unsettled when it
 /// leaves twice this.
 const TILT_SETTLED_RAD: f64 = 1.0 * math::DEG;
@@ -422,8 +426,8 @@ impl TiltGains {
 
     /// The stages split the time constant `tau` as `settle`·τ/2 and the rest: one stage at
     /// the start (so that the first seconds follow as fast as a single low-pass would), two
-    /// equal ones once settled (the same mean delay, and at 0.5 Hz 4.7 times the rejection of
-    /// one stage at τ 6 s).
+    /// equal ones once settled (the same mean delay, and at 0.5 Hz 3.9 times the rejection of
+    /// one stage at τ 5 s).
     #[cold]
     fn new(dts: f64, tau: f64, settle: f64) -> TiltGains {
         let t1 = 0.5 * settle * tau;
@@ -639,9 +643,10 @@ impl AfcfPlus {
     /// allocation, no panic, no lock; the transcendental functions run only on the rare paths
     /// (first heading, a gap longer than `dt_max_s`, angles beyond the series' range).
     ///
-    /// After the checks and the start, as VQF splits its update: `gyro_step` and `acc_step`
-    /// on every sample, `mag_step` on the heading's clock and `rest_step` on the slow one;
-    /// the tilt and heading turns are applied together.
+    /// After the checks and the start, as VQF splits its update: `gyro_step` and the sum of
+    /// the navigation-frame specific force on every sample, `acc_step`, `rest_step`
+    /// and `motion_bias_step` on the slow clock, `mag_step` on the heading's; the tilt and
+    /// heading turns are applied together.
     pub fn step(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
         let mut fl = Flags::EMPTY;
         if !(dt.is_finite() && dt > 0.0) {
@@ -974,17 +979,17 @@ impl AfcfPlus {
 
     /// Bias in motion, once per slow step (VQF's measurement): the tilt loop is a low-pass
     /// (its two stages, `LP`), so its correction rate is `−LP(R (b − b̂))` with `R` the
-    /// attitude's rotation;
-    /// with `LP(R)` and `LP(R b̂)` carried beside it, `−rate + LP(R b̂) − LP(R) b̂` is the bias
-    /// error seen through `LP(R)`, and b̂ follows it by gradient steps. Not at rest (the rest
+    /// attitude's rotation; with `LP(R)` and `LP(R b̂)` carried beside it,
+    /// `−rate + LP(R b̂) − LP(R) b̂` is the bias error seen through `LP(R)`, and b̂ follows it
+    /// by gradient steps. Not at rest (the rest
     /// estimate holds then) and not while the tilt settles (its corrections are then the
     /// start's error, not the gyro's).
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // three arrays indexed alike
     fn motion_bias_step(s: &mut State, p: &Params, c: &Coefficients, q: &Quat, g: &TiltGains) {
         let (dts, k1, k2) = (g.dts, g.k1, g.k2);
+        // this step's tilt turn (`acc_step` ran on this sample: the accelerometer is valid)
         let sum = s.tilt_turn;
-        s.tilt_turn = Vec3::zeros();
         let (w, x, y, z) = (q.w, q.x, q.y, q.z);
         let r = [
             1.0 - 2.0 * (y * y + z * z),
@@ -1017,12 +1022,12 @@ impl AfcfPlus {
         let m = &s.r_lp;
         let ex = -sum.x * inv + s.rb_lp[0] - (m[0] * b.x + m[1] * b.y + m[2] * b.z);
         let ey = -sum.y * inv + s.rb_lp[1] - (m[3] * b.x + m[4] * b.y + m[5] * b.z);
-        let g = dts * c.inv_tau_bias_motion;
+        let kb = dts * c.inv_tau_bias_motion;
         let lim = p.bias_max_rad_s;
         s.bias = Vec3::new(
-            limit(b.x + g * (m[0] * ex + m[3] * ey), lim),
-            limit(b.y + g * (m[1] * ex + m[4] * ey), lim),
-            limit(b.z + g * (m[2] * ex + m[5] * ey), lim),
+            limit(b.x + kb * (m[0] * ex + m[3] * ey), lim),
+            limit(b.y + kb * (m[1] * ex + m[4] * ey), lim),
+            limit(b.z + kb * (m[2] * ex + m[5] * ey), lim),
         );
     }
 
@@ -1030,8 +1035,8 @@ impl AfcfPlus {
     /// force against the attitude's vertical, averaged over [`TAU_SETTLED_TEST_S`], worked
     /// out in `acc_step`). Set once within [`TILT_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
     /// while at rest or with the tilt's time constant at least twice the averaging's (before,
-    /// in motion, the filter follows the specific force too closely for its corrections to
-    /// say anything); cleared beyond twice the limit or on a large (exact) turn.
+    /// in motion, the filter follows the specific force too closely for its evidence to say
+    /// anything); cleared beyond twice the limit or on a large (exact) turn.
     #[inline(always)]
     fn tilt_evidence(s: &mut State, p: &Params, dts: f64, tau: f64) {
         let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
