@@ -130,6 +130,11 @@ impl Tracker {
     }
 }
 
+/// The filter says its tilt has settled (`TILT_SETTLED`).
+fn settled(a: &Attitude) -> bool {
+    a.flags & margbus_msg::attitude_flags::TILT_SETTLED != 0
+}
+
 pub fn run(cli: Cli) -> Result<(), String> {
     if cli.setpoint_rpy_deg.len() != 3 {
         return Err("--setpoint-rpy-deg takes three values: roll,pitch,yaw".into());
@@ -185,6 +190,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 continue;
             }
             received += 1;
+            if st.state == State::Waiting && cli.engage == Engage::TiltSettled && !settled(&a) {
+                // every valid attitude it waits through, not one per wake: a slow host drains
+                // several per wake
+                unsettled += u64::from(a.is_valid());
+            }
             hop.record(now.saturating_sub(a.t_publish_ns));
             if a.t_sample_ns <= now && now - a.t_sample_ns < 10_000_000_000 {
                 e2e.record(now - a.t_sample_ns);
@@ -193,12 +203,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
         let now = now_ns();
         if let Some(a) = newest {
-            let engaged = st.state != State::Waiting
-                || cli.engage == Engage::Valid
-                || a.flags & margbus_msg::attitude_flags::TILT_SETTLED != 0;
-            if a.is_valid() && !engaged {
-                unsettled += 1;
-            } else if a.is_valid() {
+            let engaged = st.state != State::Waiting || cli.engage == Engage::Valid || settled(&a);
+            if a.is_valid() && engaged {
                 last_valid_pub = Some(a.t_publish_ns);
                 age.record(now.saturating_sub(a.t_publish_ns));
                 st.set(State::Active, now);
