@@ -30,7 +30,7 @@ pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let tree = FakeTree::build(&out.join("tree"), Family::Icm42688)
         .map_err(|e| format!("fake tree: {e}"))?;
-    tree.add_trigger(0, "magn-100").map_err(|e| e.to_string())?;
+    tree.add_triggers().map_err(|e| e.to_string())?;
     let domain = format!("bench_iio_{}", std::process::id());
     let summary = out.join("ingest.json");
     let mut args = vec![

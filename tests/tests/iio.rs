@@ -102,10 +102,8 @@ fn replay_through(family: Family, mag_every: usize) {
     let tag = family.name().replace('+', "-");
     let out = scratch(&format!("iio-{tag}"));
     let tree = FakeTree::build(&out.join("tree"), family).unwrap();
-    if family == Family::Icm42688 {
-        // the kernel's part of the configfs mkdir: the trigger device appears
-        tree.add_trigger(0, "magn-100").unwrap();
-    }
+    // the kernel's part of the configfs mkdirs: the trigger devices appear
+    tree.add_triggers().unwrap();
     let rows = broad_part();
     let (ia, ig, im) = (
         tree.device_of(Kind::Accel),
@@ -167,12 +165,13 @@ fn replay_through(family: Family, mag_every: usize) {
             let s = w.scan(ig, &[(Kind::AnglVel, rg)], t);
             write_gyro(&mut w, ig, &s, k);
         } else {
-            // one device, one scan; its field every scan (MPU-9250: the AK8963's last)
-            let s = w.scan(
-                ig,
-                &[(Kind::Accel, ra), (Kind::AnglVel, rg), (Kind::Magn, rm)],
-                t,
-            );
+            // one device, one scan; with its field every scan where it has one (MPU-9250:
+            // the AK8963's last)
+            let mut v = vec![(Kind::Accel, ra), (Kind::AnglVel, rg)];
+            if !separate_magn {
+                v.push((Kind::Magn, rm));
+            }
+            let s = w.scan(ig, &v, t);
             write_gyro(&mut w, ig, &s, k);
         }
         std::thread::sleep(Duration::from_micros(400));
@@ -284,6 +283,12 @@ fn a_broad_trial_through_a_fake_mpu9250_gives_the_csv_replays_estimates() {
 #[test]
 fn a_broad_trial_through_a_fake_lsm6dso_and_lis3mdl_gives_the_csv_replays_estimates() {
     replay_through(Family::Lsm6dsoLis3mdl, 1);
+}
+
+#[test]
+fn a_broad_trial_through_a_fake_bmi160_and_ak8975_gives_the_csv_replays_estimates() {
+    // the field at a third of the IMU's rate, both on hrtimer triggers
+    replay_through(Family::Bmi160Ak8975, 3);
 }
 
 #[test]
@@ -401,8 +406,10 @@ fn a_removed_device_makes_the_estimate_stale_and_the_ingest_recovers_when_it_ret
         }
     };
     feed(&mut w, 100, &mut t);
-    // unplugged: the files go, the FIFO's writer closes
-    w.close(0);
+    // unplugged: the files go and the character device falls silent, as on the real kernel
+    // (an unregistered device's buffer answers poll with nothing, drivers/iio/
+    // industrialio-buffer.c; seen with the bmi160 unbound in tests/kernel): the FIFO stays
+    // open, no hang-up
     tree.remove(0).unwrap();
     std::thread::sleep(Duration::from_millis(500));
     // back
@@ -444,6 +451,135 @@ fn a_removed_device_makes_the_estimate_stale_and_the_ingest_recovers_when_it_ret
         .as_u64()
         .unwrap();
     assert_eq!(gaps, 0);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_gyro_that_goes_away_is_noticed_while_the_magnetometer_keeps_streaming() {
+    // the real kernel's case: the bmi160 unbound falls silent, the ak8975 on its own trigger
+    // goes on waking the ingest (before, only a wholly quiet poll made it look)
+    let out = scratch("iio-gyro-gone");
+    let tree = FakeTree::build(&out.join("tree"), Family::Bmi160Ak8975).unwrap();
+    tree.add_triggers().unwrap();
+    let dom = domain("iiogyrogone");
+    let _guard = DomainGuard(dom.clone());
+    let o = out.join("run");
+    std::fs::create_dir_all(&o).unwrap();
+    let os = o.to_str().unwrap();
+    let (logger, est) = consumers(&dom, os);
+    let ingest = start_ingest(&dom, os, &tree, &[]);
+    let mut w = Writer::open(&tree, Duration::from_secs(10)).unwrap();
+    let (ia, ig, im) = (
+        tree.device_of(Kind::Accel),
+        tree.device_of(Kind::AnglVel),
+        tree.device_of(Kind::Magn),
+    );
+    assert_eq!(ia, ig, "one device for both");
+    let a = tree.quantize(ia, Kind::Accel, [0.0, 0.0, 9.81]);
+    let g = tree.quantize(ig, Kind::AnglVel, [0.0, 0.0, 0.0]);
+    let m = tree.quantize(im, Kind::Magn, [20.0, 0.0, 45.0]);
+    let mut t = margbus_runtime::now_ns() as i64;
+    for k in 0..100 {
+        if k % 2 == 0 {
+            let s = w.scan(im, &[(Kind::Magn, m)], t);
+            w.write(im, &s).unwrap();
+        }
+        let s = w.scan(ig, &[(Kind::Accel, a), (Kind::AnglVel, g)], t);
+        w.write(ig, &s).unwrap();
+        t += 5_000_000;
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // the IMU's files go, its character device stays open and silent; the field goes on at
+    // 100 Hz, more often than the ingest's 50 ms poll timeout
+    tree.remove(ig).unwrap();
+    let mut written = 0;
+    for _ in 0..50 {
+        let s = w.scan(im, &[(Kind::Magn, m)], t);
+        if w.write(im, &s).is_err() {
+            break; // the ingest has closed the device: it ended
+        }
+        written += 1;
+        t += 10_000_000;
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // without --reopen it ends with an error; one that had not noticed is stopped here
+    let mut ingest = ingest;
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(ingest.pid(), libc::SIGTERM) };
+    let status = ingest.child.wait().unwrap();
+    let mut err = String::new();
+    if let Some(mut e) = ingest.child.stderr.take() {
+        use std::io::Read;
+        e.read_to_string(&mut err).unwrap();
+    }
+    est.stop();
+    logger.stop();
+    drop(w);
+    assert_domain_clean(&dom);
+    assert!(
+        err.contains("went away") && !status.success(),
+        "the ingest did not notice the gyro had gone ({status}, {written} fields after): {err}"
+    );
+    eprintln!("noticed after {written} of 50 fields at 100 Hz: {err}");
+    let s = read_json(&o.join("ingest.json"));
+    assert_eq!(s["samples_published"], 100, "{s}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn the_buffers_are_enabled_only_once_the_subscribers_are_there() {
+    // an ingest that waits for its estimator must not let the kernel fill the buffer with
+    // scans nobody reads (the real bmi160: 256 stale scans, then a gap of seconds where the
+    // full buffer dropped the rest)
+    let out = scratch("iio-late");
+    let tree = FakeTree::build(&out.join("tree"), Family::Bmi160Ak8975).unwrap();
+    tree.add_triggers().unwrap();
+    let dom = domain("iiolate");
+    let _guard = DomainGuard(dom.clone());
+    let mut c = Command::new(bin("margbus-ingest"));
+    c.args(["--domain", &dom, "--wait-subscribers", "1"])
+        .args(tree.ingest_args())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    let ingest = Proc {
+        name: "margbus-ingest".into(),
+        child: c.spawn().unwrap(),
+    };
+    let read = |f: &str| std::fs::read_to_string(tree.dir(0).join(f)).unwrap_or_default();
+    let until = |what: &str, ok: &dyn Fn() -> bool| {
+        let t0 = std::time::Instant::now();
+        while !ok() {
+            assert!(t0.elapsed() < Duration::from_secs(10), "{what}");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    };
+    // set up (its trigger chosen) but not started while nobody listens
+    until("the ingest set the device up", &|| {
+        read("trigger/current_trigger").trim() == "imu-286"
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(
+        read("buffer/enable").trim(),
+        "0",
+        "enabled before anyone listens"
+    );
+    let logger = start(
+        "margbus-logger",
+        &[
+            "--domain",
+            &dom,
+            "--out",
+            out.join("log").to_str().unwrap(),
+            "--no-mcap",
+        ],
+    );
+    until("enabled once the subscriber came", &|| {
+        read("buffer/enable").trim() == "1"
+    });
+    ingest.stop();
+    logger.stop();
+    assert_domain_clean(&dom);
+    assert_eq!(read("buffer/enable").trim(), "0", "put back");
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -549,7 +549,28 @@ impl Capture {
                 }
             }
         } else if let Some(p) = sampling_frequency_file(&dir, &setup.kinds) {
-            cap.rate_hz = read_attr(&p)?.and_then(|v| v.parse().ok());
+            // only for the summary: a driver may refuse the read (the bmi160 answers EINVAL
+            // while its rate register holds a value outside its table)
+            cap.rate_hz = match read_attr(&p) {
+                Ok(v) => v.and_then(|v| v.parse().ok()),
+                Err(e) => {
+                    eprintln!("margbus-ingest: {e} (the rate is left out of the summary)");
+                    None
+                }
+            };
+        }
+        // a trigger with a rate of its own (hrtimer, sysfs) paces the scans, whatever the
+        // device's `sampling_frequency` says (the real bmi160 on an hrtimer at 200 Hz still
+        // reports its own 100 Hz)
+        if let Some(t) = &setup.trigger {
+            if let Some(td) = find_trigger(sysfs, t)? {
+                if let Some(hz) = read_attr(&td.join("sampling_frequency"))?
+                    .and_then(|v| v.parse::<f64>().ok())
+                    .filter(|hz| *hz > 0.0)
+                {
+                    cap.rate_hz = Some(hz);
+                }
+            }
         }
         let clock = dir.join("current_timestamp_clock");
         if clock.exists() {
@@ -571,8 +592,6 @@ impl Capture {
         if wm.exists() {
             cap.set(&wm, &setup.watermark.to_string())?;
         }
-        write_attr(&enable, "1")?;
-        cap.undo.push((enable.clone(), "0".into()));
         cap.file = OpenOptions::new()
             .read(true)
             .custom_flags(libc::O_NONBLOCK | libc::O_CLOEXEC)
@@ -594,6 +613,16 @@ impl Capture {
                 }
             })?;
         Ok(cap)
+    }
+
+    /// Enables the buffer: the scans start. Apart from [`Capture::open`] so that nothing is
+    /// captured before anyone listens (an ingest that waits seconds for its subscribers would
+    /// otherwise start with a full buffer of stale scans and a gap where the kernel dropped
+    /// the rest: seen on the real bmi160).
+    pub fn start(&mut self) -> Result<(), IioError> {
+        write_attr(&self.enable, "1")?;
+        self.undo.push((self.enable.clone(), "0".into()));
+        Ok(())
     }
 
     /// Writes `value`, remembering the old one for the undo (only when it differs).

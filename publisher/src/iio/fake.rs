@@ -30,16 +30,27 @@ pub enum Family {
     /// ST LSM6DSO (`drivers/iio/imu/st_lsm6dsx/`): accelerometer and gyro as two devices,
     /// little-endian; with an LIS3MDL magnetometer (`drivers/iio/magnetometer/st_magn_core.c`).
     Lsm6dsoLis3mdl,
+    /// Bosch BMI160 (`drivers/iio/imu/bmi160/`): accelerometer and gyro as one device, no
+    /// trigger without its interrupt; with an AK8975 (`ak8975.c`). Copied from the real
+    /// drivers' sysfs in the guest of `tests/kernel/` (Debian's 6.1, on i2c-stub), both on
+    /// hrtimer triggers.
+    Bmi160Ak8975,
 }
 
 impl Family {
-    pub const ALL: [Family; 3] = [Family::Icm42688, Family::Mpu9250, Family::Lsm6dsoLis3mdl];
+    pub const ALL: [Family; 4] = [
+        Family::Icm42688,
+        Family::Mpu9250,
+        Family::Lsm6dsoLis3mdl,
+        Family::Bmi160Ak8975,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             Family::Icm42688 => "icm42688",
             Family::Mpu9250 => "mpu9250",
             Family::Lsm6dsoLis3mdl => "lsm6dso+lis3mdl",
+            Family::Bmi160Ak8975 => "bmi160+ak8975",
         }
     }
 }
@@ -285,6 +296,60 @@ impl Family {
                     },
                 ]
             }
+            Family::Bmi160Ak8975 => {
+                // as the real drivers showed them (tests/kernel): bmi160_core.c's scan
+                // indices leave 0–3 to an auxiliary magnetometer it does not register, so
+                // gyro 4–6, accelerometer 7–9, timestamp 10; s16/16 IIO_LE; scales shared
+                // by type (±8 g 0.002394 m/s², ±2000 °/s 0.001065 rad/s); rates per type;
+                // in_mount_matrix. ak8975.c: per-axis scales (0.3 µT × the fuse ROM's
+                // adjustment), timestamp at 3, no sampling_frequency.
+                let mut c = axes("anglvel", 4, "le:s16/16>>0");
+                c.extend(axes("accel", 7, "le:s16/16>>0"));
+                c.push(ch("in_timestamp", 10, ts));
+                let mut mc = axes("magn", 0, "le:s16/16>>0");
+                mc.push(ch("in_timestamp", 3, ts));
+                vec![
+                    FakeDevice {
+                        id: "iio:device0".into(),
+                        name: "bmi160".into(),
+                        kinds: vec![Kind::Accel, Kind::AnglVel],
+                        channels: c,
+                        scale: vec![(Kind::Accel, 0.002394), (Kind::AnglVel, 0.001065)],
+                        mount: IDENT,
+                        attrs: vec![
+                            attr("in_accel_scale", "0.002394"),
+                            attr("in_anglvel_scale", "0.001065"),
+                            attr("in_accel_sampling_frequency", "100.000000"),
+                            attr(
+                                "in_accel_sampling_frequency_available",
+                                "0.78125 1.5625 3.125 6.25 12.5 25 50 100 200 400 800 1600",
+                            ),
+                            attr("in_anglvel_sampling_frequency", "100.000000"),
+                            attr(
+                                "in_anglvel_sampling_frequency_available",
+                                "25 50 100 200 400 800 1600 3200",
+                            ),
+                            attr("in_mount_matrix", &matrix_text(&IDENT)),
+                            attr("trigger/current_trigger", ""),
+                        ],
+                    },
+                    FakeDevice {
+                        id: "iio:device1".into(),
+                        name: "ak8975".into(),
+                        kinds: vec![Kind::Magn],
+                        channels: mc,
+                        scale: vec![(Kind::Magn, 0.003)],
+                        mount: IDENT,
+                        attrs: vec![
+                            attr("in_magn_x_scale", "0.003000"),
+                            attr("in_magn_y_scale", "0.003000"),
+                            attr("in_magn_z_scale", "0.003000"),
+                            attr("in_mount_matrix", &matrix_text(&IDENT)),
+                            attr("trigger/current_trigger", ""),
+                        ],
+                    },
+                ]
+            }
         }
     }
 }
@@ -369,8 +434,21 @@ impl FakeTree {
         fs::remove_file(self.dev().join(&self.devices[i].id))
     }
 
-    /// The hrtimer trigger the kernel creates for a configfs `mkdir`: the fixture plays the
-    /// kernel's part (`triggerN/name`, `triggerN/sampling_frequency`).
+    /// The hrtimer triggers the kernel creates for the configfs `mkdir`s of
+    /// [`FakeTree::ingest_args`]: the fixture plays the kernel's part (`triggerN/name`,
+    /// `triggerN/sampling_frequency`).
+    pub fn add_triggers(&self) -> io::Result<()> {
+        match self.family {
+            Family::Icm42688 => self.add_trigger(0, "magn-100"),
+            Family::Bmi160Ak8975 => {
+                self.add_trigger(0, "imu-286")?;
+                self.add_trigger(1, "magn-95")
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// One hrtimer trigger as the kernel makes it: see [`FakeTree::add_triggers`].
     pub fn add_trigger(&self, n: u32, name: &str) -> io::Result<()> {
         let d = self.sysfs().join(format!("trigger{n}"));
         fs::create_dir_all(&d)?;
@@ -402,10 +480,19 @@ impl FakeTree {
             "--magn".into(),
             name(Kind::Magn),
         ];
-        if self.family == Family::Icm42688 {
-            // the AK09916 has no trigger of its own
-            a.extend(["--hrtimer".into(), "magn-100@100".into()]);
-            a.extend(["--magn-trigger".into(), "magn-100".into()]);
+        match self.family {
+            Family::Icm42688 => {
+                // the AK09916 has no trigger of its own
+                a.extend(["--hrtimer".into(), "magn-100@100".into()]);
+                a.extend(["--magn-trigger".into(), "magn-100".into()]);
+            }
+            Family::Bmi160Ak8975 => {
+                // neither has a trigger of its own here (the BMI160's needs its interrupt)
+                a.extend(["--hrtimer".into(), "imu-286@285.714286,magn-95@95".into()]);
+                a.extend(["--accel-trigger".into(), "imu-286".into()]);
+                a.extend(["--magn-trigger".into(), "magn-95".into()]);
+            }
+            _ => {}
         }
         a
     }
@@ -476,11 +563,6 @@ impl Writer {
         self.layouts[i] = l;
         self.scan_bytes[i] = n;
         Ok(())
-    }
-
-    /// Closes device `i`'s FIFO (the reader sees a hang-up).
-    pub fn close(&mut self, i: usize) {
-        self.files[i] = None;
     }
 
     #[allow(clippy::type_complexity)]

@@ -40,6 +40,9 @@ use std::io::Read;
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
 
+/// A gyro silent this long has every device's presence checked, ns.
+const GYRO_QUIET_NS: u64 = 50_000_000;
+
 /// `margbus ingest iio …`
 #[derive(clap::Args, Debug, Clone)]
 pub struct IioArgs {
@@ -185,6 +188,8 @@ pub struct Iio {
     magn_separate: bool,
     period_ns: Option<u64>,
     last_gyro_t: Option<i64>,
+    /// When a gyro scan last arrived (or the devices started), CLOCK_MONOTONIC ns.
+    gyro_heard_ns: u64,
     restart: bool,
     pub counts: Counts,
     /// IIO timestamp → publish, ns (the ingest's added latency when the timestamps are
@@ -195,7 +200,8 @@ pub struct Iio {
 }
 
 impl Iio {
-    /// Creates the hrtimer triggers asked for and opens every device.
+    /// Creates the hrtimer triggers asked for and sets every device up; [`Iio::run`]
+    /// enables them.
     pub fn open(args: IioArgs) -> Result<Iio, String> {
         let body = parse_board_to_body(&args.board_to_body)?;
         if let Some(t) = args.pair_tolerance_us {
@@ -226,6 +232,7 @@ impl Iio {
             magn_separate: false,
             period_ns: None,
             last_gyro_t: None,
+            gyro_heard_ns: 0,
             restart: false,
             counts: Counts::default(),
             added_latency: Stage::new("iio timestamp -> publish"),
@@ -234,6 +241,12 @@ impl Iio {
         };
         me.open_devices().map_err(|e| e.to_string())?;
         Ok(me)
+    }
+
+    /// Enables every device's buffer.
+    fn start_devices(&mut self) -> Result<(), IioError> {
+        self.gyro_heard_ns = now_ns();
+        self.devs.iter_mut().try_for_each(|d| d.cap.start())
     }
 
     /// The devices by role, grouped where one device serves several.
@@ -355,6 +368,7 @@ impl Iio {
             events: 0,
             revents: 0,
         }; 3];
+        let gyro_before = self.counts.gyro_scans;
         let fds = &mut all[..self.devs.len()];
         for (p, d) in fds.iter_mut().zip(&self.devs) {
             (p.fd, p.events) = (d.cap.file.as_raw_fd(), libc::POLLIN);
@@ -391,17 +405,26 @@ impl Iio {
                 .devs
                 .iter()
                 .position(|d| d.kinds.contains(&Kind::AnglVel));
-            if let Some(g) = g.filter(|&g| fds[g].revents & libc::POLLIN != 0) {
+            // (the gyro device too when poll did not see it: an unregistered device's buffer
+            // answers poll with nothing but a read with ENODEV, drivers/iio/
+            // industrialio-buffer.c)
+            let first = g.filter(|&g| fds[g].revents & libc::POLLIN != 0);
+            if let Some(g) = first {
                 self.read_dev(g)?;
             }
             for i in 0..self.devs.len() {
-                if Some(i) != g {
+                if Some(i) != first {
                     self.read_dev(i)?;
                 }
             }
         }
-        if n == 0 {
-            // quiet: is the device still there? (a removed device's chardev may just be silent)
+        let now = now_ns();
+        if self.counts.gyro_scans != gyro_before {
+            self.gyro_heard_ns = now;
+        }
+        if n == 0 || now.saturating_sub(self.gyro_heard_ns) > GYRO_QUIET_NS {
+            // quiet, or the gyro quiet while another device keeps waking the ingest: is
+            // every device still there? (a removed device's chardev may just be silent)
             for d in &self.devs {
                 if !d.cap.info.dir.exists() {
                     return Err(IioError {
@@ -615,6 +638,16 @@ impl Iio {
         end_ns: Option<u64>,
         publish: &mut dyn FnMut(MargSample) -> Result<u64, String>,
     ) -> Result<(), String> {
+        // the buffers are enabled here, once the subscribers are there: nothing captured
+        // before anyone listens
+        if let Err(e) = self.start_devices() {
+            if !(e.missing && self.args.reopen) {
+                return Err(e.to_string());
+            }
+            if !self.reopen(&e, end_ns) {
+                return Ok(());
+            }
+        }
         loop {
             if termination_requested() || end_ns.is_some_and(|e| now_ns() >= e) {
                 return Ok(());
@@ -624,33 +657,42 @@ impl Iio {
             match self.pump(timeout, publish) {
                 Ok(()) => {}
                 Err(e) if e.missing && self.args.reopen => {
-                    eprintln!("margbus-ingest: {e}; waiting for it to come back (--reopen)");
-                    self.devs.clear();
-                    self.gyro_q.clear();
-                    self.accel_q.clear();
-                    self.magn_q.clear();
-                    self.last_gyro_t = None;
-                    loop {
-                        if termination_requested() || end_ns.is_some_and(|e| now_ns() >= e) {
-                            return Ok(());
-                        }
-                        std::thread::sleep(std::time::Duration::from_millis(100));
-                        match self.open_devices() {
-                            Ok(()) => break,
-                            Err(e) if e.missing => {}
-                            Err(e) => {
-                                eprintln!("margbus-ingest: reopening: {e}");
-                                self.devs.clear();
-                            }
-                        }
+                    if !self.reopen(&e, end_ns) {
+                        return Ok(());
                     }
-                    self.counts.reopened += 1;
-                    self.restart = true;
-                    eprintln!("margbus-ingest: back: {}", self.describe());
                 }
                 Err(e) => return Err(e.to_string()),
             }
         }
+    }
+
+    /// `--reopen`: the devices closed (their settings put back), then set up and started
+    /// again once they are back. False when told to stop first.
+    fn reopen(&mut self, e: &IioError, end_ns: Option<u64>) -> bool {
+        eprintln!("margbus-ingest: {e}; waiting for it to come back (--reopen)");
+        self.devs.clear();
+        self.gyro_q.clear();
+        self.accel_q.clear();
+        self.magn_q.clear();
+        self.last_gyro_t = None;
+        loop {
+            if termination_requested() || end_ns.is_some_and(|e| now_ns() >= e) {
+                return false;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            match self.open_devices().and_then(|()| self.start_devices()) {
+                Ok(()) => break,
+                Err(e) if e.missing => self.devs.clear(),
+                Err(e) => {
+                    eprintln!("margbus-ingest: reopening: {e}");
+                    self.devs.clear();
+                }
+            }
+        }
+        self.counts.reopened += 1;
+        self.restart = true;
+        eprintln!("margbus-ingest: back: {}", self.describe());
+        true
     }
 }
 
