@@ -111,8 +111,8 @@ boot() {
         echo "export GUEST_CMD='$*'"
         env | grep '^KERNEL_' | sed "s/^\([A-Z_0-9]*\)=\(.*\)$/export \1='\2'/" || true
     } > "$out/guest.env"
-    # qemu gets its own process group, ended with this script
-    local console=$out/console.log
+    # qemu ends with this script, whatever ends it (and after KERNEL_TIMEOUT_S at most)
+    local console=$out/console.log qemu
     timeout --kill-after=10 "${KERNEL_TIMEOUT_S:-900}" qemu-system-x86_64 \
         -machine q35 -cpu max -smp 2 -m 2048 -no-reboot -nodefaults \
         -display none -monitor none -serial "file:$console" \
@@ -120,7 +120,12 @@ boot() {
         -append "console=ttyS0 panic=-1 quiet loglevel=4" \
         -virtfs local,path=/,mount_tag=host,security_model=none,readonly=on,multidevs=remap \
         -virtfs local,path="$out",mount_tag=out,security_model=none,multidevs=remap \
-        < /dev/null > "$out/qemu.log" 2>&1 || true
+        < /dev/null > "$out/qemu.log" 2>&1 &
+    qemu=$!
+    trap 'kill -TERM $qemu 2>/dev/null || true' EXIT
+    trap 'exit 130' INT TERM
+    wait $qemu || true
+    trap - EXIT
     if [ ! -f "$out/guest.rc" ]; then
         echo "kernel: the guest ended without running its command; the console:" >&2
         tail -40 "$console" >&2
