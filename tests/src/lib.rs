@@ -185,6 +185,27 @@ impl Drop for Proc {
     }
 }
 
+/// A logger of the samples and afcf-plus's attitude, and an afcf-plus estimator (with
+/// `estimator_args` too), on `dom`, both writing into `out`.
+pub fn logger_and_afcf_plus(dom: &str, out: &str, estimator_args: &[&str]) -> (Proc, Proc) {
+    let logger = start(
+        "margbus-logger",
+        &[
+            "--domain",
+            dom,
+            "--attitude",
+            "afcf-plus",
+            "--out",
+            out,
+            "--no-mcap",
+        ],
+    );
+    let mut args = vec!["--domain", dom, "--filter", "afcf-plus", "--out", out];
+    args.extend(["--report-every-s", "0"]);
+    args.extend(estimator_args);
+    (logger, start("margbus-estimator", &args))
+}
+
 /// The name of the estimator's default filter (its service, log and summary names).
 pub const DEFAULT_FILTER: &str = "afcf-plus";
 

@@ -44,36 +44,6 @@ fn fmt_row(t: f64, g: [f64; 3], a: [f64; 3], m: [f64; 3], r: &margbus_publisher:
     format!("{},{}", v.join(","), r.movement as u8)
 }
 
-/// Starts a logger and an afcf-plus estimator on `dom`, writing into `out`.
-fn consumers(dom: &str, out: &str) -> (Proc, Proc) {
-    let logger = start(
-        "margbus-logger",
-        &[
-            "--domain",
-            dom,
-            "--attitude",
-            "afcf-plus",
-            "--out",
-            out,
-            "--no-mcap",
-        ],
-    );
-    let est = start(
-        "margbus-estimator",
-        &[
-            "--domain",
-            dom,
-            "--filter",
-            "afcf-plus",
-            "--out",
-            out,
-            "--report-every-s",
-            "0",
-        ],
-    );
-    (logger, est)
-}
-
 /// `margbus-ingest iio` on `tree` for a logger and an estimator on `dom`, its summary in
 /// `out`, with `extra` iio options.
 fn start_ingest(dom: &str, out: &str, tree: &FakeTree, extra: &[&str]) -> Proc {
@@ -141,7 +111,7 @@ fn replay_through(family: Family, mag_every: usize) {
     let (dom, o) = (domain(&format!("iio{tag}")), out.join("iio"));
     let os = o.to_str().unwrap();
     std::fs::create_dir_all(&o).unwrap();
-    let (logger, est) = consumers(&dom, os);
+    let (logger, est) = logger_and_afcf_plus(&dom, os, &[]);
     let ingest = start_ingest(&dom, os, &tree, &["--rate-hz", "285.714286"]);
     let mut w = Writer::open(&tree, Duration::from_secs(10)).unwrap();
     let separate_magn = im != ig;
@@ -204,7 +174,7 @@ fn replay_through(family: Family, mag_every: usize) {
     let (dom2, o2) = (domain(&format!("csv{tag}")), out.join("csv"));
     let os2 = o2.to_str().unwrap();
     std::fs::create_dir_all(&o2).unwrap();
-    let (logger2, est2) = consumers(&dom2, os2);
+    let (logger2, est2) = logger_and_afcf_plus(&dom2, os2, &[]);
     let replay = start(
         "margbus-ingest",
         &[
@@ -358,33 +328,7 @@ fn a_removed_device_makes_the_estimate_stale_and_the_ingest_recovers_when_it_ret
     let o = out.join("run");
     std::fs::create_dir_all(&o).unwrap();
     let os = o.to_str().unwrap();
-    let logger = start(
-        "margbus-logger",
-        &[
-            "--domain",
-            &dom,
-            "--attitude",
-            "afcf-plus",
-            "--out",
-            os,
-            "--no-mcap",
-        ],
-    );
-    let est = start(
-        "margbus-estimator",
-        &[
-            "--domain",
-            &dom,
-            "--filter",
-            "afcf-plus",
-            "--out",
-            os,
-            "--report-every-s",
-            "0",
-            "--input-timeout-ms",
-            "50",
-        ],
-    );
+    let (logger, est) = logger_and_afcf_plus(&dom, os, &["--input-timeout-ms", "50"]);
     let ingest = start_ingest(&dom, os, &tree, &["--reopen"]);
     let mut w = Writer::open(&tree, Duration::from_secs(10)).unwrap();
     let level = |k: i64| {
@@ -466,7 +410,7 @@ fn a_gyro_that_goes_away_is_noticed_while_the_magnetometer_keeps_streaming() {
     let o = out.join("run");
     std::fs::create_dir_all(&o).unwrap();
     let os = o.to_str().unwrap();
-    let (logger, est) = consumers(&dom, os);
+    let (logger, est) = logger_and_afcf_plus(&dom, os, &[]);
     let ingest = start_ingest(&dom, os, &tree, &[]);
     let mut w = Writer::open(&tree, Duration::from_secs(10)).unwrap();
     let (ia, ig, im) = (
@@ -587,7 +531,7 @@ fn the_buffers_are_enabled_only_once_the_subscribers_are_there() {
 fn a_simulated_magnetometer_at_100_hz_gives_every_twentieth_sample_a_field() {
     let (dom, out) = (domain("simmag"), scratch("simmag"));
     let o = out.to_str().unwrap();
-    let (logger, est) = consumers(&dom, o);
+    let (logger, est) = logger_and_afcf_plus(&dom, o, &[]);
     let ingest = start(
         "margbus-ingest",
         &[

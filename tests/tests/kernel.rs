@@ -295,31 +295,7 @@ fn afcf_plus_on_the_real_kernels_stream_equals_the_replay_of_its_samples() {
     let out = scratch("kernel-replay");
     let (dom, os) = (domain("kreplay"), out.to_str().unwrap().to_string());
     let _guard = DomainGuard(dom.clone());
-    let logger = start(
-        "margbus-logger",
-        &[
-            "--domain",
-            &dom,
-            "--attitude",
-            "afcf-plus",
-            "--out",
-            &os,
-            "--no-mcap",
-        ],
-    );
-    let est = start(
-        "margbus-estimator",
-        &[
-            "--domain",
-            &dom,
-            "--filter",
-            "afcf-plus",
-            "--out",
-            &os,
-            "--report-every-s",
-            "0",
-        ],
-    );
+    let (logger, est) = logger_and_afcf_plus(&dom, &os, &[]);
     let replay = start(
         "margbus-ingest",
         &[
