@@ -58,6 +58,83 @@ pub enum Cmd {
         #[command(subcommand)]
         cmd: IioCmd,
     },
+    /// Write the manual pages (`margbus.1`, `margbus-<command>.1`) and the bash, zsh and fish
+    /// completions into DIR, from these same definitions (the packages ship them).
+    #[command(hide = true)]
+    GenerateDocs {
+        #[arg(value_name = "DIR")]
+        dir: std::path::PathBuf,
+    },
+}
+
+/// `margbus` with each process's own options in place of the stubs above, as the manual
+/// and the completions describe it.
+pub fn full_command() -> clap::Command {
+    use clap::CommandFactory;
+    let real: [(&str, clap::Command); 6] = [
+        ("ingest", margbus_publisher::ingest::Cli::command()),
+        ("estimator", margbus_estimator::Cli::command()),
+        ("logger", margbus_consumers::logger::Cli::command()),
+        ("controller", margbus_consumers::controller::Cli::command()),
+        ("compare", margbus_consumers::compare::Cli::command()),
+        ("calibrate", margbus_consumers::calibrate::Cli::command()),
+    ];
+    let mut top = Cli::command();
+    for (name, cmd) in real {
+        let about = top
+            .find_subcommand(name)
+            .and_then(|c| c.get_about().cloned());
+        top = top.mut_subcommand(name, |_| {
+            let c = cmd.name(name).bin_name(format!("margbus {name}"));
+            // the process's own description, else the stub's
+            match about {
+                Some(a) if c.get_about().is_none() => c.about(a),
+                _ => c,
+            }
+        });
+    }
+    top
+}
+
+/// `margbus generate-docs DIR`: a manual page for `margbus` and one for each command it
+/// ships (the bridges are separate executables, not described here), and completions.
+pub fn generate_docs(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, String> {
+    use clap_complete::Shell;
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut top = full_command();
+    top.build();
+    let mut written = Vec::new();
+    let mut page = |cmd: clap::Command, file: String| -> Result<(), String> {
+        let p = dir.join(file);
+        let mut out = Vec::new();
+        clap_mangen::Man::new(cmd)
+            .render(&mut out)
+            .map_err(|e| e.to_string())?;
+        std::fs::write(&p, out).map_err(|e| format!("{}: {e}", p.display()))?;
+        written.push(p);
+        Ok(())
+    };
+    page(top.clone(), "margbus.1".into())?;
+    for sc in top.get_subcommands().filter(|c| !c.is_hide_set()) {
+        let name = format!("margbus-{}", sc.get_name());
+        if [
+            "margbus-mavlink",
+            "margbus-bridge",
+            "margbus-viz",
+            "margbus-help",
+        ]
+        .contains(&name.as_str())
+        {
+            continue;
+        }
+        page(sc.clone().name(name.clone()), format!("{name}.1"))?;
+    }
+    for shell in [Shell::Bash, Shell::Zsh, Shell::Fish] {
+        let p = clap_complete::generate_to(shell, &mut top, "margbus", dir)
+            .map_err(|e| format!("{}: {e}", dir.display()))?;
+        written.push(p);
+    }
+    Ok(written)
 }
 
 #[derive(clap::Subcommand, Debug)]

@@ -79,6 +79,18 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Cmd::GenerateDocs { dir } => match margbus::generate_docs(&dir) {
+            Ok(files) => {
+                for f in files {
+                    println!("{}", f.display());
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("margbus generate-docs: {e}");
+                ExitCode::from(1)
+            }
+        },
         // handled above, before clap; listed so `margbus --help` shows them
         Cmd::Ingest
         | Cmd::Estimator

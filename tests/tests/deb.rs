@@ -46,11 +46,20 @@ fn the_deb_carries_the_binary_units_configs_and_udev_rule_and_runs_from_a_scratc
         "./lib/systemd/system/margbus-estimator.service",
         "./lib/systemd/system/margbus.target",
         "./lib/udev/rules.d/90-margbus-iio.rules",
+        "./usr/share/man/man1/margbus.1.gz",
+        "./usr/share/man/man1/margbus-ingest.1.gz",
+        "./usr/share/man/man1/margbus-estimator.1.gz",
+        "./usr/share/bash-completion/completions/margbus",
+        "./usr/share/doc/margbus/copyright",
+        "./usr/share/doc/margbus/changelog.Debian.gz",
     ] {
         assert!(list.lines().any(|l| l.ends_with(f)), "{f} missing:\n{list}");
     }
     let field = |f: &str| run(Command::new("dpkg-deb").args(["-f"]).arg(&deb).arg(f));
     assert_eq!(field("Package").trim(), "margbus");
+    // versioned, as dpkg-shlibdeps works them out
+    let depends = field("Depends");
+    assert!(depends.contains("libc6 (>= "), "{depends}");
     assert_eq!(field("Architecture").trim(), arch);
     let info = run(Command::new("dpkg-deb").args(["-I"]).arg(&deb));
     assert!(
@@ -79,6 +88,13 @@ fn the_deb_carries_the_binary_units_configs_and_udev_rule_and_runs_from_a_scratc
     assert!(st.contains("Status: install ok unpacked"), "{st}");
     let v = run(Command::new(root.join("usr/bin/margbus")).arg("--version"));
     assert_eq!(v.trim(), "margbus 0.1.0");
+    // the manual describes the process's own options, not the launcher's stub
+    let page =
+        run(Command::new("zcat").arg(root.join("usr/share/man/man1/margbus-estimator.1.gz")));
+    assert!(
+        page.contains(".TH margbus-estimator 1") && page.contains("\\-\\-filter\\-params"),
+        "{page}"
+    );
     // every unit runs the packaged binary with a packaged configuration
     for u in ["ingest", "estimator", "logger", "controller"] {
         let unit =
