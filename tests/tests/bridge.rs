@@ -150,15 +150,18 @@ fn two_hosts_bridged_over_zenoh_get_every_attitude_in_order_and_survive_a_peer_r
     let sent: HashMap<u64, Vec<String>> = rows(&a_dir.join(&csv)).into_iter().collect();
     let got = rows(&b_dir.join(&csv));
     let seqs: Vec<u64> = got.iter().map(|r| r.0).collect();
-    // 2 kHz decimated to 100 Hz on the sample clock: every 20th attitude
-    let br = breaks(&seqs, 20);
+    // 2 kHz decimated to 100 Hz on the sample clock: the attitude of every 20th sample (in
+    // attitude seqs a stall of the ingest shifts that by one: the estimator's stale-input
+    // report takes a seq, and the bridge skips it, as it has its sample's time)
+    let samples: Vec<u64> = got.iter().map(|r| r.1[0].parse().unwrap()).collect();
+    let br = breaks(&samples, 20);
     eprintln!(
-        "ground received {} attitudes, seq {:?}..{:?}, breaks at {:?}",
+        "ground received {} attitudes, seq {:?}..{:?}, breaks (samples) at {:?}",
         seqs.len(),
         seqs.first(),
         seqs.last(),
         br.iter()
-            .map(|&i| (seqs[i - 1], seqs[i]))
+            .map(|&i| (samples[i - 1], samples[i]))
             .collect::<Vec<_>>()
     );
     assert!(
@@ -169,7 +172,7 @@ fn two_hosts_bridged_over_zenoh_get_every_attitude_in_order_and_survive_a_peer_r
     assert_eq!(
         br.len(),
         2,
-        "breaks {br:?} in {seqs:?}\n{a1_err}\n{a2_err}\n{b2_err}"
+        "breaks {br:?} in {samples:?}\n{a1_err}\n{a2_err}\n{b2_err}"
     );
     let segments = [&seqs[..br[0]], &seqs[br[0]..br[1]], &seqs[br[1]..]];
     for (i, s) in segments.iter().enumerate() {
@@ -197,7 +200,11 @@ fn two_hosts_bridged_over_zenoh_get_every_attitude_in_order_and_survive_a_peer_r
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
     let py_seqs: Vec<u64> = py_rows.iter().map(|r| r["seq"].as_u64().unwrap()).collect();
-    let pbr = breaks(&py_seqs, 20);
+    let py_samples: Vec<u64> = py_rows
+        .iter()
+        .map(|r| r["source_seq"].as_u64().unwrap())
+        .collect();
+    let pbr = breaks(&py_samples, 20);
     eprintln!(
         "python received {}, breaks {pbr:?}: {py_err}",
         py_seqs.len()
