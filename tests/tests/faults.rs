@@ -244,7 +244,19 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
             "sim",
         ],
     );
-    sleep_ms(600);
+    // killed mid-stream, once it has flushed a few hundred rows (by the file, not a fixed
+    // time: under qemu-user 600 ms gave 461 rows, natively about 1100)
+    let t0 = std::time::Instant::now();
+    let flushed =
+        || std::fs::read_to_string(out1.join("marg.csv")).map_or(0, |s| s.lines().count());
+    while flushed() <= 601 {
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "the logger wrote {} lines in 30 s",
+            flushed()
+        );
+        sleep_ms(10);
+    }
     log.kill9();
     ctl.kill9();
     sleep_ms(200);
@@ -270,11 +282,7 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
     assert_eq!(e["sequence_gaps"].as_u64(), Some(0), "{e}");
     // the killed logger's files are whole up to its last flush (100 ms)
     let (_, rows1) = read_csv_strict(&out1.join("marg.csv"));
-    assert!(
-        rows1.len() > 600,
-        "{} rows before the kill at 600 ms",
-        rows1.len()
-    );
+    assert!(rows1.len() > 600, "{} rows before the kill", rows1.len());
     read_csv_strict(&out1.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     // the restarted ones resumed: a gap-free stream of their own, the controller active
     let l2 = read_json(&out2.join("logger.json"));
