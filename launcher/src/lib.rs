@@ -115,18 +115,12 @@ pub fn generate_docs(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, S
         Ok(())
     };
     page(top.clone(), "margbus.1".into())?;
-    for sc in top.get_subcommands().filter(|c| !c.is_hide_set()) {
+    // the bridges' own executables are not in this package
+    let described = |c: &&clap::Command| {
+        !c.is_hide_set() && c.get_name() != "help" && !OWN_EXECUTABLES.contains(&c.get_name())
+    };
+    for sc in top.get_subcommands().filter(described) {
         let name = format!("margbus-{}", sc.get_name());
-        if [
-            "margbus-mavlink",
-            "margbus-bridge",
-            "margbus-viz",
-            "margbus-help",
-        ]
-        .contains(&name.as_str())
-        {
-            continue;
-        }
         page(sc.clone().name(name.clone()), format!("{name}.1"))?;
     }
     for shell in [Shell::Bash, Shell::Zsh, Shell::Fish] {

@@ -188,8 +188,9 @@ pub struct Iio {
     magn_separate: bool,
     period_ns: Option<u64>,
     last_gyro_t: Option<i64>,
-    /// When a gyro scan last arrived (or the devices started), CLOCK_MONOTONIC ns.
-    gyro_heard_ns: u64,
+    /// Since when no gyro scan has arrived (None: one came on the last wake),
+    /// CLOCK_MONOTONIC ns; read only on wakes without one, off the hot path.
+    gyro_quiet_since: Option<u64>,
     restart: bool,
     pub counts: Counts,
     /// IIO timestamp → publish, ns (the ingest's added latency when the timestamps are
@@ -232,7 +233,7 @@ impl Iio {
             magn_separate: false,
             period_ns: None,
             last_gyro_t: None,
-            gyro_heard_ns: 0,
+            gyro_quiet_since: None,
             restart: false,
             counts: Counts::default(),
             added_latency: Stage::new("iio timestamp -> publish"),
@@ -245,7 +246,7 @@ impl Iio {
 
     /// Enables every device's buffer.
     fn start_devices(&mut self) -> Result<(), IioError> {
-        self.gyro_heard_ns = now_ns();
+        self.gyro_quiet_since = None;
         self.devs.iter_mut().try_for_each(|d| d.cap.start())
     }
 
@@ -418,11 +419,15 @@ impl Iio {
                 }
             }
         }
-        let now = now_ns();
-        if self.counts.gyro_scans != gyro_before {
-            self.gyro_heard_ns = now;
-        }
-        if n == 0 || now.saturating_sub(self.gyro_heard_ns) > GYRO_QUIET_NS {
+        let quiet = if self.counts.gyro_scans != gyro_before {
+            self.gyro_quiet_since = None;
+            false
+        } else {
+            let now = now_ns();
+            let since = *self.gyro_quiet_since.get_or_insert(now);
+            n == 0 || now - since > GYRO_QUIET_NS
+        };
+        if quiet {
             // quiet, or the gyro quiet while another device keeps waking the ingest: is
             // every device still there? (a removed device's chardev may just be silent)
             for d in &self.devs {
