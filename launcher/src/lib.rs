@@ -97,38 +97,12 @@ pub fn full_command() -> clap::Command {
 }
 
 /// `margbus generate-docs DIR`: a manual page for `margbus` and one for each command it
-/// ships (the bridges are separate executables, not described here), and completions.
+/// ships (the bridges are separate executables with pages of their own), and completions.
 pub fn generate_docs(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, String> {
-    use clap_complete::Shell;
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let mut top = full_command();
-    top.build();
-    let mut written = Vec::new();
-    let mut page = |cmd: clap::Command, file: String| -> Result<(), String> {
-        let p = dir.join(file);
-        let mut out = Vec::new();
-        clap_mangen::Man::new(cmd)
-            .render(&mut out)
-            .map_err(|e| e.to_string())?;
-        std::fs::write(&p, out).map_err(|e| format!("{}: {e}", p.display()))?;
-        written.push(p);
-        Ok(())
-    };
-    page(top.clone(), "margbus.1".into())?;
-    // the bridges' own executables are not in this package
-    let described = |c: &&clap::Command| {
-        !c.is_hide_set() && c.get_name() != "help" && !OWN_EXECUTABLES.contains(&c.get_name())
-    };
-    for sc in top.get_subcommands().filter(described) {
-        let name = format!("margbus-{}", sc.get_name());
-        page(sc.clone().name(name.clone()), format!("{name}.1"))?;
-    }
-    for shell in [Shell::Bash, Shell::Zsh, Shell::Fish] {
-        let p = clap_complete::generate_to(shell, &mut top, "margbus", dir)
-            .map_err(|e| format!("{}: {e}", dir.display()))?;
-        written.push(p);
-    }
-    Ok(written)
+    margbus_runtime::docs::write(full_command(), dir, |c| {
+        OWN_EXECUTABLES.contains(&c.get_name())
+    })
+    .map_err(|e| e.to_string())
 }
 
 #[derive(clap::Subcommand, Debug)]

@@ -11,7 +11,7 @@ use clap::parser::ValueSource;
 use clap::{ArgMatches, Command, FromArgMatches};
 use std::ffi::OsString;
 
-const OWN: [&str; 2] = ["config", "print_config"];
+const OWN: [&str; 3] = ["config", "print_config", "generate_docs"];
 
 fn add_own_args(cmd: Command) -> Command {
     cmd.arg(
@@ -28,13 +28,24 @@ fn add_own_args(cmd: Command) -> Command {
             .global(true)
             .help("Print the effective configuration as TOML and exit"),
     )
+    .arg(
+        // what the packages' manual pages and completions are made from (docs.rs)
+        clap::Arg::new("generate_docs")
+            .long("generate-docs")
+            .value_name("DIR")
+            .hide(true),
+    )
 }
 
 fn long_names(cmd: &Command) -> Vec<String> {
     // (global own flags are propagated into subcommands; they are filtered out below)
     cmd.get_arguments()
         .filter_map(|a| a.get_long().map(str::to_string))
-        .filter(|l| l != "help" && l != "version" && l != "config" && l != "print-config")
+        .filter(|l| {
+            l != "help"
+                && l != "version"
+                && !["config", "print-config", "generate-docs"].contains(&l.as_str())
+        })
         .collect()
 }
 
@@ -197,6 +208,15 @@ pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
         .arg_required_else_help(false)
         .try_get_matches_from(&argv)
         .unwrap_or_else(|e| e.exit());
+    if let Some(dir) = first.get_one::<String>("generate_docs") {
+        let cmd = T::command();
+        let skip = |_: &Command| false;
+        match crate::docs::write(cmd, std::path::Path::new(dir), skip) {
+            Ok(files) => files.iter().for_each(|f| println!("{}", f.display())),
+            Err(e) => return Err(e.to_string()),
+        }
+        std::process::exit(0);
+    }
     let mut argv = argv;
     if let Some(file) = first.get_one::<String>("config") {
         let text = std::fs::read_to_string(file).map_err(|e| format!("cannot read {file}: {e}"))?;

@@ -14,6 +14,7 @@
 
 pub mod calfile;
 pub mod cli_config;
+pub mod docs;
 pub mod rt;
 pub mod stats;
 pub mod wait;
