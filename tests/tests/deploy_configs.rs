@@ -12,6 +12,9 @@ fn every_example_config_is_accepted() {
         ("estimator.toml", "margbus-estimator"),
         ("logger.toml", "margbus-logger"),
         ("controller.toml", "margbus-controller"),
+        ("bridge.toml", "margbus-bridge"),
+        ("mavlink.toml", "margbus-mavlink"),
+        ("viz.toml", "margbus-viz"),
     ] {
         let out = std::process::Command::new(bin(process))
             .args([
