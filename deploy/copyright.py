@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
-"""The DEP-5 copyright file of the margbus package: margbus itself, and every crate linked into
-/usr/bin/margbus (the normal dependencies of the `margbus` package for the target, proc-macros
-left out: they run at build time and are not in the binary), each with its authors and
-license, from `cargo metadata` (offline; the lock file fixes the versions).
+"""The DEP-5 copyright file of a margbus package: margbus itself, and every crate linked into
+its executables (the normal dependencies of the given cargo packages for the target,
+proc-macros left out: they run at build time and are not in the binary), each with its
+authors and license, from `cargo metadata` (offline; the lock file fixes the versions).
 
-    deploy/copyright.py TARGET_TRIPLE > copyright
+    deploy/copyright.py TARGET_TRIPLE [CARGO_PACKAGE...] > copyright   # default: margbus
 """
 import json, subprocess, sys
 
@@ -14,9 +14,12 @@ meta = json.loads(subprocess.run(
     check=True, capture_output=True, text=True).stdout)
 pkgs = {p["id"]: p for p in meta["packages"]}
 nodes = {n["id"]: n for n in meta["resolve"]["nodes"]}
-root = next(p["id"] for p in meta["packages"] if p["name"] == "margbus")
+roots = sys.argv[2:] or ["margbus"]
+todo = [p["id"] for p in meta["packages"] if p["name"] in roots]
+if len(todo) != len(roots):
+    sys.exit(f"copyright.py: not all of {roots} are workspace packages")
 ours = {p["id"] for p in meta["packages"] if p["source"] is None}
-seen, todo = set(), [root]
+seen = set()
 while todo:
     i = todo.pop()
     if i in seen:
@@ -31,15 +34,37 @@ while todo:
 
 # one license per crate, as the package takes it: where a crate offers a choice, the first
 # of these that it offers
-PREFERRED = ["MIT", "Apache-2.0", "BSD-3-Clause", "0BSD", "Zlib", "Unlicense"]
+PREFERRED = ["MIT", "Apache-2.0", "BSD-3-Clause", "0BSD", "Zlib", "Unlicense", "MPL-2.0",
+             "ISC", "BSD-2-Clause", "Unicode-3.0", "CDLA-Permissive-2.0"]
 
 
 def choose(expr):
+    """The licenses taken from an SPDX expression: one of each `OR`, all of an `AND`."""
+    expr = expr.strip()
+    if " AND " in expr:
+        return [lic for part in expr.split(" AND ") for lic in choose(part.strip("() "))]
     offered = {t.strip("() ") for t in expr.replace("/", " OR ").split(" OR ")}
     for lic in PREFERRED:
         if lic in offered:
-            return lic
-    sys.exit(f"copyright.py: no known license in `{expr}`: add its text")
+            return [lic]
+    sys.exit(f"copyright.py: no known license in `{expr}`: add it to PREFERRED")
+
+
+def crate_text(crates, lic):
+    """A license without a text here, from the license file of the first crate under it that
+    has one (the file whose name names it, or a crate's only one, if the crate has only
+    this license)."""
+    import os
+    for p in crates:
+        d = os.path.dirname(p["manifest_path"])
+        files = sorted(f for f in os.listdir(d) if f.upper().startswith(("LICENSE", "COPYING")))
+        token = lic.split("-")[0].upper()
+        named = [f for f in files if token in f.upper()]
+        only = files if len(files) == 1 and (p["license"] or "").strip() == lic else []
+        for f in named or only:
+            with open(os.path.join(d, f), encoding="utf-8") as fh:
+                return fh.read().strip("\n")
+    sys.exit(f"copyright.py: no text for {lic} in {[p['name'] for p in crates]}")
 
 
 TEXTS = {
@@ -96,28 +121,30 @@ INDIRECT, OR CONSEQUENTIAL DAMAGES OR ANY DAMAGES WHATSOEVER RESULTING FROM
 LOSS OF USE, DATA OR PROFITS, WHETHER IN AN ACTION OF CONTRACT, NEGLIGENCE OR
 OTHER TORTIOUS ACTION, ARISING OUT OF OR IN CONNECTION WITH THE USE OR
 PERFORMANCE OF THIS SOFTWARE.""",
+    "MPL-2.0": """On Debian systems, the complete text of the Mozilla Public License, Version 2.0 can
+be found in "/usr/share/common-licenses/MPL-2.0".""",
 }
 
 crates = sorted((pkgs[i] for i in seen if i not in ours), key=lambda p: (p["name"], p["version"]))
-used = {"MIT", "Apache-2.0"}  # margbus's own: MIT OR Apache-2.0
+used = {"MIT": [], "Apache-2.0": []}  # margbus's own: MIT OR Apache-2.0; license -> crates
 out = [
     "Format: https://www.debian.org/doc/packaging-manuals/copyright-format/1.0/",
     "Upstream-Name: margbus",
-    "Comment: /usr/bin/margbus is one statically linked Rust program: margbus's own crates",
-    " and the crates below. Each is listed with its version, its authors as its Cargo.toml",
+    f"Comment: {', '.join('/usr/bin/' + r for r in roots)}: Rust, linking margbus's own crates",
+    " and the crates below statically. Each is listed with its version, its authors as its Cargo.toml",
     " names them, and the license taken where it offers a choice (the crate's own terms in",
     " brackets).",
     " .",
 ]
 for p in crates:
-    lic = choose(p["license"] or "")
-    used.add(lic)
+    lics = choose(p["license"] or "")
+    for lic in lics:
+        used.setdefault(lic, []).append(p)
     authors = ", ".join(p["authors"]) or "its authors"
-    out.append(f" {p['name']} {p['version']}: {lic} ({p['license']}); {authors}")
+    out.append(f" {p['name']} {p['version']}: {' and '.join(lics)} ({p['license']}); {authors}")
 out += ["", "Files: *", "Copyright: 2026 the margbus developers", "License: MIT or Apache-2.0"]
 for lic in PREFERRED:
     if lic in used:
-        if lic not in TEXTS:
-            sys.exit(f"copyright.py: no text for {lic}")
-        out += ["", f"License: {lic}"] + [" " + l if l else " ." for l in TEXTS[lic].split("\n")]
+        text = TEXTS.get(lic) or crate_text(used[lic], lic)
+        out += ["", f"License: {lic}"] + [" " + l if l.strip() else " ." for l in text.split("\n")]
 print("\n".join(out))
