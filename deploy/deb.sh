@@ -3,8 +3,8 @@
 #
 #   deploy/deb.sh amd64 [OUT_DIR]   # from target/release
 #   deploy/deb.sh arm64 [OUT_DIR]   # from target/cross/aarch64-unknown-linux-gnu/release
-#                                   # (deploy/cross.sh aarch64 build -p margbus -p margbus-mavlink
-#                                   #  -p margbus-viz -p margbus-bridge first)
+#                                   # (deploy/cross.sh aarch64 build -p margbus -p margbus-bridge
+#                                   #  -p margbus-mavlink -p margbus-viz first)
 #
 # margbus: /usr/bin/margbus (it runs every process: `margbus ingest …`), the systemd units
 #   of the ingest, estimator, logger and controller, margbus.target, the sandbox every
