@@ -81,7 +81,26 @@ for u in "${units[@]}"; do
 done > $OUT/active.txt
 cat $OUT/active.txt
 step "stop"
+# the target's stop returns once its own job is done; its parts stop beside it (the logger
+# finishing its files, a Zenoh session closing): wait for each to be down
+t0=$(cut -d' ' -f1 /proc/uptime)
 systemctl stop margbus.target
+for u in "${units[@]}"; do
+    for i in $(seq 80); do
+        case $(systemctl show -P ActiveState "$u.service") in
+            active|deactivating|activating) sleep 0.5 ;;
+            *) break ;;
+        esac
+        # still going after 8 s: where each of its threads is, for the log
+        if [ "$i" = 16 ]; then
+            pid=$(systemctl show -P MainPID "$u.service")
+            for t in /proc/$pid/task/*; do
+                echo "$u $pid $(cat $t/comm): $(cat $t/wchan) | $(cat $t/syscall 2>&1) | $(cut -d' ' -f3 $t/stat)"
+            done >> $OUT/stuck.txt 2>&1
+        fi
+    done
+    echo "$u down by $(awk -v t0="$t0" '{printf "%.1f", $1 - t0}' /proc/uptime) s"
+done
 for u in "${units[@]}"; do
     echo "$u $(systemctl show -P ActiveState "$u.service") $(systemctl show -P Result "$u.service") $(systemctl show -P ExecMainStatus "$u.service")"
 done > $OUT/stopped.txt

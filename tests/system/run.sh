@@ -15,6 +15,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD
+. tests/kernel/qemu.sh
 KCACHE=$ROOT/target/kernel
 CACHE=$ROOT/target/system
 SUITE=bookworm
@@ -137,28 +138,12 @@ boot() {
     tar -C "$work" --numeric-owner -xf "$CACHE/rootfs.tar"
     mkfs.ext4 -q -F -L margbus-root -d "$work" "$disk" 3G > /dev/null
     rm -rf "$work"
-    local qemu
-    timeout --kill-after=10 "${SYSTEM_TIMEOUT_S:-900}" qemu-system-x86_64 \
-        -machine q35 -cpu max -smp 2 -m 2048 -no-reboot -nodefaults \
-        -display none -monitor none -serial "file:$out/console.log" \
-        -kernel "$KCACHE/root/boot/vmlinuz-$kv" -initrd "$CACHE/initramfs.gz" \
-        -append "console=ttyS0 panic=-1 quiet loglevel=4 systemd.show_status=0 rw" \
-        -drive file="$disk",format=raw,if=virtio,cache=unsafe \
-        -virtfs local,path=/,mount_tag=host,security_model=none,readonly=on,multidevs=remap \
-        -virtfs local,path="$out",mount_tag=out,security_model=none,multidevs=remap \
-        < /dev/null > "$out/qemu.log" 2>&1 &
-    qemu=$!
-    trap 'kill -TERM $qemu 2>/dev/null || true; rm -f "$disk"' EXIT
-    trap 'exit 130' INT TERM
-    wait $qemu || true
-    trap - EXIT
+    local rc=0
+    guest system "$out" "${SYSTEM_TIMEOUT_S:-900}" "$KCACHE/root/boot/vmlinuz-$kv" \
+        "$CACHE/initramfs.gz" "console=ttyS0 panic=-1 quiet loglevel=4 systemd.show_status=0 rw" \
+        -drive file="$disk",format=raw,if=virtio,cache=unsafe || rc=$?
     rm -f "$disk"
-    if [ ! -f "$out/guest.rc" ]; then
-        echo "system: the guest ended without running its test; the console:" >&2
-        tail -40 "$out/console.log" >&2
-        return 1
-    fi
-    return "$(cat "$out/guest.rc")"
+    return $rc
 }
 
 case "${1:-}" in

@@ -10,11 +10,27 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// The guest's findings: the one boot every test here shares. `MARGBUS_SYSTEM_OUT=DIR`
-/// checks a finished guest's DIR again without booting.
+/// The guest's findings: the one boot every test here shares (a failed boot fails them all,
+/// without booting again). `MARGBUS_SYSTEM_OUT=DIR` checks a finished guest's DIR again
+/// without booting.
 fn guest() -> &'static Path {
-    static OUT: OnceLock<PathBuf> = OnceLock::new();
-    OUT.get_or_init(|| {
+    static OUT: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+    let r = OUT.get_or_init(|| {
+        std::panic::catch_unwind(boot).map_err(|e| {
+            e.downcast_ref::<String>()
+                .cloned()
+                .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default()
+        })
+    });
+    match r {
+        Ok(p) => p,
+        Err(e) => panic!("the guest failed: {e}"),
+    }
+}
+
+fn boot() -> PathBuf {
+    {
         if let Some(d) = std::env::var_os("MARGBUS_SYSTEM_OUT") {
             return PathBuf::from(d);
         }
@@ -63,7 +79,7 @@ fn guest() -> &'static Path {
         );
         eprintln!("{log}");
         out
-    })
+    }
 }
 
 fn read(name: &str) -> String {
