@@ -89,10 +89,23 @@ pub fn request_stop() {
     STOP.store(true, std::sync::atomic::Ordering::Relaxed);
 }
 
-/// SIGINT or SIGTERM has arrived (iceoryx2's handler, installed by every node). Sticky: iceoryx2
-/// resets its own flag when read, and a process asks from more than one place.
+/// SIGINT or SIGTERM has arrived. Sticky: once true, true in every thread.
+///
+/// iceoryx2's handler (installed by every node) keeps only the *last* signal, and systemd
+/// stops a service with SIGTERM followed at once by SIGCONT: a process that looked after the
+/// SIGCONT would never see the SIGTERM. So the first call puts a handler of ours in front of
+/// iceoryx2's for SIGINT and SIGTERM (it passes each on), which only sets a flag; call this
+/// once the node exists (every process's loop does), so that iceoryx2's installation does
+/// not replace it.
 pub fn termination_requested() -> bool {
     use std::sync::atomic::Ordering;
+    static INSTALL: std::sync::Once = std::sync::Once::new();
+    INSTALL.call_once(|| {
+        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+            STOP.store(true, Ordering::Relaxed);
+        }
+        signals::install();
+    });
     if STOP.load(Ordering::Relaxed) {
         return true;
     }
@@ -101,6 +114,50 @@ pub fn termination_requested() -> bool {
         STOP.store(true, Ordering::Relaxed);
     }
     now
+}
+
+/// The SIGINT/SIGTERM handler in front of iceoryx2's (see [`termination_requested`]).
+mod signals {
+    use super::STOP;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// The handlers that were there before ours (iceoryx2's), by signal.
+    static PREVIOUS: [AtomicUsize; 2] = [AtomicUsize::new(0), AtomicUsize::new(0)];
+    const SIGNALS: [libc::c_int; 2] = [libc::SIGINT, libc::SIGTERM];
+
+    extern "C" fn on_stop(sig: libc::c_int) {
+        // async-signal-safe: atomics only, then the previous plain handler
+        STOP.store(true, Ordering::Relaxed);
+        let i = if sig == libc::SIGINT { 0 } else { 1 };
+        let prev = PREVIOUS[i].load(Ordering::Relaxed);
+        if prev != libc::SIG_DFL && prev != libc::SIG_IGN && prev != libc::SIG_ERR {
+            // SAFETY: `prev` is the plain (non-SA_SIGINFO) handler sigaction returned for
+            // this signal when ours replaced it (install checks the flag).
+            let f: extern "C" fn(libc::c_int) = unsafe { std::mem::transmute(prev) };
+            f(sig);
+        }
+    }
+
+    pub(super) fn install() {
+        // iceoryx2's handlers first (its signal handler installs them on first use), so that
+        // ours goes in front of them rather than being replaced
+        let _ = iceoryx2_bb_posix::signal::SignalHandler::call_and_fetch(|| {});
+        for (i, &sig) in SIGNALS.iter().enumerate() {
+            // SAFETY: plain sigaction calls with zeroed, then filled, structs.
+            unsafe {
+                let mut new: libc::sigaction = std::mem::zeroed();
+                new.sa_sigaction = on_stop as extern "C" fn(libc::c_int) as usize;
+                libc::sigemptyset(&mut new.sa_mask);
+                let mut old: libc::sigaction = std::mem::zeroed();
+                if libc::sigaction(sig, &new, &mut old) != 0 {
+                    continue;
+                }
+                if old.sa_flags & libc::SA_SIGINFO == 0 {
+                    PREVIOUS[i].store(old.sa_sigaction, Ordering::Relaxed);
+                }
+            }
+        }
+    }
 }
 
 /// Files of `domain` that iceoryx2 left in `/dev/shm` and its root path (`/tmp/iceoryx2`):

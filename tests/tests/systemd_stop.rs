@@ -1,0 +1,70 @@
+//! systemd stops a service with SIGTERM followed at once by SIGCONT (KillMode=control-group).
+//! iceoryx2's signal handler keeps only the last signal, so a process that looked after the
+//! SIGCONT used to miss the SIGTERM and was killed at TimeoutStopSec (seen in the booted
+//! install test: the logger, the Zenoh bridge). Every long-running process must stop cleanly
+//! on that pair.
+
+use margbus_tests::*;
+use std::time::Duration;
+
+fn sigterm_then_sigcont(p: Proc) -> String {
+    // SAFETY: signalling our own child, as systemd's kill_and_sigcont does; the two come a
+    // moment apart there (two system calls of a busy PID 1; milliseconds in an emulated
+    // guest), so that the process may be in the middle of its loop when the second arrives
+    unsafe { libc::kill(p.pid(), libc::SIGTERM) };
+    std::thread::sleep(Duration::from_millis(1));
+    unsafe { libc::kill(p.pid(), libc::SIGCONT) };
+    p.wait_clean(Duration::from_secs(10))
+}
+
+#[test]
+fn every_process_stops_on_sigterm_followed_by_sigcont_as_systemd_sends_them() {
+    let dom = domain("systemd-stop");
+    let _guard = DomainGuard(dom.clone());
+    let out = scratch("systemd-stop");
+    let o = out.to_str().unwrap();
+    let (logger, estimator) = logger_and_afcf_plus(&dom, o, &[]);
+    let controller = start(
+        "margbus-controller",
+        &["--domain", &dom, "--attitude", "afcf-plus", "--out", o],
+    );
+    let mavlink = start(
+        "margbus-mavlink",
+        &[
+            "--domain",
+            &dom,
+            "--target",
+            "udpout:127.0.0.1:9",
+            "--out",
+            o,
+        ],
+    );
+    let ingest = start(
+        "margbus-ingest",
+        &[
+            "--domain",
+            &dom,
+            "--wait-subscribers",
+            "2",
+            "sim",
+            "--rate-hz",
+            "2000",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    // the order systemd happens to use does not matter: each on its own
+    for p in [ingest, estimator, controller, mavlink, logger] {
+        let name = p.name.clone();
+        let err = sigterm_then_sigcont(p);
+        eprintln!(
+            "{name}: stopped on SIGTERM+SIGCONT ({} bytes of stderr)",
+            err.len()
+        );
+    }
+    assert!(
+        out.join("logger.json").exists(),
+        "the logger wrote no summary"
+    );
+    assert_domain_clean(&dom);
+    let _ = std::fs::remove_dir_all(&out);
+}
