@@ -15,6 +15,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD
+. tests/kernel/qemu.sh
 CACHE=$ROOT/target/kernel
 
 PACKAGES=(qemu-system-x86 busybox-static cpio kmod linux-source-6.1 gcc make)
@@ -111,27 +112,8 @@ boot() {
         echo "export GUEST_CMD='$*'"
         env | grep '^KERNEL_' | sed "s/^\([A-Z_0-9]*\)=\(.*\)$/export \1='\2'/" || true
     } > "$out/guest.env"
-    # qemu ends with this script, whatever ends it (and after KERNEL_TIMEOUT_S at most)
-    local console=$out/console.log qemu
-    timeout --kill-after=10 "${KERNEL_TIMEOUT_S:-900}" qemu-system-x86_64 \
-        -machine q35 -cpu max -smp 2 -m 2048 -no-reboot -nodefaults \
-        -display none -monitor none -serial "file:$console" \
-        -kernel "$CACHE/root/boot/vmlinuz-$kv" -initrd "$CACHE/initramfs.gz" \
-        -append "console=ttyS0 panic=-1 quiet loglevel=4" \
-        -virtfs local,path=/,mount_tag=host,security_model=none,readonly=on,multidevs=remap \
-        -virtfs local,path="$out",mount_tag=out,security_model=none,multidevs=remap \
-        < /dev/null > "$out/qemu.log" 2>&1 &
-    qemu=$!
-    trap 'kill -TERM $qemu 2>/dev/null || true' EXIT
-    trap 'exit 130' INT TERM
-    wait $qemu || true
-    trap - EXIT
-    if [ ! -f "$out/guest.rc" ]; then
-        echo "kernel: the guest ended without running its command; the console:" >&2
-        tail -40 "$console" >&2
-        return 1
-    fi
-    return "$(cat "$out/guest.rc")"
+    guest kernel "$out" "${KERNEL_TIMEOUT_S:-900}" "$CACHE/root/boot/vmlinuz-$kv" \
+        "$CACHE/initramfs.gz" "console=ttyS0 panic=-1 quiet loglevel=4"
 }
 
 case "${1:-}" in
