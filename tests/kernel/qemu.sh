@@ -4,7 +4,22 @@
 # slowly under cargo test). qemu ends with the calling script, whatever ends it, and after
 # TIMEOUT seconds at most; the guest writes OUT/guest.rc, which becomes the return code.
 #
+#   need NAME PACKAGE…                                    # apt-installs those not installed
 #   guest NAME OUT TIMEOUT KERNEL INITRD APPEND [QEMU_ARGS…]
+need() {
+    local name=$1 p missing=()
+    shift
+    for p in "$@"; do
+        dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" \
+            || missing+=("$p")
+    done
+    ((${#missing[@]})) || return 0
+    echo "$name: installing ${missing[*]}" >&2
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null \
+        || { apt-get update -qq
+             DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null; }
+}
+
 guest() {
     local name=$1 out=$2 timeout=$3 kernel=$4 initrd=$5 append=$6 qemu
     shift 6

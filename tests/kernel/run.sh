@@ -26,8 +26,6 @@ kernel_version() {
         | sed -n 's/^ *Depends: linux-image-\([0-9.-]*-amd64\)\(-unsigned\)\?$/\1/p' | head -1
 }
 
-installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"; }
-
 setup() {
     local kv
     kv=$(cat "$CACHE/version" 2>/dev/null || true)
@@ -37,14 +35,7 @@ setup() {
         kv=$(kernel_version)
     fi
     [ -n "$kv" ] || { echo "kernel: no linux-image-amd64 in Debian's package lists" >&2; exit 1; }
-    local missing=()
-    for p in "${PACKAGES[@]}" "linux-headers-$kv"; do installed "$p" || missing+=("$p"); done
-    if ((${#missing[@]})); then
-        echo "kernel: installing ${missing[*]}" >&2
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null \
-            || { apt-get update -qq
-                 DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null; }
-    fi
+    need kernel "${PACKAGES[@]}" "linux-headers-$kv"
     mkdir -p "$CACHE"
     local kroot=$CACHE/root mods=$CACHE/root/lib/modules/$kv
     if [ ! -f "$kroot/boot/vmlinuz-$kv" ]; then

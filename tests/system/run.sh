@@ -25,18 +25,9 @@ MIRROR=${SYSTEM_MIRROR:-http://deb.debian.org/debian}
 # the completions are checked after install)
 INCLUDE=systemd-sysv,udev,adduser,man-db,bash-completion,procps
 
-installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"; }
-
 setup() {
     bash tests/kernel/run.sh setup
-    local missing=()
-    for p in debootstrap e2fsprogs; do installed "$p" || missing+=("$p"); done
-    if ((${#missing[@]})); then
-        echo "system: installing ${missing[*]}" >&2
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null \
-            || { apt-get update -qq
-                 DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null; }
-    fi
+    need system debootstrap e2fsprogs
     mkdir -p "$CACHE"
     if [ ! -f "$CACHE/rootfs.tar" ]; then
         local r=$CACHE/rootfs
