@@ -184,7 +184,11 @@ pub fn parse<T: clap::CommandFactory + FromArgMatches>() -> T {
 }
 
 /// [`parse`] on the given arguments (`argv[0]` is the program name).
+///
+/// It first installs the termination handlers ([`crate::catch_termination`]), so that a
+/// SIGTERM during the set-up is seen by the loop rather than killing the process.
 pub fn parse_from<T: clap::CommandFactory + FromArgMatches>(argv: Vec<OsString>) -> T {
+    crate::catch_termination();
     match try_parse::<T>(argv) {
         Ok(t) => t,
         Err(e) => {

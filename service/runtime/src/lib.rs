@@ -89,15 +89,11 @@ pub fn request_stop() {
     STOP.store(true, std::sync::atomic::Ordering::Relaxed);
 }
 
-/// SIGINT or SIGTERM has arrived. Sticky: once true, true in every thread.
-///
-/// iceoryx2's handler (installed by every node) keeps only the *last* signal, and systemd
-/// stops a service with SIGTERM followed at once by SIGCONT: a process that looked after the
-/// SIGCONT would never see the SIGTERM. So the first call puts a handler of ours in front of
-/// iceoryx2's for SIGINT and SIGTERM (it passes each on), which only sets a flag; call this
-/// once the node exists (every process's loop does), so that iceoryx2's installation does
-/// not replace it.
-pub fn termination_requested() -> bool {
+/// Installs the SIGINT/SIGTERM handlers [`termination_requested`] reads. Every process
+/// calls it first thing ([`cli_config::parse`] does): until then a SIGTERM ends the process
+/// by the default action, and iceoryx2 installs its own handlers only on their first use,
+/// not when the node is created. Idempotent.
+pub fn catch_termination() {
     use std::sync::atomic::Ordering;
     static INSTALL: std::sync::Once = std::sync::Once::new();
     INSTALL.call_once(|| {
@@ -106,6 +102,18 @@ pub fn termination_requested() -> bool {
         }
         signals::install();
     });
+}
+
+/// SIGINT or SIGTERM has arrived. Sticky: once true, true in every thread.
+///
+/// iceoryx2's handler keeps only the *last* signal, and systemd stops a service with SIGTERM
+/// followed at once by SIGCONT: a process that looked after the SIGCONT would never see the
+/// SIGTERM. So [`catch_termination`] (called here too, in case a process did not) puts a
+/// handler of ours in front of iceoryx2's for SIGINT and SIGTERM (it passes each on), which
+/// only sets a flag.
+pub fn termination_requested() -> bool {
+    use std::sync::atomic::Ordering;
+    catch_termination();
     if STOP.load(Ordering::Relaxed) {
         return true;
     }
