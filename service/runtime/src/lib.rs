@@ -15,6 +15,7 @@
 pub mod calfile;
 pub mod cli_config;
 pub mod docs;
+pub mod flightlog;
 pub mod rt;
 pub mod stats;
 pub mod wait;
