@@ -1,20 +1,21 @@
-//! The JSON forms of margbus's payloads as Foxglove shows them: one definition for the
-//! logger's MCAP file and for `margbus viz`'s live channels, so one layout
-//! (`deploy/foxglove/margbus.json`) opens both.
+//! margbus's payloads as Foxglove shows them: the JSON forms of `margbus viz`'s live channels,
+//! with the topics and field names of the flight log's protobuf records
+//! (`margbus_runtime::flightlog`), so one layout (`deploy/foxglove/margbus.json`) opens both;
+//! and the flight log's transform in Foxglove's protobuf `FrameTransform`
+//! ([`frame_transform_pb`]).
 //!
 //! | topic | schema | what |
 //! |---|---|---|
-//! | `margbus/marg` | `margbus.MargSample` | the ingest's samples (MCAP only) |
 //! | `margbus/attitude/<name>` | `margbus.Attitude` | the fields, plus `roll_deg`, `pitch_deg`, `yaw_deg` (ZYX of body FRD → NED) |
 //! | `margbus/tf/<name>` | `foxglove.FrameTransform` | `ned` → `body_frd/<name>`, for the 3D panel |
 //! | `margbus/actuator` | `margbus.ActuatorCommand` | the controller's state and torque demand (live only) |
 //!
-//! Message encoding `json`, schema encoding `jsonschema`. A transform's timestamp is on the
-//! clock of its source's log times: CLOCK_MONOTONIC in the logger's file (its log time is
+//! Live: message encoding `json`, schema encoding `jsonschema`. A transform's timestamp is on
+//! the clock of its source's log times: CLOCK_MONOTONIC in the flight log (its log time is
 //! the sample time), the wall clock live (the server stamps messages with it).
 
 use margbus_filters::Quat;
-use margbus_msg::{ActuatorCommand, Attitude, MargSample};
+use margbus_msg::{ActuatorCommand, Attitude};
 use serde_json::{json, Value};
 
 /// Topic of an estimator's attitude.
@@ -38,33 +39,6 @@ fn num() -> Value {
 
 fn arr(n: usize) -> Value {
     json!({"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n})
-}
-
-/// `(name, jsonschema)` of [`marg`].
-pub fn marg_schema() -> (&'static str, Value) {
-    let name = "margbus.MargSample";
-    (
-        name,
-        json!({
-            "type": "object", "title": name,
-            "properties": {
-                "seq": num(), "t_sample_ns": num(), "t_publish_ns": num(),
-                "gyro_rad_s": arr(3), "specific_force_m_s2": arr(3), "mag_ut": arr(3),
-                "truth_q_body_to_ned": arr(4), "validity": num()
-            }
-        }),
-    )
-}
-
-/// A sample (a non-finite truth becomes 0: JSON has no NaN).
-pub fn marg(s: &MargSample) -> Value {
-    json!({
-        "seq": s.seq, "t_sample_ns": s.t_sample_ns, "t_publish_ns": s.t_publish_ns,
-        "gyro_rad_s": s.gyro_rad_s, "specific_force_m_s2": s.specific_force_m_s2,
-        "mag_ut": s.mag_ut,
-        "truth_q_body_to_ned": s.truth_q_body_to_ned.map(|v| if v.is_finite() { v } else { 0.0 }),
-        "validity": s.validity,
-    })
 }
 
 /// `(name, jsonschema)` of [`attitude`].
@@ -167,4 +141,31 @@ pub fn actuator(c: &ActuatorCommand) -> Value {
         "t_publish_ns": c.t_publish_ns, "torque_cmd": c.torque_cmd, "state": c.state,
         "state_name": state,
     })
+}
+
+/// [`frame_transform`] as Foxglove's protobuf `FrameTransform` (the flight log's form),
+/// stamped with the attitude's sample time.
+pub fn frame_transform_pb(a: &Attitude) -> margbus_runtime::flightlog::FrameTransformRecord {
+    use margbus_runtime::flightlog::{FrameTransformRecord, Quaternion, Timestamp, Vector3};
+    let q = a.q_body_to_ned;
+    let t = a.t_sample_ns;
+    FrameTransformRecord {
+        timestamp: Some(Timestamp {
+            seconds: (t / 1_000_000_000) as i64,
+            nanos: (t % 1_000_000_000) as i32,
+        }),
+        parent_frame_id: "ned".into(),
+        child_frame_id: body_frame(a.estimator_name()),
+        translation: Some(Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+        }),
+        rotation: Some(Quaternion {
+            x: q[1],
+            y: q[2],
+            z: q[3],
+            w: q[0],
+        }),
+    }
 }

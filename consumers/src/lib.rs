@@ -1,11 +1,13 @@
 //! margbus-consumers: processes that use the attitude.
 //!
-//! * [`logger`]: CSV in the `../shared/data` layout plus MCAP, sequence gaps counted.
+//! * [`logger`]: the flight log (compressed MCAP, [`flightlog`]), CSV in the
+//!   `../shared/data` layout on request, sequence gaps counted.
 //! * [`controller`]: PD attitude hold with a declared staleness failsafe.
-//! * [`foxglove`]: the payloads' JSON forms in the MCAP file and the live view.
+//! * [`foxglove`]: the payloads' forms in Foxglove: JSON live, the transform in the log.
 
 pub mod calibrate;
 pub mod compare;
 pub mod controller;
+pub mod flightlog;
 pub mod foxglove;
 pub mod logger;

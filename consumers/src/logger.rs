@@ -1,26 +1,27 @@
 //! margbus-logger: records `margbus/marg` and any set of attitude services.
 //!
-//! * `marg.csv` in the `../shared/data` layout (`t_s,gx,…,movement`), so a log replays with
-//!   `margbus-ingest replay` or `margbus-eval`. `t_s` is the sensor time relative to the first
-//!   sample, printed exactly (shortest round trip), so replayed intervals are the same ns.
-//!   Truth, when the source has it, is written sensor → ENU like the shared recordings.
-//! * `attitude_<name>.csv`: `seq,source_seq,t_s,qw,qx,qy,qz,flags` (q body → NED as published).
-//! * `margbus.mcap`: one channel per service, JSON messages with a JSON schema; finished on
-//!   SIGTERM/SIGINT so Foxglove and PlotJuggler open it.
+//! * The flight log (default): `margbus-NNNN.mcap` segments, protobuf in zstd chunks,
+//!   bounded on disk and readable after a crash ([`crate::flightlog`]); what is logged at
+//!   which rate is `--marg-every`, `--attitude-every` and `--tf-every` (every Nth message).
+//! * With `--csv`: `marg.csv` in the `../shared/data` layout (`t_s,gx,…,movement`), so a log
+//!   replays with `margbus-ingest replay` or `margbus-eval` (`t_s` is the sensor time from
+//!   the first sample, printed exactly, so replayed intervals are the same ns; truth is
+//!   written sensor → ENU like the shared recordings), and `attitude_<name>.csv`:
+//!   `seq,source_seq,t_s,qw,qx,qy,qz,flags` (q body → NED as published).
 //!
 //! The logger never blocks a publisher (safe overflow): a reader that falls behind loses the
-//! oldest samples, and the sequence numbers count every gap. Files are flushed every
-//! `--flush-ms`; a SIGKILL loses at most that much.
+//! oldest samples, and the sequence numbers count every gap. A full disk drops log messages
+//! (counted), never samples upstream. CSV files are flushed every `--flush-ms` in whole lines.
 
+use crate::flightlog::{self, Recorder, WhenFull};
 use clap::Parser;
 use margbus_filters::quat::{Quat, Q_NED_TO_ENU};
 use margbus_msg::{validity, Attitude, MargSample, Validator, WriterCheck};
 use margbus_runtime::stats::write_json;
 use margbus_runtime::{now_ns, termination_requested};
 use serde_json::json;
-use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -38,76 +39,83 @@ pub struct Cli {
     /// Output directory.
     #[arg(long, default_value = "margbus-out")]
     pub out: PathBuf,
-    /// Flush the files at least this often, ms.
+    /// Flush the CSV files at least this often, ms.
     #[arg(long, default_value_t = 100)]
     pub flush_ms: u64,
-    /// Do not write the MCAP file.
+    /// Also write the CSV files (`marg.csv`, `attitude_<name>.csv`).
+    #[arg(long)]
+    pub csv: bool,
+    /// Do not write the flight log (MCAP).
     #[arg(long)]
     pub no_mcap: bool,
+    /// A new MCAP segment after this many MiB (0: only at start).
+    #[arg(long, default_value_t = 256.0)]
+    pub segment_mb: f64,
+    /// A new MCAP segment after this many seconds (0: no time limit).
+    #[arg(long, default_value_t = 0)]
+    pub segment_s: u64,
+    /// The segments in `--out` stay within this many MiB (0: no bound).
+    #[arg(long, default_value_t = 4096.0)]
+    pub budget_mb: f64,
+    /// At the budget: remove the oldest segment, or stop logging.
+    #[arg(long, value_enum, default_value_t = WhenFull::Rotate)]
+    pub when_full: WhenFull,
+    /// Close and write the open chunk at least this often, ms: what a crash can lose.
+    #[arg(long, default_value_t = 1000)]
+    pub chunk_ms: u64,
+    /// zstd level of the chunks (1 fastest … 19; 0: zstd's default, 3).
+    #[arg(long, default_value_t = 0)]
+    pub zstd_level: u32,
+    /// Log every Nth sample (1: all, which a bit-exact replay needs).
+    #[arg(long, default_value_t = 1)]
+    pub marg_every: u64,
+    /// Log every Nth attitude of each estimator (10 at 2 kHz is 200 Hz: `margbus replay`
+    /// recomputes all of them, bit for bit, from the samples).
+    #[arg(long, default_value_t = 10)]
+    pub attitude_every: u64,
+    /// Log every Nth frame transform (the 3D panel's; 20 at 2 kHz is 100 Hz).
+    #[arg(long, default_value_t = 20)]
+    pub tf_every: u64,
 }
 
-struct Mcap {
-    w: mcap::Writer<BufWriter<File>>,
-    marg: u16,
-    /// (attitude, transform) channels of each estimator
-    att: BTreeMap<String, (u16, u16)>,
-    seq: u32,
-}
-
-impl Mcap {
-    /// The topics and JSON forms of [`crate::foxglove`], so the live view's layout opens
-    /// the file too.
-    fn new(path: &std::path::Path, names: &[String]) -> Result<Self, String> {
-        use crate::foxglove as fx;
-        let f = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-        let mut w = mcap::Writer::new(BufWriter::new(f)).map_err(|e| format!("mcap: {e}"))?;
-        let err = |e: mcap::McapError| format!("mcap: {e}");
-        let schema = |w: &mut mcap::Writer<_>, (name, s): (&str, serde_json::Value)| {
-            w.add_schema(name, "jsonschema", s.to_string().as_bytes())
-                .map_err(err)
-        };
-        let ms = schema(&mut w, fx::marg_schema())?;
-        let asch = schema(&mut w, fx::attitude_schema())?;
-        let tfs = schema(&mut w, fx::frame_transform_schema())?;
-        let none = BTreeMap::new();
-        let marg = w
-            .add_channel(ms, margbus_msg::MARG_SERVICE, "json", &none)
-            .map_err(err)?;
-        let mut att = BTreeMap::new();
-        for n in names {
-            let a = w
-                .add_channel(asch, &fx::attitude_topic(n), "json", &none)
-                .map_err(err)?;
-            let t = w
-                .add_channel(tfs, &fx::tf_topic(n), "json", &none)
-                .map_err(err)?;
-            att.insert(n.clone(), (a, t));
+impl Cli {
+    fn check(&self) -> Result<(), String> {
+        for (k, v) in [
+            ("--marg-every", self.marg_every),
+            ("--attitude-every", self.attitude_every),
+            ("--tf-every", self.tf_every),
+        ] {
+            if v == 0 {
+                return Err(format!("{k} 0: must be at least 1 (every message)"));
+            }
         }
-        Ok(Mcap {
-            w,
-            marg,
-            att,
-            seq: 0,
-        })
-    }
-
-    fn write(
-        &mut self,
-        channel: u16,
-        t_ns: u64,
-        t_pub: u64,
-        v: &serde_json::Value,
-    ) -> Result<(), String> {
-        self.seq = self.seq.wrapping_add(1);
-        let h = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence: self.seq,
-            log_time: t_ns,
-            publish_time: t_pub,
-        };
-        self.w
-            .write_to_known_channel(&h, v.to_string().as_bytes())
-            .map_err(|e| format!("mcap: {e}"))
+        if self.chunk_ms < 10 {
+            return Err(format!("--chunk-ms {}: must be at least 10", self.chunk_ms));
+        }
+        if self.zstd_level > 19 {
+            return Err(format!(
+                "--zstd-level {}: zstd's levels are 1 to 19",
+                self.zstd_level
+            ));
+        }
+        for (k, v) in [
+            ("--segment-mb", self.segment_mb),
+            ("--budget-mb", self.budget_mb),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(format!("{k} {v}: must be a size >= 0"));
+            }
+        }
+        if self.budget_mb > 0.0
+            && (self.segment_mb == 0.0 || 2.0 * self.segment_mb > self.budget_mb)
+        {
+            return Err(format!(
+                "--segment-mb {} with --budget-mb {}: a segment must be at most half the budget, \
+                 so that rotation can keep it",
+                self.segment_mb, self.budget_mb
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -141,8 +149,19 @@ impl LineFile {
     }
 }
 
+/// A CSV file, or none (`--csv` not given): rows are formatted only when it exists.
+fn csv_file(on: bool, path: std::path::PathBuf, header: &str) -> Result<Option<LineFile>, String> {
+    if !on {
+        return Ok(None);
+    }
+    let mut w = LineFile::create(&path)?;
+    writeln!(w.buf, "{header}").map_err(|e| e.to_string())?;
+    Ok(Some(w))
+}
+
 /// Runs the logger until SIGINT/SIGTERM.
 pub fn run(cli: Cli) -> Result<(), String> {
+    cli.check()?;
     std::fs::create_dir_all(&cli.out)
         .map_err(|e| format!("cannot create {}: {e}", cli.out.display()))?;
     let node = margbus_msg::node(&cli.domain, "margbus-logger").map_err(|e| e.to_string())?;
@@ -152,9 +171,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
     for n in &cli.attitude {
         let t = margbus_msg::open_attitude(&node, n).map_err(|e| e.to_string())?;
         let sub = t.subscriber().map_err(|e| e.to_string())?;
-        let path = cli.out.join(format!("attitude_{n}.csv"));
-        let mut w = LineFile::create(&path)?;
-        writeln!(w.buf, "seq,source_seq,t_s,qw,qx,qy,qz,flags").map_err(|e| e.to_string())?;
+        let w = csv_file(
+            cli.csv,
+            cli.out.join(format!("attitude_{n}.csv")),
+            "seq,source_seq,t_s,qw,qx,qy,qz,flags",
+        )?;
         atts.push((
             n.clone(),
             t,
@@ -165,20 +186,31 @@ pub fn run(cli: Cli) -> Result<(), String> {
             WriterCheck::default(),
         ));
     }
-    let marg_path = cli.out.join("marg.csv");
-    let mut marg_csv = LineFile::create(&marg_path)?;
-    writeln!(
-        marg_csv.buf,
-        "t_s,gx,gy,gz,ax,ay,az,mx,my,mz,qw,qx,qy,qz,movement"
-    )
-    .map_err(|e| e.to_string())?;
-    let mut mcap = if cli.no_mcap {
+    let mut marg_csv = csv_file(
+        cli.csv,
+        cli.out.join("marg.csv"),
+        "t_s,gx,gy,gz,ax,ay,az,mx,my,mz,qw,qx,qy,qz,movement",
+    )?;
+    let mut log = if cli.no_mcap {
         None
     } else {
-        Some(Mcap::new(&cli.out.join("margbus.mcap"), &cli.attitude)?)
+        Some(Recorder::open(
+            flightlog::Config {
+                dir: cli.out.clone(),
+                segment_bytes: (cli.segment_mb * 1048576.0) as u64,
+                segment_s: cli.segment_s,
+                budget_bytes: (cli.budget_mb * 1048576.0) as u64,
+                when_full: cli.when_full,
+                chunk_ms: cli.chunk_ms,
+                zstd_level: cli.zstd_level,
+                names: cli.attitude.clone(),
+            },
+            now_ns(),
+        )?)
     };
     println!("READY");
 
+    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let mut marg_v = Validator::default();
     let mut marg_w = WriterCheck::default();
     let mut marg_rows = 0u64;
@@ -190,6 +222,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         // in batches: the logger's latency does not matter, and without a listener of its
         // own it neither wakes 2000 times a second nor costs the ingest a notification
         std::thread::sleep(Duration::from_millis(5));
+        let now = now_ns();
         while let Ok(Some(sample)) = marg_sub.receive() {
             let s: MargSample = *sample.payload();
             let start = s.validity & validity::STREAM_START != 0;
@@ -202,30 +235,29 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 continue;
             }
             let base = *t0.get_or_insert(s.t_sample_ns);
-            let t_s = s.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
-            let q = if s.validity & validity::TRUTH != 0 {
-                Q_NED_TO_ENU
-                    .mul(&Quat::from_array(s.truth_q_body_to_ned))
-                    .to_array()
-            } else {
-                [f64::NAN; 4]
-            };
-            let (g, f, m) = (s.gyro_rad_s, s.specific_force_m_s2, s.mag_ut);
-            writeln!(
-                marg_csv.buf,
-                "{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{},0",
-                g[0], g[1], g[2], f[0], f[1], f[2], m[0], m[1], m[2], q[0], q[1], q[2], q[3]
-            )
-            .map_err(io)?;
-            marg_rows += 1;
-            if let Some(mc) = &mut mcap {
-                mc.write(
-                    mc.marg,
-                    s.t_sample_ns,
-                    s.t_publish_ns,
-                    &crate::foxglove::marg(&s),
-                )?;
+            if let Some(csv) = &mut marg_csv {
+                let t_s = s.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
+                let q = if s.validity & validity::TRUTH != 0 {
+                    Q_NED_TO_ENU
+                        .mul(&Quat::from_array(s.truth_q_body_to_ned))
+                        .to_array()
+                } else {
+                    [f64::NAN; 4]
+                };
+                let (g, f, m) = (s.gyro_rad_s, s.specific_force_m_s2, s.mag_ut);
+                writeln!(
+                    csv.buf,
+                    "{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{},0",
+                    g[0], g[1], g[2], f[0], f[1], f[2], m[0], m[1], m[2], q[0], q[1], q[2], q[3]
+                )
+                .map_err(io)?;
             }
+            if let Some(log) = &mut log {
+                if marg_rows.is_multiple_of(cli.marg_every) {
+                    log.marg(&s, now);
+                }
+            }
+            marg_rows += 1;
         }
         for (name, topic, sub, w, v, rows, wc) in atts.iter_mut() {
             while let Ok(Some(sample)) = sub.receive() {
@@ -238,34 +270,39 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 if v.attitude(&a).is_err() {
                     continue;
                 }
-                let base = t0.unwrap_or(a.t_sample_ns);
-                let t_s = a.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
-                let q = a.q_body_to_ned;
-                writeln!(
-                    w.buf,
-                    "{},{},{t_s},{},{},{},{},{}",
-                    a.seq, a.source_seq, q[0], q[1], q[2], q[3], a.flags
-                )
-                .map_err(io)?;
-                *rows += 1;
-                if let Some(mc) = &mut mcap {
-                    let (ch, tf) = mc.att[name.as_str()];
-                    mc.write(
-                        ch,
-                        a.t_sample_ns,
-                        a.t_publish_ns,
-                        &crate::foxglove::attitude(&a),
-                    )?;
-                    let t = crate::foxglove::frame_transform(&a, a.t_sample_ns);
-                    mc.write(tf, a.t_sample_ns, a.t_publish_ns, &t)?;
+                if let Some(w) = w {
+                    let base = t0.unwrap_or(a.t_sample_ns);
+                    let t_s = a.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
+                    let q = a.q_body_to_ned;
+                    writeln!(
+                        w.buf,
+                        "{},{},{t_s},{},{},{},{},{}",
+                        a.seq, a.source_seq, q[0], q[1], q[2], q[3], a.flags
+                    )
+                    .map_err(io)?;
                 }
+                if let Some(log) = &mut log {
+                    if rows.is_multiple_of(cli.attitude_every) {
+                        log.attitude(name, &a, now);
+                    }
+                    if rows.is_multiple_of(cli.tf_every) {
+                        log.transform(name, &a, now);
+                    }
+                }
+                *rows += 1;
             }
         }
-        let now = now_ns();
+        if let Some(log) = &mut log {
+            log.tick(now);
+        }
         if stop || now - last_flush >= cli.flush_ms * 1_000_000 {
-            marg_csv.commit().map_err(io)?;
+            if let Some(csv) = &mut marg_csv {
+                csv.commit().map_err(io)?;
+            }
             for (_, _, _, w, _, _, _) in atts.iter_mut() {
-                w.commit().map_err(io)?;
+                if let Some(w) = w {
+                    w.commit().map_err(io)?;
+                }
             }
             last_flush = now;
         }
@@ -273,9 +310,19 @@ pub fn run(cli: Cli) -> Result<(), String> {
             break;
         }
     }
-    if let Some(mut mc) = mcap {
-        mc.w.finish().map_err(|e| format!("mcap finish: {e}"))?;
-    }
+    let flight_log = log.map(|l| {
+        let st = l.finish();
+        json!({
+            "messages": st.messages,
+            "dropped": st.dropped,
+            "write_errors": st.write_errors,
+            "last_error": st.last_error,
+            "segments_opened": st.segments_opened,
+            "segments_removed": st.segments_removed,
+            "bytes": st.bytes,
+            "stopped_at_budget": st.stopped_at_budget,
+        })
+    });
     let mut per = serde_json::Map::new();
     let mut gaps = marg_v.gaps;
     for (name, _, _, _, v, rows, wc) in &atts {
@@ -290,7 +337,16 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "marg_foreign_writer_samples": marg_w.foreign,
         "attitude": per,
         "sequence_gaps": gaps,
+        "flight_log": flight_log,
+        "cpu": margbus_runtime::cpu_since(cpu0, wall0),
     });
-    eprintln!("margbus-logger: {marg_rows} sample rows, {gaps} sequence gaps");
+    match summary["flight_log"]["dropped"].as_u64() {
+        Some(d) if d > 0 => eprintln!(
+            "margbus-logger: {marg_rows} sample rows, {gaps} sequence gaps; the flight log dropped \
+             {d} messages ({})",
+            summary["flight_log"]["last_error"].as_str().unwrap_or("at its budget")
+        ),
+        _ => eprintln!("margbus-logger: {marg_rows} sample rows, {gaps} sequence gaps"),
+    }
     write_json(&cli.out.join("logger.json"), &summary).map_err(|e| e.to_string())
 }

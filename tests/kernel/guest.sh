@@ -63,7 +63,7 @@ snapshot() {
 
 consumers() {  # domain out extra-estimator-args…
     local dom=$1 o=$2; shift 2
-    bg "$B/margbus-logger" --domain "$dom" --attitude afcf-plus --out "$o" --no-mcap
+    bg "$B/margbus-logger" --domain "$dom" --attitude afcf-plus --out "$o" --no-mcap --csv
     logger=$!
     bg "$B/margbus-estimator" --domain "$dom" --filter afcf-plus --out "$o" --report-every-s 0 "$@"
     est=$!

@@ -191,6 +191,7 @@ pub fn logger_and_afcf_plus(dom: &str, out: &str, estimator_args: &[&str]) -> (P
     let logger = start(
         "margbus-logger",
         &[
+            "--csv",
             "--domain",
             dom,
             "--attitude",

@@ -52,6 +52,7 @@ fn two_hosts_bridged_over_zenoh_get_every_attitude_in_order_and_survive_a_peer_r
     let log_a = start(
         "margbus-logger",
         &[
+            "--csv",
             "--domain",
             &board,
             "--attitude",
@@ -101,6 +102,7 @@ fn two_hosts_bridged_over_zenoh_get_every_attitude_in_order_and_survive_a_peer_r
     let log_b = start(
         "margbus-logger",
         &[
+            "--csv",
             "--domain",
             &ground,
             "--attitude",

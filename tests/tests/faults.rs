@@ -62,7 +62,7 @@ fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f
         "margbus-controller",
         &["--domain", &dom, "--engage", "valid", "--out", o],
     );
-    let log = start("margbus-logger", &["--domain", &dom, "--out", o]);
+    let log = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o]);
     let est = start(
         "margbus-estimator",
         &["--domain", &dom, "--report-every-s", "0"],
@@ -156,7 +156,7 @@ fn a_dead_ingest_is_flagged_stale_and_a_new_ingest_restarts_the_filter() {
         "margbus-controller",
         &["--domain", &dom, "--engage", "valid", "--out", o],
     );
-    let log = start("margbus-logger", &["--domain", &dom, "--out", o]);
+    let log = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o]);
     let est = start(
         "margbus-estimator",
         &["--domain", &dom, "--report-every-s", "0", "--out", o],
@@ -226,7 +226,7 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
         "margbus-controller",
         &["--domain", &dom, "--engage", "valid", "--out", o1],
     );
-    let log = start("margbus-logger", &["--domain", &dom, "--out", o1]);
+    let log = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o1]);
     let est = start(
         "margbus-estimator",
         &["--domain", &dom, "--report-every-s", "0", "--out", o1],
@@ -264,7 +264,7 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
         "margbus-controller",
         &["--domain", &dom, "--engage", "valid", "--out", o2],
     );
-    let log2 = start("margbus-logger", &["--domain", &dom, "--out", o2]);
+    let log2 = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o2]);
     sleep_ms(600);
     let ctl_err = ctl2.stop();
     ingest.stop();
@@ -307,6 +307,7 @@ fn a_logger_killed_at_random_moments_leaves_whole_lines() {
         let log = start(
             "margbus-logger",
             &[
+                "--csv",
                 "--domain",
                 &dom,
                 "--out",

@@ -510,6 +510,7 @@ fn the_buffers_are_enabled_only_once_the_subscribers_are_there() {
     let logger = start(
         "margbus-logger",
         &[
+            "--csv",
             "--domain",
             &dom,
             "--out",

@@ -50,7 +50,7 @@ fn an_estimator_killed_in_motion_converges_as_the_offline_start_at_run_says() {
     let (dom, out) = (domain("inflight"), scratch("inflight"));
     let o = out.to_str().unwrap();
     let file = data_dir().join(format!("broad/{TRIAL}.csv"));
-    let log = start("margbus-logger", &["--domain", &dom, "--out", o]);
+    let log = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o]);
     let est = start(
         "margbus-estimator",
         &["--domain", &dom, "--report-every-s", "0"],

@@ -42,7 +42,15 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
     );
     let log = start(
         "margbus-logger",
-        &["--domain", &dom, "--attitude", DEFAULT_FILTER, "--out", o],
+        &[
+            "--csv",
+            "--domain",
+            &dom,
+            "--attitude",
+            DEFAULT_FILTER,
+            "--out",
+            o,
+        ],
     );
     let target = format!("udpout:127.0.0.1:{port}");
     let mav = start(

@@ -17,6 +17,7 @@ fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
     let logger = start(
         "margbus-logger",
         &[
+            "--csv",
             "--domain",
             &dom,
             "--attitude",

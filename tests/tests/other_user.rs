@@ -100,7 +100,13 @@ fn another_user_can_neither_subscribe_nor_publish() {
     // subscribe to margbus/marg (the logger does exactly that first)
     let (ok, err) = run_as_other(
         "margbus-logger",
-        &["--domain", &dom, "--out", "/tmp/margbus-other-logger"],
+        &[
+            "--csv",
+            "--domain",
+            &dom,
+            "--out",
+            "/tmp/margbus-other-logger",
+        ],
         uid,
         gid,
     );

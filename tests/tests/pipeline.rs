@@ -27,7 +27,15 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     let o = out.to_str().unwrap();
     let logger = start(
         "margbus-logger",
-        &["--domain", &dom, "--attitude", DEFAULT_FILTER, "--out", o],
+        &[
+            "--csv",
+            "--domain",
+            &dom,
+            "--attitude",
+            DEFAULT_FILTER,
+            "--out",
+            o,
+        ],
     );
     let est = start(
         "margbus-estimator",
@@ -95,27 +103,45 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     }
     assert!(worst <= 1e-9, "replayed estimate differs by {worst:e}");
 
-    // the MCAP file opens with the mcap reader and holds every message
-    let bytes = std::fs::read(out.join("margbus.mcap")).unwrap();
-    let (mut marg, mut attn, mut tf) = (0u64, 0u64, 0u64);
+    // the flight log: every sample, bit for bit the CSV's; the attitude at its default
+    // tenth and the 3D panel's transform at its twentieth; protobuf with Foxglove's
+    // FrameTransform schema
+    let log = out.join("margbus-0001.mcap");
+    let samples = margbus_runtime::flightlog::read_samples(&log).unwrap();
+    assert!(!samples.truncated, "finished on SIGTERM, with its footer");
+    assert_eq!(samples.samples.len() as u64, n);
+    let (_, marg) = read_csv_strict(&out.join("marg.csv"));
+    for (k, (s, row)) in samples.samples.iter().zip(&marg).enumerate() {
+        assert_eq!(s.seq, k as u64);
+        assert_eq!(
+            s.gyro_rad_s.map(f64::to_bits),
+            [row[1], row[2], row[3]].map(f64::to_bits)
+        );
+        assert_eq!(
+            s.mag_ut.map(f64::to_bits),
+            [row[7], row[8], row[9]].map(f64::to_bits)
+        );
+    }
+    let (att_log, _) = margbus_runtime::flightlog::read_attitudes(&log, DEFAULT_FILTER).unwrap();
+    assert_eq!(att_log.len() as u64, (n + stale).div_ceil(10));
+    let bytes = std::fs::read(&log).unwrap();
+    let mut tf = 0u64;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        let v = serde_json::from_slice::<serde_json::Value>(&m.data).expect("JSON message");
-        match m.channel.topic.as_str() {
-            "margbus/marg" => marg += 1,
-            s if s == format!("margbus/attitude/{DEFAULT_FILTER}") => attn += 1,
-            s if s == format!("margbus/tf/{DEFAULT_FILTER}") => {
-                // the 3D panel's transform: the same attitude, x-y-z-w
-                let schema = m.channel.schema.as_ref().unwrap();
-                assert_eq!(schema.name, "foxglove.FrameTransform");
-                assert_eq!(v["parent_frame_id"], "ned");
-                assert_eq!(v["child_frame_id"], format!("body_frd/{DEFAULT_FILTER}"));
-                tf += 1
-            }
-            t => panic!("unexpected channel {t}"),
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(
+            (
+                m.channel.message_encoding.as_str(),
+                schema.encoding.as_str()
+            ),
+            ("protobuf", "protobuf")
+        );
+        if m.channel.topic == format!("margbus/tf/{DEFAULT_FILTER}") {
+            assert_eq!(schema.name, "foxglove.FrameTransform");
+            tf += 1;
         }
     }
-    assert_eq!((marg, attn, tf), (n, n + stale, n + stale));
+    assert_eq!(tf, (n + stale).div_ceil(20));
 }
 
 #[test]
@@ -133,6 +159,7 @@ fn a_replayed_broad_trial_gives_the_same_quaternions_as_margbus_eval() {
     let logger = start(
         "margbus-logger",
         &[
+            "--csv",
             "--domain",
             &dom,
             "--attitude",

@@ -35,6 +35,7 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
     let logger = start(
         "margbus-logger",
         &[
+            "--csv",
             "--domain",
             &dom,
             "--attitude",
@@ -208,6 +209,7 @@ fn a_plugin_on_margbus_msg_alone_answers_every_sample_with_its_attitude() {
     let logger = start(
         "margbus-logger",
         &[
+            "--csv",
             "--domain",
             &dom,
             "--attitude",

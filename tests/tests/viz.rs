@@ -22,7 +22,15 @@ fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_ra
     );
     let log = start(
         "margbus-logger",
-        &["--domain", &dom, "--attitude", DEFAULT_FILTER, "--out", o],
+        &[
+            "--csv",
+            "--domain",
+            &dom,
+            "--attitude",
+            DEFAULT_FILTER,
+            "--out",
+            o,
+        ],
     );
     let ctl = start(
         "margbus-controller",
