@@ -1,7 +1,9 @@
 //! `margbus-bench soak`: the whole pipeline (`margbus demo`) at 2 kHz for a long time, then
 //! the sequence accounting end to end: samples published = attitudes published = logger
 //! rows, every gap counted with its cause. Optionally with injected crashes (`--kill`,
-//! which turns on `--restart`), whose gaps are then expected and attributed to them.
+//! which turns on `--restart`), whose gaps are then expected and attributed to them. The
+//! logger runs as deployed (the flight log only, no CSV): the report has its bytes per hour
+//! and its CPU.
 
 use serde_json::{json, Value};
 use std::path::Path;
@@ -14,9 +16,16 @@ fn u(v: &Value) -> u64 {
 /// Runs the soak; returns the report and whether the accounting closed.
 pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), String> {
     let margbus = crate::latency::sibling("margbus")?;
+    // an earlier soak's segments would be counted (and the logger would number on)
+    for e in std::fs::read_dir(out).into_iter().flatten().flatten() {
+        if e.path().extension().is_some_and(|x| x == "mcap") {
+            std::fs::remove_file(e.path()).map_err(|e| e.to_string())?;
+        }
+    }
     let mut c = Command::new(&margbus);
     c.args(["demo", "--seconds", &seconds.to_string()])
         .args(["--domain", &format!("soak{}", std::process::id())])
+        .arg("--no-csv")
         .arg("--out")
         .arg(out);
     if !kills.is_empty() {
@@ -48,6 +57,21 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
     )
     .map_err(|e| e.to_string())?;
     let crashes = s["restarts"].as_object().map_or(0, |r| r.len());
+    let mut log_bytes = 0u64;
+    for e in std::fs::read_dir(out).map_err(|e| format!("{}: {e}", out.display()))? {
+        let p = e.map_err(|e| e.to_string())?.path();
+        if p.extension().is_some_and(|x| x == "mcap") {
+            log_bytes += std::fs::metadata(&p).map_err(|e| e.to_string())?.len();
+        }
+    }
+    let per_s = log_bytes as f64 / seconds;
+    let flight_log = json!({
+        "bytes": log_bytes,
+        "bytes_per_s": per_s.round(),
+        "mb_per_hour": (per_s * 3600.0 / 1e6 * 10.0).round() / 10.0,
+        "dropped": logger["flight_log"]["dropped"],
+        "logger_cpu_pct": logger["cpu"]["pct"],
+    });
     let gaps = json!({
         "estimator_input": u(&est["sequence_gaps"]),
         "logger_samples": u(&logger["marg_sequence_gaps"]),
@@ -79,6 +103,7 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
         "ingest_deadline_misses": s["ingest_deadline_misses"],
         "controller_failsafe_ms": s["failsafe_ms"],
         "accounting_closed": closed,
+        "flight_log": flight_log,
     });
     std::fs::write(
         out.join("soak.json"),

@@ -32,6 +32,9 @@ pub struct Cli {
 pub enum Cmd {
     /// Run the pipeline on the simulator: ingest → estimator(s) → logger + controller.
     Demo(Demo),
+    /// Run a flight log (or a CSV recording) through the pipeline again: its samples, bit
+    /// for bit, into the estimator(s) you name, a new log in `--out`.
+    Replay(Replay),
     /// Run the ingest process (`margbus ingest --help`).
     Ingest,
     /// Run an estimator process (`margbus estimator --help`).
@@ -115,12 +118,69 @@ pub enum IioCmd {
     },
 }
 
+/// `margbus replay LOG`: the demo's pipeline with the log's samples in place of the
+/// simulator, until the log ends.
+#[derive(clap::Args, Debug)]
+pub struct Replay {
+    /// The flight log (`margbus-NNNN.mcap`) or a CSV recording in the ../shared/data layout.
+    #[arg(value_name = "LOG")]
+    pub log: PathBuf,
+    /// Output directory: the new flight log and the summaries.
+    #[arg(long, default_value = "margbus-replay")]
+    pub out: PathBuf,
+    /// Estimators to run on it (comma separated), as `margbus demo --filters`.
+    #[arg(long, value_delimiter = ',', default_value = "afcf-plus")]
+    pub filters: Vec<String>,
+    /// Replay speed (1 = the log's own pace).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// The logger writes only the flight log, no CSV files.
+    #[arg(long)]
+    pub no_csv: bool,
+}
+
+impl Replay {
+    /// The demo that runs it.
+    pub fn demo(&self) -> Result<Demo, String> {
+        if !(self.speed > 0.0 && self.speed.is_finite()) {
+            return Err(format!("--speed {}: must be > 0", self.speed));
+        }
+        if !self.log.is_file() {
+            return Err(format!("{}: no such file", self.log.display()));
+        }
+        let mut argv: Vec<String> = ["demo", "--out"].map(String::from).to_vec();
+        argv.push(self.out.display().to_string());
+        argv.extend(["--filters".into(), self.filters.join(",")]);
+        if let Some(d) = &self.domain {
+            argv.extend(["--domain".into(), d.clone()]);
+        }
+        if self.no_csv {
+            argv.push("--no-csv".into());
+        }
+        let mut d = Demo::try_parse_from(argv).map_err(|e| e.to_string())?;
+        // until the log ends (the ingest's exit ends the run); a bound for Duration
+        d.seconds = 1e9;
+        d.replay = Some((self.log.clone(), self.speed));
+        Ok(d)
+    }
+}
+
 #[derive(Parser, Debug)]
 pub struct Demo {
+    /// Set by `margbus replay`: the log and the speed the ingest replays in place of the
+    /// simulator.
+    #[arg(skip)]
+    pub replay: Option<(PathBuf, f64)>,
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub seconds: f64,
     #[arg(long, default_value = "margbus-out")]
     pub out: PathBuf,
+    /// The logger writes only the flight log (`margbus-NNNN.mcap`), as deployed: no
+    /// `marg.csv` and `attitude_<name>.csv`.
+    #[arg(long)]
+    pub no_csv: bool,
     /// Estimators to run side by side (the controller follows the first): afcf-plus (the
     /// default), afcf, fcf, ekf, or a Python plug-in, `vqf-py` (plugins/python, set up on
     /// first use). With more than one, `margbus compare` reports them side by side.
@@ -341,6 +401,9 @@ struct Proc {
     /// When a dead child may be respawned (back-off).
     respawn_at: Option<Instant>,
     backoff: Duration,
+    /// Ended by itself, successfully, and not to be restarted (a replay's ingest at the
+    /// end of its log).
+    finished: bool,
 }
 
 /// The Python plug-ins `margbus demo` can start, by estimator name: (script in
@@ -433,6 +496,7 @@ fn spawn(name: &str, args: &[String], domain: &str) -> Result<Proc, String> {
             started: Instant::now(),
             respawn_at: None,
             backoff: Duration::from_millis(100),
+            finished: false,
         }),
         Err(_) => {
             let _ = child.kill();
@@ -552,7 +616,10 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 d.filters.join(","),
                 s("--out"),
                 out.clone(),
-            ],
+            ]
+            .into_iter()
+            .chain((!d.no_csv).then(|| s("--csv")))
+            .collect::<Vec<_>>(),
         )?);
         if let Some(target) = &d.mavlink {
             procs.push(spawn(
@@ -656,10 +723,16 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                     (d.filters.len() + 1 + usize::from(d.filters.len() > 1)).to_string(),
                     s("--summary"),
                     format!("{out}/ingest.json"),
-                    s("sim"),
-                    s("--rate-hz"),
-                    d.rate_hz.to_string(),
                 ],
+                match &d.replay {
+                    Some((log, speed)) => vec![
+                        s("replay"),
+                        log.display().to_string(),
+                        s("--speed"),
+                        speed.to_string(),
+                    ],
+                    None => vec![s("sim"), s("--rate-hz"), d.rate_hz.to_string()],
+                },
             ]
             .concat(),
         )?);
@@ -667,7 +740,8 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         // die, and respawn them with --restart
         let t = Instant::now();
         let mut kills = kills.into_iter().peekable();
-        while t.elapsed() < Duration::from_secs_f64(d.seconds) {
+        while t.elapsed() < Duration::from_secs_f64(d.seconds) && !procs.iter().any(|p| p.finished)
+        {
             if let Some(sig) = stop_signal() {
                 eprintln!(
                     "margbus demo: signal {sig} after {:.1} s: stopping the processes",
@@ -690,8 +764,12 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 kills.next();
             }
             for p in procs.iter_mut() {
-                if p.respawn_at.is_none() {
+                if p.respawn_at.is_none() && !p.finished {
                     if let Some(st) = p.child.try_wait().map_err(|e| e.to_string())? {
+                        if d.replay.is_some() && p.name == "margbus-ingest" && st.success() {
+                            p.finished = true; // the log has ended: so has the run
+                            continue;
+                        }
                         if !d.restart {
                             return Err(format!("{} exited early with {st}", p.name));
                         }
@@ -745,8 +823,8 @@ pub fn demo(d: Demo) -> Result<Value, String> {
             .iter_mut()
             .filter(|p| p.name == name || (name == "margbus-estimator" && python(p)))
         {
-            if p.respawn_at.is_some() {
-                continue; // dead and not yet respawned
+            if p.respawn_at.is_some() || p.finished {
+                continue; // dead and not yet respawned, or ended by itself
             }
             if let Err(e) = terminate(p) {
                 errors.push(e);

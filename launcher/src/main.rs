@@ -67,6 +67,16 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Cmd::Replay(r) => match r.demo().and_then(|d| demo(d).map(|s| (s, r.out.clone()))) {
+            Ok((s, out)) => {
+                print_summary(&s, &out);
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("margbus replay: {e}");
+                ExitCode::from(1)
+            }
+        },
         Cmd::Iio {
             cmd: IioCmd::List { sysfs },
         } => match margbus_publisher::iio::list(&sysfs) {

@@ -94,7 +94,8 @@ pub enum Source {
     /// A real IMU (and magnetometer) through the Linux IIO buffered interface: see
     /// docs/iio.md and `margbus iio list`.
     Iio(Box<crate::iio::IioArgs>),
-    /// Replay a recording in the ../shared/data layout.
+    /// Replay a recording: a CSV in the ../shared/data layout, or a flight log
+    /// (`margbus-NNNN.mcap`), whose samples are published as they were logged, bit for bit.
     Replay {
         file: PathBuf,
         /// Replay speed (1 = real time); the payload keeps the recording's timestamps.
@@ -113,6 +114,8 @@ enum Feed {
     Sim(Simulator, u64, f64),
     Cal(Box<CalibrationSession>, u64),
     Replay(Vec<csv::Row>, usize),
+    /// A flight log's samples, and the next one's index.
+    Log(Vec<MargSample>, usize),
 }
 
 /// The simulator's next sample as the payload, stamped with `deadline` (CLOCK_MONOTONIC ns)
@@ -414,22 +417,54 @@ pub fn run(cli: Cli) -> Result<(), String> {
             if !(*start_at >= 0.0 && start_at.is_finite()) {
                 return Err(format!("--start-at {start_at}: must be a time >= 0 s"));
             }
-            let rec = csv::read_recording(file).map_err(|e| e.to_string())?;
-            let p = if rec.rows.len() > 1 {
-                rec.rows[1].t_s - rec.rows[0].t_s
+            if file.extension().is_some_and(|e| e == "mcap") {
+                let log =
+                    margbus_runtime::flightlog::read_samples(file).map_err(|e| e.to_string())?;
+                if log.truncated {
+                    eprintln!(
+                        "margbus-ingest: {} was cut short (a crash or a full disk): replaying \
+                         its {} samples up to its last whole chunk",
+                        file.display(),
+                        log.samples.len()
+                    );
+                }
+                let s = log.samples;
+                if cli.calibration.is_some()
+                    && s.iter().any(|x| x.validity & validity::CALIBRATED != 0)
+                {
+                    return Err(format!(
+                        "{}: its samples are calibrated already; replay it without --calibration",
+                        file.display()
+                    ));
+                }
+                let p = s.first().map_or(0, |x| x.period_ns).max(1);
+                let t0 = s.first().map_or(0, |x| x.t_sample_ns);
+                let k = s.partition_point(|x| x.t_sample_ns < t0 + (start_at * 1e9) as u64);
+                if k >= s.len() {
+                    return Err(format!(
+                        "--start-at {start_at}: {} is shorter",
+                        file.display()
+                    ));
+                }
+                (Feed::Log(s, k), p, *speed)
             } else {
-                0.01
-            };
-            let t0 = rec.rows.first().map_or(0.0, |r| r.t_s);
-            let k = rec.rows.partition_point(|r| r.t_s < t0 + start_at);
-            if k >= rec.rows.len() {
-                return Err(format!(
-                    "--start-at {start_at}: {} ends at {:.3} s",
-                    file.display(),
-                    rec.rows.last().map_or(0.0, |r| r.t_s - t0)
-                ));
+                let rec = csv::read_recording(file).map_err(|e| e.to_string())?;
+                let p = if rec.rows.len() > 1 {
+                    rec.rows[1].t_s - rec.rows[0].t_s
+                } else {
+                    0.01
+                };
+                let t0 = rec.rows.first().map_or(0.0, |r| r.t_s);
+                let k = rec.rows.partition_point(|r| r.t_s < t0 + start_at);
+                if k >= rec.rows.len() {
+                    return Err(format!(
+                        "--start-at {start_at}: {} ends at {:.3} s",
+                        file.display(),
+                        rec.rows.last().map_or(0.0, |r| r.t_s - t0)
+                    ));
+                }
+                (Feed::Replay(rec.rows, k), (p * 1e9).round() as u64, *speed)
             }
-            (Feed::Replay(rec.rows, k), (p * 1e9).round() as u64, *speed)
         }
     };
     let rt = margbus_runtime::rt::setup("margbus-ingest", cli.rt);
@@ -444,7 +479,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let mut deadline_misses = 0u64;
     let first_t = match &feed {
         Feed::Replay(rows, k) => rows.get(*k).map_or(0.0, |r| r.t_s),
-        Feed::Sim(..) | Feed::Cal(..) => 0.0,
+        Feed::Sim(..) | Feed::Cal(..) | Feed::Log(..) => 0.0,
+    };
+    let first_log_ns = match &feed {
+        Feed::Log(s, k) => s.get(*k).map_or(0, |x| x.t_sample_ns),
+        _ => 0,
     };
     loop {
         if termination_requested() {
@@ -471,6 +510,13 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 *k += 1;
                 let v = [r.gyro_rad_s, r.accel_m_s2, r.mag_ut];
                 (d, with_truth(seq, t, period_ns, v, &r.q_true))
+            }
+            Feed::Log(samples, i) => {
+                let Some(x) = samples.get(*i) else { break };
+                *i += 1;
+                let d = t0 + (x.t_sample_ns.saturating_sub(first_log_ns) as f64 / speed) as u64;
+                // as logged, a restart's STREAM_START included; the outlet numbers it
+                (d, *x)
             }
             Feed::Replay(rows, i) => {
                 let Some(r) = rows.get(*i) else { break };
