@@ -429,6 +429,13 @@ pub fn run(cli: Cli) -> Result<(), String> {
                     );
                 }
                 let s = log.samples;
+                if s.is_empty() {
+                    return Err(format!(
+                        "{}: no samples ({})",
+                        file.display(),
+                        margbus_msg::MARG_SERVICE
+                    ));
+                }
                 if cli.calibration.is_some()
                     && s.iter().any(|x| x.validity & validity::CALIBRATED != 0)
                 {

@@ -6,7 +6,7 @@
 use margbus_runtime::flightlog::{read_attitudes, read_samples};
 use margbus_tests::*;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The stock Python reader's view of a log (tests/clients/mcap_read.py).
 fn stock_read(log: &Path) -> serde_json::Value {
@@ -58,19 +58,32 @@ fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
     );
     let ingest = start(
         "margbus-ingest",
-        &["--domain", &dom, "--wait-subscribers", "2", "sim"],
+        &[
+            "--domain",
+            &dom,
+            "--wait-subscribers",
+            "2",
+            "--seconds",
+            "2",
+            "--summary",
+            &format!("{o}/ingest.json"),
+            "sim",
+        ],
     );
-    let t0 = Instant::now();
-    sleep_ms(2000);
-    let killed_after = t0.elapsed().as_secs_f64();
+    ingest.wait_clean(Duration::from_secs(60));
+    let published = read_json(&out.join("ingest.json"))["samples_published"]
+        .as_u64()
+        .unwrap();
+    // the kill comes more than a chunk interval after the last sample (and the logger's
+    // 5 ms batches): every sample's chunk is on disk by then, so the crash loses none
+    sleep_ms(chunk_ms + 1500);
     log.kill9();
     // a logger started again continues the numbering and leaves the crashed file alone
     let first = out.join("margbus-0001.mcap");
     let len = std::fs::metadata(&first).unwrap().len();
     let log2 = start("margbus-logger", &["--domain", &dom, "--out", o]);
-    sleep_ms(500);
+    sleep_ms(300);
     log2.stop();
-    ingest.stop();
     est.stop();
     assert_eq!(std::fs::metadata(&first).unwrap().len(), len);
     assert!(out.join("margbus-0002.mcap").exists());
@@ -80,18 +93,11 @@ fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
     assert_eq!(stock["first_seq"], 0, "{stock}");
     assert_eq!(stock["contiguous"], true, "{stock}");
     assert_eq!(stock["schemas"]["margbus/marg"], "margbus.MargSample");
-    let last = stock["last_seq"].as_u64().unwrap();
-    // all but the last chunk: the samples up to one chunk interval (and the logger's own
-    // 5 ms batches and start-up, 0.3 s at most) before the kill
-    let floor = ((killed_after - chunk_ms as f64 / 1000.0 - 0.3) * 2000.0) as u64;
-    assert!(
-        last >= floor,
-        "last sample {last}, expected at least {floor}: {stock}"
-    );
-    // margbus's own reader agrees, and says the file was cut short
+    assert_eq!(stock["last_seq"].as_u64(), Some(published - 1), "{stock}");
+    // margbus's own reader agrees, and says the file was cut short (no footer)
     let ours = read_samples(&first).unwrap();
     assert!(ours.truncated);
-    assert_eq!(ours.samples.len() as u64, last + 1);
+    assert_eq!(ours.samples.len() as u64, published);
     assert_domain_clean(&dom);
 }
 
@@ -315,7 +321,7 @@ fn a_replayed_flight_log_reproduces_the_logged_attitudes_bit_for_bit() {
         "replay",
         log.to_str().unwrap(),
         "--speed",
-        "2",
+        "1",
         "--no-csv",
         "--domain",
         &d2,

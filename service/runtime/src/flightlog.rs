@@ -354,12 +354,6 @@ pub enum FlightLogError {
     Io(PathBuf, std::io::Error),
     /// Not an MCAP file at all (its magic or its header is wrong).
     NotMcap(PathBuf, String),
-    /// No message on that topic with that schema.
-    NoChannel {
-        path: PathBuf,
-        topic: String,
-        schema: String,
-    },
     /// A record that does not decode.
     BadRecord {
         path: PathBuf,
@@ -375,15 +369,6 @@ impl std::fmt::Display for FlightLogError {
             FlightLogError::NotMcap(p, why) => {
                 write!(f, "{}: not an MCAP file ({why})", p.display())
             }
-            FlightLogError::NoChannel {
-                path,
-                topic,
-                schema,
-            } => write!(
-                f,
-                "{}: no message on {topic} with schema {schema}",
-                path.display()
-            ),
             FlightLogError::BadRecord { path, index, why } => {
                 write!(f, "{}: sample {index}: {why}", path.display())
             }
@@ -429,7 +414,8 @@ pub fn read_attitudes(
 }
 
 /// Every message of `topic` (whose schema is `schema`) of an MCAP file, decoded, in file
-/// order, and whether the file was cut short (then up to its last whole chunk).
+/// order (none if it has none: a segment opened just before the logger stopped), and
+/// whether the file was cut short (then up to its last whole chunk).
 pub fn read_channel<M: Message + Default>(
     path: &Path,
     topic: &str,
@@ -440,7 +426,6 @@ pub fn read_channel<M: Message + Default>(
         return Err(FlightLogError::NotMcap(path.into(), "no MCAP magic".into()));
     }
     let mut out = Vec::new();
-    let mut found = false;
     let mut truncated = false;
     let stream = mcap::MessageStream::new(&bytes)
         .map_err(|e| FlightLogError::NotMcap(path.into(), e.to_string()))?;
@@ -454,7 +439,6 @@ pub fn read_channel<M: Message + Default>(
         if ch.topic != topic || ch.schema.as_ref().is_none_or(|s| s.name != schema) {
             continue;
         }
-        found = true;
         let r = M::decode(&m.data[..]).map_err(|e| FlightLogError::BadRecord {
             path: path.into(),
             index: out.len(),
@@ -464,13 +448,6 @@ pub fn read_channel<M: Message + Default>(
     }
     if !bytes.ends_with(mcap::MAGIC) {
         truncated = true;
-    }
-    if !found {
-        return Err(FlightLogError::NoChannel {
-            path: path.into(),
-            topic: topic.into(),
-            schema: schema.into(),
-        });
     }
     Ok((out, truncated))
 }

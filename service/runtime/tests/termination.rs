@@ -12,15 +12,15 @@ struct Cli {
     domain: String,
 }
 
-/// The signals this process catches, from /proc/self/status's SigCgt mask.
+/// Whether `sig` has a handler in this process (sigaction's view, which is also the emulated
+/// process's own under qemu-user, where /proc/self/status shows qemu's handlers).
 fn caught(sig: libc::c_int) -> bool {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap();
-    let mask = status
-        .lines()
-        .find_map(|l| l.strip_prefix("SigCgt:"))
-        .map(|m| u64::from_str_radix(m.trim(), 16).unwrap())
-        .unwrap();
-    mask & (1 << (sig - 1)) != 0
+    // SAFETY: querying the current action only (a null new action).
+    unsafe {
+        let mut old: libc::sigaction = std::mem::zeroed();
+        assert_eq!(libc::sigaction(sig, std::ptr::null(), &mut old), 0);
+        old.sa_sigaction != libc::SIG_DFL && old.sa_sigaction != libc::SIG_IGN
+    }
 }
 
 #[test]
