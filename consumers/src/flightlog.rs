@@ -277,13 +277,22 @@ impl Recorder {
         self.retry_at_ns = now_ns + 1_000_000_000;
     }
 
-    fn write(&mut self, channel: impl Fn(&Segment) -> u16, log_ns: u64, pub_ns: u64, now_ns: u64) {
-        let Some(seg) = self.seg.as_mut() else {
+    /// Writes `self.buf` on `channel` of the open segment; dropped (and counted) when no
+    /// segment is open or the segment has no such channel (an estimator not configured).
+    fn write(
+        &mut self,
+        channel: impl Fn(&Segment) -> Option<u16>,
+        log_ns: u64,
+        pub_ns: u64,
+        now_ns: u64,
+    ) {
+        let Some((seg, channel_id)) = self.seg.as_mut().and_then(|g| channel(g).map(|c| (g, c)))
+        else {
             self.stats.dropped += 1;
             return;
         };
         let h = mcap::records::MessageHeader {
-            channel_id: channel(seg),
+            channel_id,
             sequence: (self.stats.messages & 0xffff_ffff) as u32,
             log_time: log_ns,
             publish_time: pub_ns,
@@ -306,7 +315,7 @@ impl Recorder {
         MargRecord::from_sample(s)
             .encode(&mut self.buf)
             .expect("a Vec grows");
-        self.write(|g| g.marg, s.t_sample_ns, s.t_publish_ns, now_ns);
+        self.write(|g| Some(g.marg), s.t_sample_ns, s.t_publish_ns, now_ns);
     }
 
     pub fn attitude(&mut self, name: &str, a: &Attitude, now_ns: u64) {
@@ -314,7 +323,7 @@ impl Recorder {
         AttitudeRecord::from_attitude(a)
             .encode(&mut self.buf)
             .expect("a Vec grows");
-        let ch = |g: &Segment| g.att.get(name).map_or(g.marg, |c| c.0);
+        let ch = |g: &Segment| g.att.get(name).map(|c| c.0);
         self.write(ch, a.t_sample_ns, a.t_publish_ns, now_ns);
     }
 
@@ -323,7 +332,7 @@ impl Recorder {
         crate::foxglove::frame_transform_pb(a)
             .encode(&mut self.buf)
             .expect("a Vec grows");
-        let ch = |g: &Segment| g.att.get(name).map_or(g.marg, |c| c.1);
+        let ch = |g: &Segment| g.att.get(name).map(|c| c.1);
         self.write(ch, a.t_sample_ns, a.t_publish_ns, now_ns);
     }
 
