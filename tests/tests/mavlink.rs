@@ -32,7 +32,7 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
     let mut rx = Command::new(clients_python());
     rx.arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("clients/mavlink_rx.py"))
         .args(["--listen", &format!("udpin:127.0.0.1:{port}")])
-        .args(["--seconds", "5"])
+        .args(["--seconds", "60"])
         .arg("--out")
         .arg(&rx_file);
     let rx = start_cmd("mavlink_rx.py", rx);
@@ -77,7 +77,10 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
     std::thread::sleep(Duration::from_millis(3000));
     ingest.stop();
     let stopped = margbus_runtime::now_ns();
-    rx.wait_clean(Duration::from_secs(10));
+    // the receiver listens on for two heartbeat periods after the input stopped, however
+    // long the processes took to start (seconds under qemu-user)
+    std::thread::sleep(Duration::from_millis(2300));
+    rx.stop();
     mav.stop();
     log.stop();
     est.stop();
@@ -112,7 +115,11 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
         );
     }
     let beats = of("HEARTBEAT");
-    assert!(beats.len() >= 4, "{} heartbeats in 5 s", beats.len());
+    assert!(
+        beats.len() >= 4,
+        "{} heartbeats in 5 s or more",
+        beats.len()
+    );
     let span = (t_ns(beats[beats.len() - 1]) - t_ns(beats[0])) as f64 / 1e9;
     let hz = (beats.len() - 1) as f64 / span;
     assert!((hz - 1.0).abs() <= 0.1, "heartbeat at {hz} Hz");
