@@ -22,11 +22,12 @@
 //! measured window.
 
 use margbus_msg::{config_for_domain, Attitude};
+use margbus_runtime::child::{AfterReady, Child, ChildError};
 use margbus_runtime::now_ns;
 use margbus_runtime::stats::{write_json, Stage};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -85,71 +86,39 @@ fn free_port() -> Result<u16, String> {
 }
 
 /// A child that is killed if the bench fails half-way.
-struct Kid {
-    name: String,
-    child: Child,
-}
+struct Kid(Child);
 
 impl Kid {
     fn start(name: &str, mut c: Command, ready_line: bool, err: Stdio) -> Result<Kid, String> {
-        let mut child = c
-            .stdout(if ready_line {
-                Stdio::piped()
-            } else {
-                Stdio::null()
-            })
-            .stderr(err)
-            .spawn()
-            .map_err(|e| format!("cannot start {name}: {e}"))?;
-        if ready_line {
-            if let Err(e) = crate::latency::wait_ready(&mut child, name) {
-                let _ = child.kill();
-                let out = child.wait_with_output().map_err(|e| e.to_string())?;
-                return Err(format!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
-            }
-        }
-        Ok(Kid {
-            name: name.into(),
-            child,
-        })
+        c.stderr(err);
+        let child = if ready_line {
+            Child::start(
+                name,
+                &mut c,
+                AfterReady::Discard,
+                Duration::from_secs(10),
+                &|| false,
+            )
+        } else {
+            c.stdout(Stdio::null())
+                .spawn()
+                .map(|p| Child::adopt(name, p))
+                .map_err(|source| ChildError::Spawn {
+                    name: name.into(),
+                    source,
+                })
+        };
+        child.map(Kid).map_err(|e| e.to_string())
     }
 
     fn pid(&self) -> u32 {
-        self.child.id()
+        self.0.pid() as u32
     }
 
     /// SIGTERM and wait; a non-zero exit is reported with its stderr.
     fn stop(mut self) -> Result<(), String> {
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
-        let t = Instant::now();
-        loop {
-            if let Some(st) = self.child.try_wait().map_err(|e| e.to_string())? {
-                if st.success() {
-                    return Ok(());
-                }
-                let mut err = String::new();
-                if let Some(mut e) = self.child.stderr.take() {
-                    use std::io::Read;
-                    let _ = e.read_to_string(&mut err);
-                }
-                return Err(format!("{} exited with {st}: {err}", self.name));
-            }
-            if t.elapsed() > Duration::from_secs(10) {
-                let _ = self.child.kill();
-                return Err(format!("{} ignored SIGTERM for 10 s", self.name));
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-}
-
-impl Drop for Kid {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
+        let r = self.0.terminate(Duration::from_secs(10));
+        r.map_err(|e| format!("{e}: {}", self.0.stderr_text()))
     }
 }
 
@@ -641,22 +610,11 @@ fn one_demo(dir: &Path, seconds: f64, network: bool, python: &Path) -> Result<Va
         )?);
     }
     let mut demo = demo;
-    let t = Instant::now();
-    let st = loop {
-        if let Some(st) = demo.child.try_wait().map_err(|e| e.to_string())? {
-            break st;
-        }
-        if t.elapsed() > Duration::from_secs_f64(seconds + 60.0) {
-            return Err("the demo did not finish".into());
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let demo_done = demo.0.finish(Duration::from_secs_f64(seconds + 60.0));
     for k in kids {
         k.stop()?;
     }
-    if !st.success() {
-        return Err(format!("margbus demo exited with {st}"));
-    }
+    demo_done.map_err(|e| e.to_string())?;
     let lines = |f: &str| {
         std::fs::read_to_string(clients_dir.join(f))
             .map(|t| t.lines().count())

@@ -11,13 +11,14 @@
 use margbus_estimator::Processor;
 use margbus_msg::{Attitude, MargSample};
 use margbus_publisher::sim::{Scenario, SimConfig, Simulator};
+use margbus_runtime::child::{AfterReady, Child};
 use margbus_runtime::stats::{write_json, Stage};
 use margbus_runtime::{now_ns, sleep_until_ns};
 use serde_json::{json, Map, Value};
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 /// What `margbus-bench latency` was asked for.
 #[derive(Clone, Debug)]
@@ -129,44 +130,17 @@ pub(crate) fn sibling(name: &str) -> Result<PathBuf, String> {
     }
 }
 
-/// Waits (10 s at most) for a child's `READY` line on its piped stdout.
-pub(crate) fn wait_ready(child: &mut Child, what: &str) -> Result<(), String> {
-    use std::io::BufRead;
-    let out = child.stdout.take().expect("piped");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let mut lines = std::io::BufReader::new(out).lines();
-        let mut sent = false;
-        while let Some(Ok(l)) = lines.next() {
-            if !sent && l.trim() == "READY" {
-                let _ = tx.send(());
-                sent = true;
-            }
-        }
-    });
-    rx.recv_timeout(Duration::from_secs(10))
-        .map_err(|_| format!("{what} did not become ready within 10 s"))
+/// Waits up to `limit` for a child to end by itself, successfully.
+fn finish(mut child: Child, limit: Duration) -> Result<(), String> {
+    child.finish(limit).map_err(|e| e.to_string())
 }
 
-fn finish(mut child: Child, what: &str, limit: Duration) -> Result<(), String> {
-    let t = Instant::now();
-    loop {
-        if let Some(st) = child.try_wait().map_err(|e| e.to_string())? {
-            return if st.success() {
-                Ok(())
-            } else {
-                Err(format!("{what} exited with {st}"))
-            };
-        }
-        if t.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            return Err(format!(
-                "{what} did not finish within {limit:?} and was killed"
-            ));
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
+/// Spawns a child that prints no `READY` line (held: killed if the bench fails half-way).
+fn spawn_unready(what: &str, c: &mut Command) -> Result<Child, String> {
+    c.stdout(Stdio::null())
+        .spawn()
+        .map(|p| Child::adopt(what, p))
+        .map_err(|e| format!("cannot start {what}: {e}"))
 }
 
 /// A JSON file, or why not.
@@ -482,15 +456,8 @@ fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, Str
         .arg("--out")
         .arg(&dir);
     let t0 = cpu_times();
-    let child = c
-        .stdout(Stdio::null())
-        .spawn()
-        .map_err(|e| format!("cannot start the floor probe: {e}"))?;
-    finish(
-        child,
-        "floor probe",
-        Duration::from_secs_f64(seconds + 30.0),
-    )?;
+    let child = spawn_unready("the floor probe", &mut c)?;
+    finish(child, Duration::from_secs_f64(seconds + 30.0))?;
     let busy = cpu_busy(&t0, &cpu_times());
     let v = read_json(&dir.join("floor.json"))?;
     Ok(json!({
@@ -546,15 +513,8 @@ fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, 
         c.arg("--mlockall");
     }
     let t0 = cpu_times();
-    let child = c
-        .stdout(Stdio::null())
-        .spawn()
-        .map_err(|e| format!("cannot start {}: {e}", margbus.display()))?;
-    finish(
-        child,
-        &format!("margbus demo --mode {mode}"),
-        Duration::from_secs_f64(seconds + 60.0),
-    )?;
+    let child = spawn_unready(&format!("margbus demo --mode {mode}"), &mut c)?;
+    finish(child, Duration::from_secs_f64(seconds + 60.0))?;
     let busy = cpu_busy(&t0, &cpu_times());
     let summary = read_json(&dir.join("summary.json"))?;
     let ingest = read_json(&dir.join("ingest.json"))?;
@@ -589,13 +549,15 @@ fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, St
     std::fs::create_dir_all(&sock_dir).map_err(|e| e.to_string())?;
     let (marg, att) = (sock_dir.join("marg.sock"), sock_dir.join("att.sock"));
     let spawn = |args: Vec<String>, what: &str| -> Result<Child, String> {
-        let mut child = Command::new(exe)
-            .args(&args)
-            .stdout(Stdio::piped())
-            .spawn()
-            .map_err(|e| format!("cannot start {what}: {e}"))?;
-        wait_ready(&mut child, what)?;
-        Ok(child)
+        let limit = Duration::from_secs(10);
+        Child::start(
+            what,
+            Command::new(exe).args(&args),
+            AfterReady::Discard,
+            limit,
+            &|| false,
+        )
+        .map_err(|e| e.to_string())
     };
     let s = |v: &Path| v.display().to_string();
     let t0 = cpu_times();
@@ -648,9 +610,9 @@ fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, St
         "sock-ingest",
     )?;
     let limit = Duration::from_secs_f64(seconds + 30.0);
-    let r = finish(ingest, "sock-ingest", limit)
-        .and(finish(estimator, "sock-estimator", limit))
-        .and(finish(consumer, "sock-consumer", limit));
+    let r = finish(ingest, limit)
+        .and(finish(estimator, limit))
+        .and(finish(consumer, limit));
     let _ = std::fs::remove_dir_all(&sock_dir);
     r?;
     let busy = cpu_busy(&t0, &cpu_times());

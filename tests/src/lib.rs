@@ -1,9 +1,10 @@
 //! Helpers for whole-system tests: find the built binaries, run them as separate processes
 //! on a test's own iceoryx2 domain, stop them with SIGTERM, read what they wrote.
 
+use margbus_runtime::child::{AfterReady, Child};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 /// `target/<profile>/<name>`: the workspace's binaries sit next to the test executable's
 /// `deps/` folder.
@@ -50,7 +51,8 @@ pub fn free_tcp_port() -> u16 {
         .expect("a free port")
 }
 
-/// A running process that printed `READY`.
+/// A running process that printed `READY`; killed if still alive when dropped (a test that
+/// fails half-way leaves no process behind).
 pub struct Proc {
     pub name: String,
     pub child: Child,
@@ -99,34 +101,18 @@ pub fn plugin_script(script: &str) -> PathBuf {
         .join(script)
 }
 
-/// Starts a prepared command and waits for its `READY` line (15 s at most).
+/// Starts a prepared command and waits for its `READY` line (15 s at most); its stderr is
+/// kept for [`Proc::stop`] and [`Proc::wait_clean`].
 pub fn start_cmd(name: &str, mut c: Command) -> Proc {
-    let mut child = c
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
-    let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        use std::io::BufRead;
-        for l in std::io::BufReader::new(stdout)
-            .lines()
-            .map_while(Result::ok)
-        {
-            if l.trim() == "READY" {
-                let _ = tx.send(());
-            }
-        }
-    });
-    if rx.recv_timeout(Duration::from_secs(15)).is_err() {
-        let _ = child.kill();
-        let out = child.wait_with_output().unwrap();
-        panic!(
-            "{name} never became ready: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
+    c.stderr(Stdio::piped());
+    let child = Child::start(
+        name,
+        &mut c,
+        AfterReady::Discard,
+        Duration::from_secs(15),
+        &|| false,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
     Proc {
         name: name.into(),
         child,
@@ -136,52 +122,28 @@ pub fn start_cmd(name: &str, mut c: Command) -> Proc {
 impl Proc {
     /// SIGKILL (a crash: no clean-up of any kind) and reap.
     pub fn kill9(mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        self.child.kill();
     }
 
     /// The pid, for signals.
     pub fn pid(&self) -> i32 {
-        self.child.id() as i32
+        self.child.pid()
     }
 
-    /// SIGTERM, then wait (10 s at most); the exit must be clean.
+    /// SIGTERM, then wait (10 s at most); the exit must be clean. Returns its stderr.
     pub fn stop(self) -> String {
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        self.child.signal(libc::SIGTERM);
         self.wait_clean(Duration::from_secs(10))
     }
 
     /// Waits for the process to end by itself; the exit must be clean. Returns its stderr.
     pub fn wait_clean(mut self, limit: Duration) -> String {
-        let t = Instant::now();
-        loop {
-            if let Some(st) = self.child.try_wait().unwrap() {
-                let mut err = String::new();
-                if let Some(mut e) = self.child.stderr.take() {
-                    use std::io::Read;
-                    let _ = e.read_to_string(&mut err);
-                }
-                assert!(st.success(), "{} exited with {st}: {err}", self.name);
-                return err;
-            }
-            if t.elapsed() > limit {
-                let _ = self.child.kill();
-                panic!("{} did not exit within {limit:?}", self.name);
-            }
-            std::thread::sleep(Duration::from_millis(10));
+        let r = self.child.finish(limit);
+        let err = self.child.stderr_text();
+        if let Err(e) = r {
+            panic!("{e}: {err}");
         }
-    }
-}
-
-/// A test that fails (panics) before stopping its processes must not leave them running on
-/// the machine: whatever is still alive when its `Proc` goes out of scope is killed.
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
+        err
     }
 }
 

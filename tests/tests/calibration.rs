@@ -42,13 +42,15 @@ fn session(
     // (held as a Proc, so a failing test does not leave it running)
     let mut cal = Proc {
         name: "margbus-calibrate".into(),
-        child: cal
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap(),
+        child: margbus_runtime::child::Child::adopt(
+            "margbus-calibrate",
+            cal.stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap(),
+        ),
     };
-    let stdout = cal.child.stdout.take().unwrap();
+    let stdout = cal.child.process().stdout.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
     let reader = std::thread::spawn(move || {
         use std::io::BufRead;
@@ -97,7 +99,7 @@ fn session(
         std::thread::sleep(Duration::from_millis(20));
     };
     let mut stderr = String::new();
-    if let Some(mut e) = cal.child.stderr.take() {
+    if let Some(mut e) = cal.child.process().stderr.take() {
         use std::io::Read;
         e.read_to_string(&mut stderr).unwrap();
     }

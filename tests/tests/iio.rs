@@ -450,9 +450,9 @@ fn a_gyro_that_goes_away_is_noticed_while_the_magnetometer_keeps_streaming() {
     let mut ingest = ingest;
     // SAFETY: signalling our own child.
     unsafe { libc::kill(ingest.pid(), libc::SIGTERM) };
-    let status = ingest.child.wait().unwrap();
+    let status = ingest.child.process().wait().unwrap();
     let mut err = String::new();
-    if let Some(mut e) = ingest.child.stderr.take() {
+    if let Some(mut e) = ingest.child.process().stderr.take() {
         use std::io::Read;
         e.read_to_string(&mut err).unwrap();
     }
@@ -487,7 +487,7 @@ fn the_buffers_are_enabled_only_once_the_subscribers_are_there() {
         .stderr(std::process::Stdio::piped());
     let ingest = Proc {
         name: "margbus-ingest".into(),
-        child: c.spawn().unwrap(),
+        child: margbus_runtime::child::Child::adopt("margbus-ingest", c.spawn().unwrap()),
     };
     let read = |f: &str| std::fs::read_to_string(tree.dir(0).join(f)).unwrap_or_default();
     let until = |what: &str, ok: &dyn Fn() -> bool| {

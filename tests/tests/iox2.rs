@@ -36,15 +36,18 @@ fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
     let (dom, out) = (domain("iox2"), scratch("iox2"));
     let _clean = DomainGuard(dom.clone());
     // a Proc: killed if the test fails before the demo ends
-    let mut demo = Proc {
+    let demo = Proc {
         name: "margbus demo".into(),
-        child: Command::new(bin("margbus"))
-            .args(["demo", "--seconds", "10", "--domain", &dom, "--out"])
-            .arg(&out)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
+        child: margbus_runtime::child::Child::adopt(
+            "margbus demo",
+            Command::new(bin("margbus"))
+                .args(["demo", "--seconds", "10", "--domain", &dom, "--out"])
+                .arg(&out)
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap(),
+        ),
     };
     let t = Instant::now();
     let att = format!("margbus/attitude/{DEFAULT_FILTER}");
@@ -101,7 +104,6 @@ fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
     let n = sub.matches("\"payload_len\"").count();
     eprintln!("iox2 service subscribe {att}: {n} samples in 1 s");
     assert!(n > 1000, "{n} samples in 1 s from a 2 kHz topic");
-    let st = demo.child.wait().unwrap();
-    assert!(st.success(), "the demo failed");
+    demo.wait_clean(Duration::from_secs(30));
     assert_domain_clean(&dom);
 }

@@ -7,12 +7,14 @@
 //! * [`stats`]: HdrHistogram latency stages and the JSON summaries.
 //! * [`cli_config`]: clap arguments that may also come from a TOML file.
 //! * [`calfile`]: the calibration file the ingest applies.
+//! * [`child`]: child processes started, made ready (`READY`), stopped and reaped.
 //! * Domain clean-up: [`domain_resources`] and [`cleanup_domain`], so nothing of a domain stays
 //!   in `/dev/shm` after its processes exit.
 //!
 //! A plug-in needs none of this: `margbus-msg` alone speaks the services.
 
 pub mod calfile;
+pub mod child;
 pub mod cli_config;
 pub mod docs;
 pub mod flightlog;
