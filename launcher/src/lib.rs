@@ -1,6 +1,7 @@
 //! `margbus demo`: starts the real processes (ingest sim, estimator(s), logger, controller) as
 //! children, runs for `--seconds`, stops them with SIGTERM and merges their summaries into
-//! `summary.json`. It holds no filter or transport logic of its own.
+//! `summary.json`. It holds no filter or transport logic of its own: the processes are the
+//! graph of `graph.rs`, run by the supervisor of `supervisor.rs`.
 //!
 //! **No orphans.** SIGTERM, SIGINT or SIGHUP to the launcher ends the run early: the children
 //! are stopped in the usual order and the domain is cleaned, as at the end of `--seconds`.
@@ -9,13 +10,17 @@
 //! launcher takes them with it; the last of them to exit cleans the domain
 //! ([`SUPERVISOR_PID`]).
 
+mod graph;
+mod supervisor;
+
 use clap::{Parser, Subcommand};
+use graph::demo_graph;
 use margbus_runtime::wait::Mode;
 use serde_json::{json, Value};
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+use supervisor::{Policy, Supervisor};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -392,20 +397,6 @@ pub fn clean_up_if_orphaned() {
     }
 }
 
-struct Proc {
-    name: String,
-    child: Child,
-    args: Vec<String>,
-    restarts: u32,
-    started: Instant,
-    /// When a dead child may be respawned (back-off).
-    respawn_at: Option<Instant>,
-    backoff: Duration,
-    /// Ended by itself, successfully, and not to be restarted (a replay's ingest at the
-    /// end of its log).
-    finished: bool,
-}
-
 /// The Python plug-ins `margbus demo` can start, by estimator name: (script in
 /// plugins/python, estimator name it publishes as).
 const PYTHON_PLUGINS: [(&str, &str); 1] = [("vqf-py", "vqf_plugin.py")];
@@ -453,83 +444,6 @@ fn command(name: &str) -> Result<Command, String> {
     Ok(c)
 }
 
-/// Spawns `name args…` as a supervised child of the demo on `domain` and waits for its
-/// `READY` line (10 s at most, less if the demo is asked to stop).
-fn spawn(name: &str, args: &[String], domain: &str) -> Result<Proc, String> {
-    let mut c = command(name)?;
-    supervise(&mut c, domain);
-    let mut child = c
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .map_err(|e| format!("cannot start {name}: {e}"))?;
-    let stdout = child.stdout.take().expect("piped");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let mut lines = BufReader::new(stdout).lines();
-        let mut sent = false;
-        while let Some(Ok(l)) = lines.next() {
-            if !sent && l.trim() == "READY" {
-                let _ = tx.send(());
-                sent = true;
-            } else if sent {
-                println!("{l}");
-            }
-        }
-    });
-    let t = Instant::now();
-    let ready = loop {
-        match rx.recv_timeout(Duration::from_millis(20)) {
-            Ok(()) => break Ok(()),
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout)
-                if t.elapsed() < Duration::from_secs(10) && stop_signal().is_none() => {}
-            Err(e) => break Err(e),
-        }
-    };
-    match ready {
-        Ok(()) => Ok(Proc {
-            name: name.to_string(),
-            child,
-            args: args.to_vec(),
-            restarts: 0,
-            started: Instant::now(),
-            respawn_at: None,
-            backoff: Duration::from_millis(100),
-            finished: false,
-        }),
-        Err(_) => {
-            let _ = child.kill();
-            let status = child.wait().map(|s| s.to_string()).unwrap_or_default();
-            Err(match stop_signal() {
-                Some(sig) => format!("stopped by signal {sig} while starting {name}"),
-                None => format!("{name} did not become ready within 10 s ({status})"),
-            })
-        }
-    }
-}
-
-fn terminate(p: &mut Proc) -> Result<(), String> {
-    // SAFETY: sending SIGTERM to our own child's pid.
-    unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
-    let t = Instant::now();
-    loop {
-        if let Some(st) = p.child.try_wait().map_err(|e| e.to_string())? {
-            return if st.success() {
-                Ok(())
-            } else {
-                Err(format!("{} exited with {st}", p.name))
-            };
-        }
-        if t.elapsed() > Duration::from_secs(5) {
-            let _ = p.child.kill();
-            let _ = p.child.wait();
-            return Err(format!("{} ignored SIGTERM for 5 s and was killed", p.name));
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
 fn read_json(p: &Path) -> Result<Value, String> {
     let t = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
     serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
@@ -570,178 +484,19 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         "margbus demo: domain `{domain}`; its services: cd {} && iox2 service list",
         d.out.display()
     );
-    let s = |v: &str| v.to_string();
     catch_stop_signals();
-    let dom = domain.clone();
-    let spawn = |name: &str, args: &[String]| spawn(name, args, &dom);
-    let mut procs: Vec<Proc> = Vec::new();
+    let mut sup = Supervisor::new(&domain);
     let mut stopped_by: Option<(i32, f64)> = None;
-    let result = (|| -> Result<(), String> {
-        procs.push(spawn(
-            "margbus-controller",
-            &[
-                s("--domain"),
-                domain.clone(),
-                s("--attitude"),
-                d.filters[0].clone(),
-                // afcf-plus says when its tilt is settled; the other filters never do
-                s("--engage"),
-                s(if d.filters[0] == "afcf-plus" {
-                    "tilt-settled"
-                } else {
-                    "valid"
-                }),
-                s("--mode"),
-                s(controller_mode(&d).name()),
-                s("--rate-hz"),
-                d.rate_hz.to_string(),
-                s("--out"),
-                out.clone(),
-            ]
-            .into_iter()
-            .chain(
-                d.controller_cpu
-                    .map(|c| [s("--cpu"), c.to_string()])
-                    .into_iter()
-                    .flatten(),
-            )
-            .collect::<Vec<_>>(),
-        )?);
-        procs.push(spawn(
-            "margbus-logger",
-            &[
-                s("--domain"),
-                domain.clone(),
-                s("--attitude"),
-                d.filters.join(","),
-                s("--out"),
-                out.clone(),
-            ]
-            .into_iter()
-            .chain((!d.no_csv).then(|| s("--csv")))
-            .collect::<Vec<_>>(),
-        )?);
-        if let Some(target) = &d.mavlink {
-            procs.push(spawn(
-                "margbus-mavlink",
-                &[
-                    s("--domain"),
-                    domain.clone(),
-                    s("--attitude"),
-                    d.filters[0].clone(),
-                    s("--target"),
-                    target.clone(),
-                    s("--out"),
-                    out.clone(),
-                ],
-            )?);
-        }
-        if let Some(listen) = &d.bridge {
-            let mut args = vec![
-                s("--domain"),
-                domain.clone(),
-                s("--listen"),
-                listen.clone(),
-                s("--out"),
-                out.clone(),
-            ];
-            for f in &d.filters {
-                args.extend([s("--export"), format!("attitude/{f}@100")]);
-            }
-            procs.push(spawn("margbus-bridge", &args)?);
-        }
-        if let Some(port) = d.viz {
-            procs.push(spawn(
-                "margbus-viz",
-                &[
-                    s("--domain"),
-                    domain.clone(),
-                    s("--attitude"),
-                    d.filters.join(","),
-                    s("--port"),
-                    port.to_string(),
-                    s("--out"),
-                    out.clone(),
-                ],
-            )?);
-        }
-        if d.filters.len() > 1 {
-            procs.push(spawn(
-                "margbus-compare",
-                &[
-                    s("--domain"),
-                    domain.clone(),
-                    s("--estimators"),
-                    d.filters.join(","),
-                    s("--out"),
-                    out.clone(),
-                ],
-            )?);
-        }
-        for f in d.filters.iter().filter(|f| python_plugin(f).is_some()) {
-            procs.push(spawn(
-                f,
-                &[
-                    s("--domain"),
-                    domain.clone(),
-                    s("--name"),
-                    f.clone(),
-                    s("--out"),
-                    out.clone(),
-                ],
-            )?);
-        }
-        for f in d.filters.iter().filter(|f| python_plugin(f).is_none()) {
-            procs.push(spawn(
-                "margbus-estimator",
-                &[
-                    rt_args(d.estimator_cpu, &d),
-                    vec![
-                        s("--domain"),
-                        domain.clone(),
-                        s("--filter"),
-                        f.clone(),
-                        s("--mode"),
-                        s(d.mode.name()),
-                        s("--out"),
-                        out.clone(),
-                        s("--report-every-s"),
-                        s("0"),
-                    ],
-                ]
-                .concat(),
-            )?);
-        }
-        procs.push(spawn(
-            "margbus-ingest",
-            &[
-                rt_args(d.ingest_cpu, &d),
-                vec![
-                    s("--domain"),
-                    domain.clone(),
-                    s("--wait-subscribers"),
-                    (d.filters.len() + 1 + usize::from(d.filters.len() > 1)).to_string(),
-                    s("--summary"),
-                    format!("{out}/ingest.json"),
-                ],
-                match &d.replay {
-                    Some((log, speed)) => vec![
-                        s("replay"),
-                        log.display().to_string(),
-                        s("--speed"),
-                        speed.to_string(),
-                    ],
-                    None => vec![s("sim"), s("--rate-hz"), d.rate_hz.to_string()],
-                },
-            ]
-            .concat(),
-        )?);
+    let policy = Policy {
+        restart: d.restart,
+        ingest_may_finish: d.replay.is_some(),
+    };
+    let result = sup.start(demo_graph(&d, &domain, &out)).and_then(|()| {
         // run for the requested time: inject the requested kills, watch for children that
         // die, and respawn them with --restart
         let t = Instant::now();
         let mut kills = kills.into_iter().peekable();
-        while t.elapsed() < Duration::from_secs_f64(d.seconds) && !procs.iter().any(|p| p.finished)
-        {
+        while t.elapsed() < Duration::from_secs_f64(d.seconds) {
             if let Some(sig) = stop_signal() {
                 eprintln!(
                     "margbus demo: signal {sig} after {:.1} s: stopping the processes",
@@ -750,101 +505,19 @@ pub fn demo(d: Demo) -> Result<Value, String> {
                 stopped_by = Some((sig, t.elapsed().as_secs_f64()));
                 break;
             }
-            while let Some((name, at)) = kills.peek() {
-                if t.elapsed().as_secs_f64() < *at {
-                    break;
-                }
-                for p in procs.iter_mut().filter(|p| &p.name == name) {
-                    eprintln!(
-                        "margbus demo: SIGKILL {} at {at} s (fault injection)",
-                        p.name
-                    );
-                    let _ = p.child.kill();
-                }
-                kills.next();
+            while let Some((name, at)) = kills.next_if(|k| t.elapsed().as_secs_f64() >= k.1) {
+                sup.kill(&name, at);
             }
-            for p in procs.iter_mut() {
-                if p.respawn_at.is_none() && !p.finished {
-                    if let Some(st) = p.child.try_wait().map_err(|e| e.to_string())? {
-                        if d.replay.is_some() && p.name == "margbus-ingest" && st.success() {
-                            p.finished = true; // the log has ended: so has the run
-                            continue;
-                        }
-                        if !d.restart {
-                            return Err(format!("{} exited early with {st}", p.name));
-                        }
-                        if p.started.elapsed() > Duration::from_secs(5) {
-                            p.backoff = Duration::from_millis(100);
-                        }
-                        eprintln!(
-                            "margbus demo: {} exited ({st}); restarting in {:?}",
-                            p.name, p.backoff
-                        );
-                        p.respawn_at = Some(Instant::now() + p.backoff);
-                        p.backoff = (p.backoff * 2).min(Duration::from_secs(2));
-                    }
-                }
-                if p.respawn_at.is_some_and(|r| Instant::now() >= r) {
-                    let mut args = p.args.clone();
-                    if p.name == "margbus-ingest" {
-                        // a restarted ingest must not wait for subscribers that are already there
-                        if let Some(i) = args.iter().position(|a| a == "--wait-subscribers") {
-                            args[i + 1] = "0".into();
-                        }
-                    }
-                    let fresh = spawn(&p.name, &args)?;
-                    p.child = fresh.child;
-                    p.restarts += 1;
-                    p.started = Instant::now();
-                    p.respawn_at = None;
-                    eprintln!("margbus demo: {} restarted ({} so far)", p.name, p.restarts);
-                }
+            if sup.watch(&policy)? {
+                break; // the replayed log has ended: so has the run
             }
             std::thread::sleep(Duration::from_millis(5));
         }
         Ok(())
-    })();
-    // stop order: the controller first (its failsafe time must not count the shutdown), the
-    // ingest, then after the pipeline drains the estimators, and the logger last so it has
-    // every row
+    });
     let mut errors: Vec<String> = result.err().into_iter().collect();
-    for name in [
-        "margbus-controller",
-        "margbus-ingest",
-        "margbus-estimator",
-        "margbus-compare",
-        "margbus-mavlink",
-        "margbus-bridge",
-        "margbus-viz",
-        "margbus-logger",
-    ] {
-        let python = |p: &Proc| python_plugin(&p.name).is_some();
-        for p in procs
-            .iter_mut()
-            .filter(|p| p.name == name || (name == "margbus-estimator" && python(p)))
-        {
-            if p.respawn_at.is_some() || p.finished {
-                continue; // dead and not yet respawned, or ended by itself
-            }
-            if let Err(e) = terminate(p) {
-                errors.push(e);
-            }
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    // any child the order above does not name: stopped too, before the domain is checked
-    for p in procs.iter_mut() {
-        if p.respawn_at.is_none() && matches!(p.child.try_wait(), Ok(None)) {
-            if let Err(e) = terminate(p) {
-                errors.push(e);
-            }
-        }
-    }
-    let restarts: serde_json::Map<String, Value> = procs
-        .iter()
-        .filter(|p| p.restarts > 0)
-        .map(|p| (p.name.clone(), json!(p.restarts)))
-        .collect();
+    errors.extend(sup.stop());
+    let restarts = sup.restarts();
     // every child has exited: remove what the killed ones left and the domain's persistent
     // segment, so the demo leaves nothing in /dev/shm
     let left = margbus_runtime::cleanup_domain(&domain).map_err(|e| e.to_string())?;
