@@ -397,19 +397,18 @@ impl Iio {
             }
         }
         if fds.iter().any(|p| p.revents & libc::POLLIN != 0) {
-            // the gyro device first, then every other one whether poll saw it or not: a
+            // the gyro device first, whether poll saw it or not, then every other one: a
             // field or accelerometer scan that reached its buffer before the gyro scans
             // just read is then read too, so the pairing below never decides without it
             // (read the other way round, a reader that lags the devices, as under
-            // emulation, gave a field to the sample after its own)
-            let g = self
+            // emulation, gave a field to the sample after its own; so did a wake by the
+            // magnetometer alone when it came before the gyro in the device order). A
+            // gyro device that is gone answers the read with ENODEV (an unregistered
+            // buffer answers poll with nothing, drivers/iio/industrialio-buffer.c).
+            let first = self
                 .devs
                 .iter()
                 .position(|d| d.kinds.contains(&Kind::AnglVel));
-            // (the gyro device too when poll did not see it: an unregistered device's buffer
-            // answers poll with nothing but a read with ENODEV, drivers/iio/
-            // industrialio-buffer.c)
-            let first = g.filter(|&g| fds[g].revents & libc::POLLIN != 0);
             if let Some(g) = first {
                 self.read_dev(g)?;
             }
