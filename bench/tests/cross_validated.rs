@@ -3,6 +3,11 @@
 //! within a quarter (plus 0.1°) of its recorded figure, and the mean within 5 %. The settled
 //! flags are checked against the truth with the shipped default.
 
+// Not built for aarch64: CI runs the suite under qemu-user, where this computation on the
+// recordings takes minutes, and it is the same code as on x86-64, where it runs. aarch64's
+// arithmetic is what could differ, and the filter crate's golden vectors check it there.
+#![cfg(not(target_arch = "aarch64"))]
+
 use margbus_bench::{cv, data_dir};
 use margbus_filters::plus::{AfcfPlus, Params};
 

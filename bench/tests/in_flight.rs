@@ -2,6 +2,11 @@
 //! started in motion on the BROAD trials against VQF on the same crops. The bounds are the
 //! issue's acceptance, with VQF's figures computed here, not copied.
 
+// Not built for aarch64: CI runs the suite under qemu-user, where this computation on the
+// recordings takes minutes, and it is the same code as on x86-64, where it runs. aarch64's
+// arithmetic is what could differ, and the filter crate's golden vectors check it there.
+#![cfg(not(target_arch = "aarch64"))]
+
 use margbus_bench::{accuracy, data_dir, eval, BROAD_TRIALS};
 use margbus_filters::plus::{AfcfPlus, Params};
 use margbus_filters::{AttitudeFilter, Estimate, Flags, Quat, Vec3};

@@ -7,6 +7,11 @@
 //! correction while the gyro bias, which AFCF does not estimate, drifts it). The bounds below
 //! are regression guards at the measured figures, not that acceptance figure.
 
+// Not built for aarch64: CI runs the suite under qemu-user, where this computation on the
+// recordings takes minutes, and it is the same code as on x86-64, where it runs. aarch64's
+// arithmetic is what could differ, and the filter crate's golden vectors check it there.
+#![cfg(not(target_arch = "aarch64"))]
+
 use margbus_bench::{data_dir, eval, FilterKind, BROAD_TRIALS};
 
 fn load(rel: &str) -> margbus_publisher::Recording {
