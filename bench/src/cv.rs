@@ -419,7 +419,7 @@ pub fn markdown(t: &Table, vqf: &Table, names: &[String], title: &str) -> String
 /// The grid every fold chooses afcf-plus's parameters from: the time constants of the tilt
 /// and the heading and the field's norm limit, around `base` (which keeps every other value).
 /// The tilt's time constant goes no lower than 5 s: at 4 s the simulator's sustained 0.4 g (episode A1,
-/// `bench/tests/closed_loop.rs`) is followed to 0.55 of the non-adaptive filter's error, past
+/// `bench/tests/accuracy/closed_loop.rs`) is followed to 0.55 of the non-adaptive filter's error, past
 /// the check's 1/2, a case the BROAD trials do not make.
 pub fn grid(base: Params) -> Vec<Params> {
     let mut g = Vec::new();

@@ -1,4 +1,4 @@
-//! The plug-in's command line (its whole-system test is in tests/tests/plugins.rs; this file
+//! The plug-in's command line (its whole-system test is in tests/tests/whole_system/plugins.rs; this file
 //! also makes `cargo test --workspace` build the plug-in's executable).
 
 use std::process::Command;
