@@ -39,6 +39,12 @@ pub struct Cli {
     pub out: Option<PathBuf>,
 }
 
+impl margbus_runtime::process::ProcessArgs for Cli {
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+}
+
 #[derive(Default)]
 struct Answers {
     validator: Validator,

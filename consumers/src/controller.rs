@@ -67,6 +67,12 @@ pub struct Cli {
     pub out: Option<PathBuf>,
 }
 
+impl margbus_runtime::process::ProcessArgs for Cli {
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+}
+
 /// What the controller waits for before it first acts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Engage {

@@ -78,6 +78,12 @@ pub struct Cli {
     pub tf_every: u64,
 }
 
+impl margbus_runtime::process::ProcessArgs for Cli {
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+}
+
 impl Cli {
     fn check(&self) -> Result<(), String> {
         for (k, v) in [

@@ -8,7 +8,7 @@
 //! The children run in their own process group (a terminal's Ctrl-C reaches the launcher
 //! only, which then stops them in order) with `PR_SET_PDEATHSIG` = SIGTERM, so a SIGKILLed
 //! launcher takes them with it; the last of them to exit cleans the domain
-//! ([`SUPERVISOR_PID`]).
+//! (`margbus_runtime::process::leave_domain`).
 
 mod graph;
 mod supervisor;
@@ -302,13 +302,6 @@ fn rt_args(cpu: Option<usize>, d: &Demo) -> Vec<String> {
     .to_args()
 }
 
-/// Set in a child's environment: the launcher's pid. A `margbus <process>` that finds its
-/// parent is no longer this pid when it ends was orphaned (the launcher was killed): it then
-/// cleans the domain in [`SUPERVISOR_DOMAIN`] once it is the last process there.
-pub const SUPERVISOR_PID: &str = "MARGBUS_SUPERVISOR_PID";
-/// Set in a child's environment: the demo's domain.
-pub const SUPERVISOR_DOMAIN: &str = "MARGBUS_SUPERVISOR_DOMAIN";
-
 static STOP: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
 
 extern "C" fn on_signal(sig: libc::c_int) {
@@ -338,12 +331,11 @@ fn stop_signal() -> Option<i32> {
 }
 
 /// A child of the launcher: its own process group, SIGTERM when the launcher dies, and the
-/// launcher's pid and domain in its environment.
-fn supervise(c: &mut Command, domain: &str) {
+/// launcher's pid in its environment.
+fn supervise(c: &mut Command) {
     use std::os::unix::process::CommandExt;
     let parent = std::process::id() as libc::pid_t;
-    c.env(SUPERVISOR_PID, parent.to_string())
-        .env(SUPERVISOR_DOMAIN, domain);
+    c.env(margbus_runtime::process::SUPERVISOR_PID, parent.to_string());
     // SAFETY: between fork and exec only async-signal-safe calls: setpgid, prctl, getppid,
     // _exit.
     unsafe {
@@ -358,42 +350,6 @@ fn supervise(c: &mut Command, domain: &str) {
             }
             Ok(())
         });
-    }
-}
-
-/// What a `margbus <process>` does when it ends: if it was a demo's child and the demo's
-/// launcher is gone (killed), and no other process of the domain is left, it removes the
-/// domain's remaining files, as the launcher would have. Serialised between the children
-/// by a lock on the executable, so that only the last one out cleans.
-pub fn clean_up_if_orphaned() {
-    let (Ok(pid), Ok(domain)) = (
-        std::env::var(SUPERVISOR_PID),
-        std::env::var(SUPERVISOR_DOMAIN),
-    ) else {
-        return;
-    };
-    // SAFETY: getppid has no preconditions.
-    if pid.parse::<libc::pid_t>().ok() == Some(unsafe { libc::getppid() }) {
-        return; // the launcher is there and cleans up itself
-    }
-    let Ok(exe) = std::fs::File::open("/proc/self/exe") else {
-        return;
-    };
-    let t = Instant::now();
-    while t.elapsed() < Duration::from_secs(3) {
-        use std::os::fd::AsRawFd;
-        // SAFETY: flock on a file we hold open; released below or at exit.
-        unsafe { libc::flock(exe.as_raw_fd(), libc::LOCK_EX) };
-        let alive = margbus_runtime::alive_nodes(&domain).unwrap_or(0);
-        if alive == 0 {
-            let _ = margbus_runtime::cleanup_domain(&domain);
-        }
-        // SAFETY: as above.
-        unsafe { libc::flock(exe.as_raw_fd(), libc::LOCK_UN) };
-        if alive == 0 {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
@@ -485,7 +441,7 @@ pub fn demo(d: Demo) -> Result<Value, String> {
         d.out.display()
     );
     catch_stop_signals();
-    let mut sup = Supervisor::new(&domain);
+    let mut sup = Supervisor::default();
     let mut stopped_by: Option<(i32, f64)> = None;
     let policy = Policy {
         restart: d.restart,

@@ -2,21 +2,21 @@
 //! themselves: `margbus ingest|estimator|logger|controller [ARGS]` (the same as the
 //! `margbus-<process>` executables), and `margbus iio list`.
 use clap::Parser;
-use iceoryx2::prelude::*;
 use margbus::{demo, print_summary, Cli, Cmd, IioCmd};
-use margbus_runtime::cli_config::parse_from;
 use std::ffi::OsString;
 use std::process::ExitCode;
 
-fn process(name: &str, argv: Vec<OsString>) -> Option<Result<(), String>> {
-    set_log_level_from_env_or(LogLevel::Error);
+/// `margbus <process> ARGS`: the process, as its own executable would run it.
+fn process(name: &str, argv: Vec<OsString>) -> Option<ExitCode> {
+    use margbus_consumers::{calibrate, compare, controller, logger};
+    use margbus_runtime::process::main;
     Some(match name {
-        "ingest" => margbus_publisher::ingest::run(parse_from(argv)),
-        "estimator" => margbus_estimator::run(parse_from(argv)),
-        "logger" => margbus_consumers::logger::run(parse_from(argv)),
-        "controller" => margbus_consumers::controller::run(parse_from(argv)),
-        "compare" => margbus_consumers::compare::run(parse_from(argv)),
-        "calibrate" => margbus_consumers::calibrate::run(parse_from(argv)),
+        "ingest" => main(argv, margbus_publisher::ingest::run),
+        "estimator" => main(argv, margbus_estimator::run),
+        "logger" => main(argv, logger::run),
+        "controller" => main(argv, controller::run),
+        "compare" => main(argv, compare::run),
+        "calibrate" => main(argv, calibrate::run),
         _ => return None,
     })
 }
@@ -27,16 +27,8 @@ fn main() -> ExitCode {
         let argv = std::iter::once(OsString::from(format!("margbus-{name}")))
             .chain(args[2..].iter().cloned())
             .collect();
-        if let Some(r) = process(&name, argv) {
-            // a demo's child whose launcher was killed: the last one out cleans the domain
-            margbus::clean_up_if_orphaned();
-            return match r {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("margbus-{name}: {e}");
-                    ExitCode::from(2)
-                }
-            };
+        if let Some(code) = process(&name, argv) {
+            return code;
         }
     }
     if let Some(name) = args.get(1).and_then(|a| a.to_str()) {

@@ -32,17 +32,17 @@ pub struct Policy {
     pub ingest_may_finish: bool,
 }
 
+#[derive(Default)]
 pub struct Supervisor {
-    domain: String,
     procs: Vec<Proc>,
 }
 
-/// Spawns `name args…` as a supervised child on `domain` and waits for its `READY` line
+/// Spawns `name args…` as a supervised child and waits for its `READY` line
 /// (10 s at most, less if the demo is asked to stop); what it prints after that is the
 /// demo's output too.
-fn spawn(name: &str, args: &[String], domain: &str) -> Result<Child, String> {
+fn spawn(name: &str, args: &[String]) -> Result<Child, String> {
     let mut c = command(name)?;
-    supervise(&mut c, domain);
+    supervise(&mut c);
     c.args(args).stderr(Stdio::inherit());
     let limit = Duration::from_secs(10);
     Child::start(name, &mut c, AfterReady::Forward, limit, &|| {
@@ -57,19 +57,11 @@ fn spawn(name: &str, args: &[String], domain: &str) -> Result<Child, String> {
 }
 
 impl Supervisor {
-    /// A supervisor of processes on `domain`, none started yet.
-    pub fn new(domain: &str) -> Supervisor {
-        Supervisor {
-            domain: domain.into(),
-            procs: Vec::new(),
-        }
-    }
-
     /// Starts every process of `graph` in its order, each ready before the next. On an
     /// error, the ones already started keep running until [`Supervisor::stop`].
     pub fn start(&mut self, graph: Vec<Spec>) -> Result<(), String> {
         for spec in graph {
-            let child = spawn(&spec.name, &spec.args, &self.domain)?;
+            let child = spawn(&spec.name, &spec.args)?;
             self.procs.push(Proc {
                 spec,
                 child,
@@ -107,7 +99,7 @@ impl Supervisor {
             }
             if p.respawn_at.is_some_and(|r| Instant::now() >= r) {
                 let args = p.spec.restart_args.as_ref().unwrap_or(&p.spec.args);
-                p.child = spawn(&p.spec.name, args, &self.domain)?;
+                p.child = spawn(&p.spec.name, args)?;
                 p.restarts += 1;
                 p.started = Instant::now();
                 p.respawn_at = None;

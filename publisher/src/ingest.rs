@@ -52,6 +52,12 @@ pub struct Cli {
     pub source: Source,
 }
 
+impl margbus_runtime::process::ProcessArgs for Cli {
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+}
+
 #[derive(Subcommand, Debug)]
 pub enum Source {
     /// The SPEC §10 simulator with ground truth.

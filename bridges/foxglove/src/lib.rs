@@ -51,6 +51,12 @@ pub struct Cli {
     pub out: Option<PathBuf>,
 }
 
+impl margbus_runtime::process::ProcessArgs for Cli {
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+}
+
 fn channel(
     ctx: &Arc<Context>,
     topic: &str,

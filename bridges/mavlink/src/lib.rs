@@ -71,6 +71,12 @@ pub struct Cli {
     pub out: Option<PathBuf>,
 }
 
+impl margbus_runtime::process::ProcessArgs for Cli {
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+}
+
 /// The four outputs, each on its own deadline.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Out {

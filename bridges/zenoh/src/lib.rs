@@ -87,6 +87,12 @@ pub struct Cli {
     pub out: Option<PathBuf>,
 }
 
+impl margbus_runtime::process::ProcessArgs for Cli {
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+}
+
 /// The payloads a bridge carries, and what it needs to know of each.
 pub trait Wire: Copy + Debug + ZeroCopySend + 'static {
     /// The local topic `name` (`marg`, `attitude/<n>`, `actuator`) of this payload.

@@ -74,6 +74,12 @@ pub struct Cli {
     pub filter_params: Option<PathBuf>,
 }
 
+impl margbus_runtime::process::ProcessArgs for Cli {
+    fn domain(&self) -> &str {
+        &self.domain
+    }
+}
+
 /// The filter-parameter file.
 #[derive(serde::Deserialize, Default)]
 #[serde(deny_unknown_fields)]

@@ -52,10 +52,23 @@ pub fn iceoryx2_toml(domain: &str) -> Result<String, OpenError> {
     ))
 }
 
+/// The directory whose `flock` orders a domain's clean-up and node creation: a node is
+/// created under a shared lock on it, and the last process out of a domain removes what the
+/// domain left under an exclusive one (margbus-runtime's `leave_domain`), so the clean-up
+/// never removes the node counter under a node being created. (Best effort: a plug-in that
+/// creates its nodes without [`node`] is not ordered.)
+pub const DOMAIN_LOCK_DIR: &str = "/dev/shm";
+
 /// A node in `domain`, with iceoryx2's SIGINT/SIGTERM handling; dead nodes' resources
 /// (a crashed process's) are cleaned up on the way in.
 pub fn node(domain: &str, name: &str) -> Result<Node<ipc::Service>, OpenError> {
     let cfg = config_for_domain(domain)?;
+    // held until the node exists (see DOMAIN_LOCK_DIR); without /dev/shm there is nothing
+    // to order
+    let lock = std::fs::File::open(DOMAIN_LOCK_DIR).ok();
+    if let Some(l) = &lock {
+        let _ = l.lock_shared();
+    }
     let node = NodeBuilder::new()
         .name(&NodeName::new(name).map_err(|e| OpenError(format!("node name `{name}`: {e:?}")))?)
         .config(&cfg)
@@ -71,6 +84,7 @@ pub fn node(domain: &str, name: &str) -> Result<Node<ipc::Service>, OpenError> {
                 "cannot create iceoryx2 node `{name}` in domain `{domain}`: {s}{hint}"
             ))
         })?;
+    drop(lock);
     let _ = node.try_cleanup_dead_nodes();
     Ok(node)
 }

@@ -10,6 +10,8 @@
 //! * [`child`]: child processes started, made ready (`READY`), stopped and reaped.
 //! * Domain clean-up: [`domain_resources`] and [`cleanup_domain`], so nothing of a domain stays
 //!   in `/dev/shm` after its processes exit.
+//! * [`process`]: every process's `main` (command line, run, exit code) and leaving the domain
+//!   (the last one out cleans it).
 //!
 //! A plug-in needs none of this: `margbus-msg` alone speaks the services.
 
@@ -18,6 +20,7 @@ pub mod child;
 pub mod cli_config;
 pub mod docs;
 pub mod flightlog;
+pub mod process;
 pub mod rt;
 pub mod stats;
 pub mod wait;

@@ -2,7 +2,8 @@
 //! iceoryx2's signal handler keeps only the last signal, so a process that looked after the
 //! SIGCONT used to miss the SIGTERM and was killed at TimeoutStopSec (seen in the booted
 //! install test: the logger, the Zenoh bridge). Every long-running process must stop cleanly
-//! on that pair.
+//! on that pair. Started one by one, as systemd starts them (no launcher to clean after
+//! them), the last of them out leaves nothing of the domain behind.
 
 use margbus_tests::*;
 use std::time::Duration;
@@ -18,7 +19,7 @@ fn sigterm_then_sigcont(p: Proc) -> String {
 }
 
 #[test]
-fn every_process_stops_on_sigterm_followed_by_sigcont_as_systemd_sends_them() {
+fn every_process_stops_on_sigterm_followed_by_sigcont_and_the_last_one_out_leaves_nothing() {
     let dom = domain("systemd-stop");
     let _guard = DomainGuard(dom.clone());
     let out = scratch("systemd-stop");
@@ -64,6 +65,12 @@ fn every_process_stops_on_sigterm_followed_by_sigcont_as_systemd_sends_them() {
     assert!(
         out.join("logger.json").exists(),
         "the logger wrote no summary"
+    );
+    // before any clean-up of the test's own: what the processes themselves left
+    let left = margbus_runtime::domain_resources(&dom);
+    assert!(
+        left.is_empty(),
+        "left in /dev/shm or /tmp/iceoryx2: {left:#?}"
     );
     assert_domain_clean(&dom);
     let _ = std::fs::remove_dir_all(&out);
