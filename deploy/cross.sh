@@ -10,7 +10,9 @@
 # Installs (as root, once) Debian's rustc-web/cargo-web with the arm64 and armhf standard
 # libraries, the cross linkers and qemu-user-static; links that toolchain as `debian` in
 # rustup; registers qemu in binfmt_misc so that a test can start another target binary.
-# Outputs go to target/cross so the two toolchains never rebuild each other's artefacts.
+# Outputs go to target/cross (armv7: target/cross-armv7) so the two toolchains never rebuild
+# each other's artefacts; armv7 has a directory of its own so that its build does not hold
+# cargo's lock on the aarch64 one (CI builds armv7 while the aarch64 tests run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -59,13 +61,13 @@ what=${1:-}
 action=${2:-build}
 case "$what" in
     setup) setup; exit 0 ;;
-    aarch64) triple=aarch64-unknown-linux-gnu; export QEMU_LD_PREFIX=/ ;;
-    armv7) triple=armv7-unknown-linux-gnueabihf; export QEMU_LD_PREFIX=/ ;;
+    aarch64) triple=aarch64-unknown-linux-gnu dir=target/cross; export QEMU_LD_PREFIX=/ ;;
+    armv7) triple=armv7-unknown-linux-gnueabihf dir=target/cross-armv7; export QEMU_LD_PREFIX=/ ;;
     *) echo "usage: deploy/cross.sh aarch64|armv7 build|test [cargo args] | setup" >&2; exit 2 ;;
 esac
 shift 2 || shift $#
 setup
-export CARGO_TARGET_DIR=target/cross
+export CARGO_TARGET_DIR=$dir
 case "$action" in
     build) cargo_debian build --release --target "$triple" "$@" ;;
     test) cargo_debian test --release --target "$triple" "$@" ;;
