@@ -22,7 +22,7 @@
 //! measured window.
 
 use margbus_msg::{config_for_domain, Attitude};
-use margbus_runtime::child::{AfterReady, Child, ChildError};
+use margbus_runtime::child::{AfterReady, Child};
 use margbus_runtime::now_ns;
 use margbus_runtime::stats::{write_json, Stage};
 use serde_json::{json, Value};
@@ -100,13 +100,7 @@ impl Kid {
                 &|| false,
             )
         } else {
-            c.stdout(Stdio::null())
-                .spawn()
-                .map(|p| Child::adopt(name, p))
-                .map_err(|source| ChildError::Spawn {
-                    name: name.into(),
-                    source,
-                })
+            Child::spawn(name, c.stdout(Stdio::null()))
         };
         child.map(Kid).map_err(|e| e.to_string())
     }

@@ -135,14 +135,6 @@ fn finish(mut child: Child, limit: Duration) -> Result<(), String> {
     child.finish(limit).map_err(|e| e.to_string())
 }
 
-/// Spawns a child that prints no `READY` line (held: killed if the bench fails half-way).
-fn spawn_unready(what: &str, c: &mut Command) -> Result<Child, String> {
-    c.stdout(Stdio::null())
-        .spawn()
-        .map(|p| Child::adopt(what, p))
-        .map_err(|e| format!("cannot start {what}: {e}"))
-}
-
 /// A JSON file, or why not.
 pub(crate) fn read_json(p: &Path) -> Result<Value, String> {
     let t = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
@@ -456,7 +448,8 @@ fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, Str
         .arg("--out")
         .arg(&dir);
     let t0 = cpu_times();
-    let child = spawn_unready("the floor probe", &mut c)?;
+    let child =
+        Child::spawn("the floor probe", c.stdout(Stdio::null())).map_err(|e| e.to_string())?;
     finish(child, Duration::from_secs_f64(seconds + 30.0))?;
     let busy = cpu_busy(&t0, &cpu_times());
     let v = read_json(&dir.join("floor.json"))?;
@@ -513,7 +506,8 @@ fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, 
         c.arg("--mlockall");
     }
     let t0 = cpu_times();
-    let child = spawn_unready(&format!("margbus demo --mode {mode}"), &mut c)?;
+    let what = format!("margbus demo --mode {mode}");
+    let child = Child::spawn(&what, c.stdout(Stdio::null())).map_err(|e| e.to_string())?;
     finish(child, Duration::from_secs_f64(seconds + 60.0))?;
     let busy = cpu_busy(&t0, &cpu_times());
     let summary = read_json(&dir.join("summary.json"))?;

@@ -107,14 +107,8 @@ impl Child {
         limit: Duration,
         cancel: &dyn Fn() -> bool,
     ) -> Result<Child, ChildError> {
-        let mut child = cmd
-            .stdout(Stdio::piped())
-            .spawn()
-            .map_err(|source| ChildError::Spawn {
-                name: name.to_string(),
-                source,
-            })?;
-        let stdout = child.stdout.take().expect("stdout is piped");
+        let mut c = Child::spawn(name, cmd.stdout(Stdio::piped()))?;
+        let stdout = c.child.stdout.take().expect("stdout is piped");
         let (tx, rx) = mpsc::channel();
         std::thread::spawn(move || {
             let mut ready = false;
@@ -127,10 +121,6 @@ impl Child {
                 }
             }
         });
-        let mut c = Child {
-            name: name.to_string(),
-            child,
-        };
         let t = Instant::now();
         loop {
             match rx.recv_timeout(Duration::from_millis(20)) {
@@ -157,13 +147,17 @@ impl Child {
         }
     }
 
-    /// A process spawned some other way (one that prints no `READY`, or whose stdout the
-    /// caller reads itself), held so that it is killed if still alive when dropped.
-    pub fn adopt(name: &str, child: std::process::Child) -> Child {
-        Child {
+    /// Spawns `cmd` without waiting for a `READY` line (a process that prints none, or
+    /// whose stdout the caller reads itself); its pipes are as `cmd` sets them.
+    pub fn spawn(name: &str, cmd: &mut Command) -> Result<Child, ChildError> {
+        let child = cmd.spawn().map_err(|source| ChildError::Spawn {
+            name: name.to_string(),
+            source,
+        })?;
+        Ok(Child {
             name: name.to_string(),
             child,
-        }
+        })
     }
 
     /// The process itself, for its pipes.

@@ -42,13 +42,12 @@ fn session(
     // (held as a Proc, so a failing test does not leave it running)
     let mut cal = Proc {
         name: "margbus-calibrate".into(),
-        child: margbus_runtime::child::Child::adopt(
+        child: margbus_runtime::child::Child::spawn(
             "margbus-calibrate",
             cal.stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .unwrap(),
-        ),
+                .stderr(std::process::Stdio::piped()),
+        )
+        .unwrap(),
     };
     let stdout = cal.child.process().stdout.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();

@@ -487,7 +487,7 @@ fn the_buffers_are_enabled_only_once_the_subscribers_are_there() {
         .stderr(std::process::Stdio::piped());
     let ingest = Proc {
         name: "margbus-ingest".into(),
-        child: margbus_runtime::child::Child::adopt("margbus-ingest", c.spawn().unwrap()),
+        child: margbus_runtime::child::Child::spawn("margbus-ingest", &mut c).unwrap(),
     };
     let read = |f: &str| std::fs::read_to_string(tree.dir(0).join(f)).unwrap_or_default();
     let until = |what: &str, ok: &dyn Fn() -> bool| {

@@ -38,16 +38,15 @@ fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
     // a Proc: killed if the test fails before the demo ends
     let demo = Proc {
         name: "margbus demo".into(),
-        child: margbus_runtime::child::Child::adopt(
+        child: margbus_runtime::child::Child::spawn(
             "margbus demo",
             Command::new(bin("margbus"))
                 .args(["demo", "--seconds", "10", "--domain", &dom, "--out"])
                 .arg(&out)
                 .stdout(Stdio::null())
-                .stderr(Stdio::piped())
-                .spawn()
-                .unwrap(),
-        ),
+                .stderr(Stdio::piped()),
+        )
+        .unwrap(),
     };
     let t = Instant::now();
     let att = format!("margbus/attitude/{DEFAULT_FILTER}");
