@@ -382,10 +382,10 @@ pub fn run(o: &Opts) -> Result<Value, String> {
         for k in [t_ground, t_board, m_ground, m_board, est] {
             k.stop()?;
         }
-        let est = crate::latency::read_json(&o.out.join("board/estimator_afcf-plus.json"))?;
+        use margbus_runtime::summary::{Estimator, Summary};
+        let est = Estimator::read(&o.out.join("board"), "afcf-plus").map_err(|e| e.to_string())?;
         // every attitude, the stale republications after the ingest stopped included
-        let published = est["attitudes_published"].as_u64().unwrap_or(0)
-            + est["stale_published"].as_u64().unwrap_or(0);
+        let published = est.attitudes_published + est.stale_published;
         let row = |engine: &str, s: &Seen, published: u64, cpu_board: f64, cpu_ground: f64| {
             json!({
                 "engine": engine,
@@ -532,6 +532,7 @@ fn one_demo(dir: &Path, seconds: f64, network: bool, python: &Path) -> Result<Va
     let mut c = Command::new(&margbus);
     c.args([
         "demo",
+        "--no-accuracy",
         "--mode",
         "hybrid",
         "--seconds",

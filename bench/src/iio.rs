@@ -150,27 +150,26 @@ pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, String> {
     if !status.success() {
         return Err(format!("margbus-ingest exited with {status}: {err}"));
     }
-    let s: Value = serde_json::from_str(
-        &std::fs::read_to_string(&summary).map_err(|e| format!("{}: {e}", summary.display()))?,
-    )
-    .map_err(|e| e.to_string())?;
-    let lat = &s["latency_ns"]["iio_timestamp_to_publish"];
+    use margbus_runtime::summary::{Ingest, Summary};
+    let s = Ingest::read_file(&summary).map_err(|e| e.to_string())?;
+    let lat = s.latency_ns.get("iio_timestamp_to_publish");
+    let us = |f: fn(&margbus_runtime::summary::Latency) -> u64| lat.map(|l| f(l) as f64 / 1e3);
     let report = json!({
         "seconds": seconds,
         "rate_hz": rate_hz,
         "gyro_scans_written": written,
         "magn_scans_written": magn,
         "samples_received": received,
-        "samples_published": s["samples_published"],
+        "samples_published": s.samples_published,
         "sequence_gaps": gaps,
         "duplicates": duplicates,
         "samples_without_accel": no_accel,
         "samples_with_field": with_field,
         "exactly_once": received == written && gaps == 0 && duplicates == 0,
         "added_latency_us": {
-            "p50": lat["p50"].as_f64().map(|v| v / 1e3),
-            "p99": lat["p99"].as_f64().map(|v| v / 1e3),
-            "max": lat["max"].as_f64().map(|v| v / 1e3),
+            "p50": us(|l| l.p50),
+            "p99": us(|l| l.p99),
+            "max": us(|l| l.max),
         },
         "ingest": s,
     });

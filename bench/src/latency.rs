@@ -12,7 +12,8 @@ use margbus_estimator::Processor;
 use margbus_msg::{Attitude, MargSample};
 use margbus_publisher::sim::{Scenario, SimConfig, Simulator};
 use margbus_runtime::child::{AfterReady, Child};
-use margbus_runtime::stats::{write_json, Stage};
+use margbus_runtime::stats::{latencies, write_json, Stage};
+use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::{now_ns, sleep_until_ns};
 use serde_json::{json, Map, Value};
 use std::os::unix::net::UnixDatagram;
@@ -255,18 +256,17 @@ pub fn sock_ingest(
     std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
     late.write_hgrm(&out.join("ingest_deadline_to_publish.hgrm"))
         .map_err(|e| e.to_string())?;
-    write_json(
-        &out.join("ingest.json"),
-        &json!({
-            "process": "sock-ingest",
-            "cpu": margbus_runtime::cpu_since(cpu0, wall0),
-            "samples_published": published,
-            "deadline_misses": misses,
-            "send_errors": send_errors,
-            "realtime": granted,
-            "latency_ns": { "ingest_deadline_to_publish": late.summary() },
-        }),
-    )
+    summary::Ingest {
+        source: "sim".into(),
+        samples_published: published,
+        deadline_misses: misses,
+        send_errors,
+        cpu: Some(margbus_runtime::cpu_since(cpu0, wall0)),
+        realtime: granted,
+        latency_ns: latencies([&late]),
+        ..Default::default()
+    }
+    .write(out, "")
     .map_err(|e| e.to_string())
 }
 
@@ -329,29 +329,27 @@ pub fn sock_estimator(
     }
     let _ = tx.send(&[]);
     std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
-    let mut lat = Map::new();
-    for st in [&hop, &compute, &to_pub, &sample_to_pub] {
-        let key = st.key();
-        st.write_hgrm(&out.join(format!("{}_{key}.hgrm", kind.name())))
+    let stages = [&hop, &compute, &to_pub, &sample_to_pub];
+    for st in stages {
+        st.write_hgrm(&out.join(format!("{}_{}.hgrm", kind.name(), st.key())))
             .map_err(|e| e.to_string())?;
-        lat.insert(key, st.summary());
     }
     let v = proc.validator();
-    write_json(
-        &out.join(estimator_json()),
-        &json!({
-            "process": "sock-estimator",
-            "cpu": margbus_runtime::cpu_since(cpu0, wall0),
-            "samples_received": received,
-            "attitudes_published": published,
-            "sequence_gaps": v.gaps,
-            "malformed": malformed,
-            "send_errors": send_errors,
-            "deadline_misses": 0,
-            "realtime": granted,
-            "latency_ns": lat,
-        }),
-    )
+    summary::Estimator {
+        name: kind.name().into(),
+        filter: kind.name().into(),
+        mode: "blocking".into(),
+        samples_received: received,
+        attitudes_published: published,
+        sequence_gaps: v.gaps,
+        rejected_samples: malformed,
+        send_errors,
+        cpu: Some(margbus_runtime::cpu_since(cpu0, wall0)),
+        realtime: granted,
+        latency_ns: latencies(stages),
+        ..Default::default()
+    }
+    .write(out, kind.name())
     .map_err(|e| e.to_string())
 }
 
@@ -395,47 +393,59 @@ pub fn sock_consumer(
         e2e.record(t.saturating_sub(a.t_sample_ns));
     }
     std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
-    let mut lat = Map::new();
     for st in [&hop, &e2e] {
-        let key = st.key();
-        st.write_hgrm(&out.join(format!("{key}.hgrm")))
+        st.write_hgrm(&out.join(format!("{}.hgrm", st.key())))
             .map_err(|e| e.to_string())?;
-        lat.insert(key, st.summary());
     }
-    write_json(
-        &out.join("controller.json"),
-        &json!({
-            "process": "sock-consumer",
-            "cpu": margbus_runtime::cpu_since(cpu0, wall0),
-            "attitudes_received": received,
-            "sequence_gaps": gaps,
-            "malformed": malformed,
-            "latency_ns": lat,
-        }),
-    )
+    summary::Controller {
+        attitudes_received: received,
+        sequence_gaps: gaps,
+        rejected: malformed,
+        mode: "blocking".into(),
+        cpu: margbus_runtime::cpu_since(cpu0, wall0),
+        latency_ns: latencies([&hop, &e2e]),
+        ..Default::default()
+    }
+    .write(out, "")
     .map_err(|e| e.to_string())
 }
 
 // ---------------------------------------------------------------- the harness
 
-/// Per-stage summaries of one run, keyed like the processes' JSON (`p50…max, count`, ns).
-fn stages_of(ingest: &Value, est: &Value, ctl: &Value) -> Map<String, Value> {
-    let mut m = Map::new();
-    for v in [ingest, est, ctl] {
-        for (k, s) in v["latency_ns"].as_object().into_iter().flatten() {
-            m.insert(k.clone(), s.clone());
-        }
-    }
-    m
+/// The three hot-path processes' summaries of one run.
+struct Run {
+    ingest: summary::Ingest,
+    est: summary::Estimator,
+    ctl: summary::Controller,
 }
 
-/// Each hot-path process's own CPU, % of one core (its exact run time over its wall time).
-fn process_cpu(ingest: &Value, est: &Value, ctl: &Value) -> Value {
-    json!({
-        "ingest": ingest["cpu"]["pct"],
-        "estimator": est["cpu"]["pct"],
-        "controller": ctl["cpu"]["pct"],
-    })
+impl Run {
+    fn read(dir: &Path) -> Result<Run, String> {
+        let e = |e: summary::SummaryError| e.to_string();
+        Ok(Run {
+            ingest: summary::Ingest::read(dir, "").map_err(e)?,
+            est: summary::Estimator::read(dir, margbus_estimator::FilterKind::default().name())
+                .map_err(e)?,
+            ctl: summary::Controller::read(dir, "").map_err(e)?,
+        })
+    }
+
+    /// Every stage of the run, keyed like the processes' summaries.
+    fn stages(&self) -> summary::Latencies {
+        let mut m = self.ingest.latency_ns.clone();
+        m.extend(self.est.latency_ns.clone());
+        m.extend(self.ctl.latency_ns.clone());
+        m
+    }
+
+    /// Each process's own CPU, % of one core (its exact run time over its wall time).
+    fn process_cpu(&self) -> Value {
+        json!({
+            "ingest": self.ingest.cpu.map(|c| c.pct),
+            "estimator": self.est.cpu.map(|c| c.pct),
+            "controller": self.ctl.cpu.pct,
+        })
+    }
 }
 
 fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, String> {
@@ -464,21 +474,13 @@ fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, Str
     }))
 }
 
-/// The summary the estimator writes (`estimator_<name>.json`), for the default filter that
-/// every run uses.
-fn estimator_json() -> String {
-    format!(
-        "estimator_{}.json",
-        margbus_estimator::FilterKind::default().name()
-    )
-}
-
 fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, String> {
     let margbus = sibling("margbus")?;
     let dir = o.out.join(rel);
     let _ = std::fs::remove_dir_all(&dir);
     let mut c = Command::new(&margbus);
-    c.arg("demo")
+    // the pipeline as deployed: no accuracy comparison beside it
+    c.args(["demo", "--no-accuracy"])
         .args(["--mode", mode])
         .args(["--seconds", &seconds.to_string()])
         .args(["--rate-hz", &o.rate_hz.to_string()])
@@ -510,27 +512,25 @@ fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, 
     let child = Child::spawn(&what, c.stdout(Stdio::null())).map_err(|e| e.to_string())?;
     finish(child, Duration::from_secs_f64(seconds + 60.0))?;
     let busy = cpu_busy(&t0, &cpu_times());
-    let summary = read_json(&dir.join("summary.json"))?;
-    let ingest = read_json(&dir.join("ingest.json"))?;
-    let est = read_json(&dir.join(estimator_json()))?;
-    let ctl = read_json(&dir.join("controller.json"))?;
+    let summary = summary::Demo::read(&dir, "").map_err(|e| e.to_string())?;
+    let r = Run::read(&dir)?;
     Ok(json!({
         "transport": "iceoryx2",
         "mode": mode,
-        "stages": stages_of(&ingest, &est, &ctl),
-        "samples_published": summary["samples_published"],
-        "attitudes_published": summary["attitudes_published"],
-        "consumer_received": ctl["attitudes_received"],
-        "logger_rows": summary["logger_rows"],
-        "sequence_gaps": summary["sequence_gaps"],
+        "stages": r.stages(),
+        "samples_published": summary.samples_published,
+        "attitudes_published": summary.attitudes_published,
+        "consumer_received": r.ctl.attitudes_received,
+        "logger_rows": summary.logger_rows,
+        "sequence_gaps": summary.sequence_gaps,
         "deadline_misses": {
-            "ingest": ingest["deadline_misses"],
-            "estimator": est["deadline_misses"],
+            "ingest": r.ingest.deadline_misses,
+            "estimator": r.est.deadline_misses,
         },
-        "realtime": { "ingest": ingest["realtime"], "estimator": est["realtime"] },
+        "realtime": { "ingest": r.ingest.realtime, "estimator": r.est.realtime },
         "cpu_busy_pct": busy,
-        "process_cpu_pct": process_cpu(&ingest, &est, &ctl),
-        "wait": { "estimator": est["wait"], "controller": ctl["wait"] },
+        "process_cpu_pct": r.process_cpu(),
+        "wait": { "estimator": r.est.wait, "controller": r.ctl.wait },
         "dir": rel,
     }))
 }
@@ -610,23 +610,19 @@ fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, St
     let _ = std::fs::remove_dir_all(&sock_dir);
     r?;
     let busy = cpu_busy(&t0, &cpu_times());
-    let ingest = read_json(&dir.join("ingest.json"))?;
-    let est = read_json(&dir.join(estimator_json()))?;
-    let ctl = read_json(&dir.join("controller.json"))?;
-    let gaps =
-        est["sequence_gaps"].as_u64().unwrap_or(0) + ctl["sequence_gaps"].as_u64().unwrap_or(0);
+    let r = Run::read(&dir)?;
     Ok(json!({
         "transport": "unix-dgram",
         "mode": "blocking",
-        "stages": stages_of(&ingest, &est, &ctl),
-        "samples_published": ingest["samples_published"],
-        "attitudes_published": est["attitudes_published"],
-        "consumer_received": ctl["attitudes_received"],
-        "sequence_gaps": gaps,
-        "deadline_misses": { "ingest": ingest["deadline_misses"], "estimator": 0 },
-        "realtime": { "ingest": ingest["realtime"], "estimator": est["realtime"] },
+        "stages": r.stages(),
+        "samples_published": r.ingest.samples_published,
+        "attitudes_published": r.est.attitudes_published,
+        "consumer_received": r.ctl.attitudes_received,
+        "sequence_gaps": r.est.sequence_gaps + r.ctl.sequence_gaps,
+        "deadline_misses": { "ingest": r.ingest.deadline_misses, "estimator": 0 },
+        "realtime": { "ingest": r.ingest.realtime, "estimator": r.est.realtime },
         "cpu_busy_pct": busy,
-        "process_cpu_pct": process_cpu(&ingest, &est, &ctl),
+        "process_cpu_pct": r.process_cpu(),
         "dir": rel,
     }))
 }
@@ -680,7 +676,7 @@ fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, Str
     for (stem, st) in &merged {
         st.write_hgrm(&dir.join(format!("{stem}.hgrm")))
             .map_err(|e| e.to_string())?;
-        stages.insert(stage_key(stem), st.summary());
+        stages.insert(stage_key(stem), json!(st.summary()));
     }
     let first = &rounds[0];
     let sum = |path: &[&str]| -> Value {

@@ -5,13 +5,10 @@
 //! logger runs as deployed (the flight log only, no CSV): the report has its bytes per hour
 //! and its CPU.
 
+use margbus_runtime::summary::{self, Summary};
 use serde_json::{json, Value};
 use std::path::Path;
 use std::process::Command;
-
-fn u(v: &Value) -> u64 {
-    v.as_u64().unwrap_or(0)
-}
 
 /// Runs the soak; returns the report and whether the accounting closed.
 pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), String> {
@@ -42,21 +39,18 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
             String::from_utf8_lossy(&o.stderr)
         ));
     }
-    let s: Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("summary.json")).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
-    let est = &s["estimators"][margbus_estimator::FilterKind::default().name()];
-    let published = u(&s["samples_published"]);
-    let attitudes = u(&est["attitudes_published"]);
-    let stale = u(&est["stale_published"]);
-    let logger_samples = u(&s["logger_sample_rows"]);
-    let logger_rows = u(&s["logger_rows"]);
-    let logger: Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("logger.json")).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
-    let crashes = s["restarts"].as_object().map_or(0, |r| r.len());
+    let s = summary::Demo::read(out, "").map_err(|e| e.to_string())?;
+    let logger = summary::Logger::read(out, "").map_err(|e| e.to_string())?;
+    let est = s
+        .estimators
+        .get(margbus_estimator::FilterKind::default().name())
+        .ok_or("the demo's summary has no default estimator")?;
+    let published = s.samples_published;
+    let attitudes = est.attitudes_published;
+    let stale = est.stale_published;
+    let logger_samples = s.logger_sample_rows;
+    let logger_rows = s.logger_rows;
+    let crashes = s.restarts.len();
     let mut log_bytes = 0u64;
     for e in std::fs::read_dir(out).map_err(|e| format!("{}: {e}", out.display()))? {
         let p = e.map_err(|e| e.to_string())?.path();
@@ -69,16 +63,16 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
         "bytes": log_bytes,
         "bytes_per_s": per_s.round(),
         "mb_per_hour": (per_s * 3600.0 / 1e6 * 10.0).round() / 10.0,
-        "dropped": logger["flight_log"]["dropped"],
-        "logger_cpu_pct": logger["cpu"]["pct"],
+        "dropped": logger.flight_log.as_ref().map(|f| f.dropped),
+        "logger_cpu_pct": logger.cpu.pct,
     });
     let gaps = json!({
-        "estimator_input": u(&est["sequence_gaps"]),
-        "logger_samples": u(&logger["marg_sequence_gaps"]),
-        "total": u(&s["sequence_gaps"]),
+        "estimator_input": est.sequence_gaps,
+        "logger_samples": logger.marg_sequence_gaps,
+        "total": s.sequence_gaps,
         "cause": if crashes > 0 {
             "crash (injected kills: the dead process's samples are missing)"
-        } else if u(&s["sequence_gaps"]) > 0 {
+        } else if s.sequence_gaps > 0 {
             "overflow (a reader fell more than the subscriber buffer behind)"
         } else {
             "none"
@@ -88,7 +82,7 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
         || (published == attitudes
             && published == logger_samples
             && logger_rows == attitudes + stale
-            && u(&s["sequence_gaps"]) == 0);
+            && s.sequence_gaps == 0);
     let report = json!({
         "seconds": seconds,
         "wall_s": t.elapsed().as_secs_f64(),
@@ -98,10 +92,10 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
         "logger_sample_rows": logger_samples,
         "logger_attitude_rows": logger_rows,
         "sequence_gaps": gaps,
-        "restarts": s["restarts"],
+        "restarts": s.restarts,
         "kills": kills,
-        "ingest_deadline_misses": s["ingest_deadline_misses"],
-        "controller_failsafe_ms": s["failsafe_ms"],
+        "ingest_deadline_misses": s.ingest_deadline_misses,
+        "controller_failsafe_ms": s.failsafe_ms,
         "accounting_closed": closed,
         "flight_log": flight_log,
     });

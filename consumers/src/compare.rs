@@ -10,9 +10,9 @@ use margbus_filters::metrics::{broad_errors, Rms};
 use margbus_filters::quat::Q_NED_TO_ENU;
 use margbus_filters::Quat;
 use margbus_msg::{attitude_flags, validity, Validator};
-use margbus_runtime::stats::{write_json, Stage};
+use margbus_runtime::stats::Stage;
+use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::{now_ns, termination_requested};
-use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -95,12 +95,8 @@ fn pct(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-fn num(x: f64) -> Value {
-    if x.is_finite() {
-        json!((x * 1e4).round() / 1e4)
-    } else {
-        Value::Null
-    }
+fn num(x: f64) -> Option<f64> {
+    x.is_finite().then(|| (x * 1e4).round() / 1e4)
 }
 
 /// Runs until SIGINT/SIGTERM or `--seconds`; prints the table and writes compare.json.
@@ -166,7 +162,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         .find(|s| s.0 == reference)
         .map(|s| s.2.by_seq.iter().map(|(k, v)| (*k, v.0)).collect())
         .unwrap_or_default();
-    let mut per = serde_json::Map::new();
+    let mut per = std::collections::BTreeMap::new();
     println!(
         "\n{:<12} {:>8} {:>8} | {:>8} {:>8} {:>8} (° vs {reference}) | {:>8} {:>8} {:>8} (latency µs) | {:>7} {:>7} {:>7} (RMSE ° vs truth)",
         "estimator", "answers", "missing", "p50", "p99", "max", "p50", "p99", "max", "total", "head", "incl"
@@ -211,35 +207,36 @@ pub fn run(cli: Cli) -> Result<(), String> {
         );
         per.insert(
             name.clone(),
-            json!({
-                "answers": ans.by_seq.len(),
-                "missing": missing,
-                "duplicates": ans.duplicates,
-                "stale": ans.stale,
-                "rejected": ans.rejected,
-                "angle_to_reference_deg": { "p50": num(p50), "p99": num(p99), "max": num(mx), "count": angles.len() },
-                "latency_ns": lat.summary(),
-                "truth": {
-                    "samples": tot.count(),
-                    "total_rmse_deg": num(tot.value()),
-                    "heading_rmse_deg": num(head.value()),
-                    "inclination_rmse_deg": num(incl.value()),
+            summary::Compared {
+                answers: ans.by_seq.len() as u64,
+                missing,
+                duplicates: ans.duplicates,
+                stale: ans.stale,
+                rejected: ans.rejected,
+                angle_to_reference_deg: summary::Angles {
+                    p50: num(p50),
+                    p99: num(p99),
+                    max: num(mx),
+                    count: angles.len() as u64,
                 },
-            }),
+                latency_ns: lat.summary(),
+                truth: summary::TruthErrors {
+                    samples: tot.count(),
+                    total_rmse_deg: num(tot.value()),
+                    heading_rmse_deg: num(head.value()),
+                    inclination_rmse_deg: num(incl.value()),
+                },
+            },
         );
     }
-    let report = json!({
-        "process": "compare",
-        "reference": reference,
-        "samples": samples,
-        "samples_with_truth": truth.len(),
-        "estimators": per,
-    });
+    let report = summary::Compare {
+        reference,
+        samples,
+        samples_with_truth: truth.len() as u64,
+        estimators: per,
+    };
     if let Some(dir) = &cli.out {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        let p = dir.join("compare.json");
-        write_json(&p, &report).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        report.write(dir, "").map_err(|e| e.to_string())?;
     }
     Ok(())
 }

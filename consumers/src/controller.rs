@@ -15,11 +15,11 @@
 use clap::{Parser, ValueEnum};
 use margbus_filters::Quat;
 use margbus_msg::{ActuatorCommand, Attitude, Validator};
-use margbus_runtime::stats::{write_json, Stage};
+use margbus_runtime::stats::Stage;
+use margbus_runtime::summary::{self, Summary};
 pub use margbus_runtime::wait::Mode;
 use margbus_runtime::wait::Waiter;
 use margbus_runtime::{now_ns, termination_requested};
-use serde_json::json;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -254,28 +254,34 @@ pub fn run(cli: Cli) -> Result<(), String> {
     }
     st.set(st.state, now_ns()); // close the current interval
     let (failsafe_ns, failsafe_entries, state) = (st.failsafe_ns, st.entries, st.state);
-    let summary = json!({
-        "process": "controller",
-        "attitude": cli.attitude,
-        "attitudes_received": received,
-        "commands_published": commands,
-        "engage": cli.engage.to_possible_value().map(|v| v.get_name().to_owned()),
-        "waited_unsettled": unsettled,
-        "sequence_gaps": v.gaps,
-        "rejected": v.rejected(),
-        "failsafe_ms": failsafe_ns as f64 / 1e6,
-        "failsafe_entries": failsafe_entries,
-        "final_state": format!("{state:?}").to_lowercase(),
-        "mode": cli.mode.name(),
-        "wait": waiter.summary(),
-        "cpu": margbus_runtime::cpu_since(cpu0, wall0),
-        "realtime": rt,
-        "latency_ns": {
-            "attitude_publish_to_controller": hop.summary(),
-            "end_to_end": e2e.summary(),
-            "attitude_age_at_use": age.summary(),
-        },
-    });
+    let summary = summary::Controller {
+        attitude: cli.attitude.clone(),
+        attitudes_received: received,
+        commands_published: commands,
+        engage: cli
+            .engage
+            .to_possible_value()
+            .map(|v| v.get_name().to_owned())
+            .unwrap_or_default(),
+        waited_unsettled: unsettled,
+        sequence_gaps: v.gaps,
+        rejected: v.rejected(),
+        failsafe_ms: failsafe_ns as f64 / 1e6,
+        failsafe_entries,
+        final_state: format!("{state:?}").to_lowercase(),
+        mode: cli.mode.name().into(),
+        wait: waiter.summary(),
+        cpu: margbus_runtime::cpu_since(cpu0, wall0),
+        realtime: rt,
+        latency_ns: [
+            ("attitude_publish_to_controller", &hop),
+            ("end_to_end", &e2e),
+            ("attitude_age_at_use", &age),
+        ]
+        .into_iter()
+        .map(|(k, s)| (k.to_string(), s.summary()))
+        .collect(),
+    };
     eprintln!(
         "margbus-controller: {received} attitudes, {:.1} ms in failsafe ({failsafe_entries} entries)",
         failsafe_ns as f64 / 1e6
@@ -295,7 +301,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             s.write_hgrm(&dir.join(format!("controller_{}.hgrm", s.key())))
                 .map_err(|e| e.to_string())?;
         }
-        write_json(&dir.join("controller.json"), &summary).map_err(|e| e.to_string())?;
+        summary.write(dir, "").map_err(|e| e.to_string())?;
     }
     Ok(())
 }

@@ -52,20 +52,7 @@ pub struct Config {
 }
 
 /// What the recorder did, for the logger's summary.
-#[derive(Clone, Debug, Default)]
-pub struct Stats {
-    pub messages: u64,
-    /// Messages not in any file: refused while the disk was full or logging had stopped, and
-    /// those of a chunk a write error cut off.
-    pub dropped: u64,
-    pub write_errors: u64,
-    pub last_error: Option<String>,
-    pub segments_opened: u64,
-    pub segments_removed: u64,
-    /// Bytes in this run's segments.
-    pub bytes: u64,
-    pub stopped_at_budget: bool,
-}
+pub use margbus_runtime::summary::FlightLog as Stats;
 
 /// A file that stops at its first write error: the MCAP writer's later writes (its summary
 /// at drop) then fail too, rather than landing after a hole.

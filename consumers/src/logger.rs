@@ -17,9 +17,8 @@ use crate::flightlog::{self, Recorder, WhenFull};
 use clap::Parser;
 use margbus_filters::quat::{Quat, Q_NED_TO_ENU};
 use margbus_msg::{validity, Attitude, MargSample, Validator, WriterCheck};
-use margbus_runtime::stats::write_json;
+use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::{now_ns, termination_requested};
-use serde_json::json;
 use std::fs::File;
 use std::io::Write;
 use std::path::PathBuf;
@@ -316,43 +315,40 @@ pub fn run(cli: Cli) -> Result<(), String> {
             break;
         }
     }
-    let flight_log = log.map(|l| {
-        let st = l.finish();
-        json!({
-            "messages": st.messages,
-            "dropped": st.dropped,
-            "write_errors": st.write_errors,
-            "last_error": st.last_error,
-            "segments_opened": st.segments_opened,
-            "segments_removed": st.segments_removed,
-            "bytes": st.bytes,
-            "stopped_at_budget": st.stopped_at_budget,
-        })
-    });
-    let mut per = serde_json::Map::new();
+    let flight_log = log.map(|l| l.finish());
+    let mut attitude = std::collections::BTreeMap::new();
     let mut gaps = marg_v.gaps;
     for (name, _, _, _, v, rows, wc) in &atts {
-        per.insert(name.clone(), json!({ "rows": rows, "sequence_gaps": v.gaps, "rejected": v.rejected(), "restarts": v.restarts, "foreign_writer_samples": wc.foreign }));
+        attitude.insert(
+            name.clone(),
+            summary::LoggedAttitude {
+                rows: *rows,
+                sequence_gaps: v.gaps,
+                rejected: v.rejected(),
+                restarts: v.restarts,
+                foreign_writer_samples: wc.foreign,
+            },
+        );
         gaps += v.gaps;
     }
-    let summary = json!({
-        "process": "logger",
-        "marg_rows": marg_rows,
-        "marg_sequence_gaps": marg_v.gaps,
-        "marg_restarts": marg_v.restarts,
-        "marg_foreign_writer_samples": marg_w.foreign,
-        "attitude": per,
-        "sequence_gaps": gaps,
-        "flight_log": flight_log,
-        "cpu": margbus_runtime::cpu_since(cpu0, wall0),
-    });
-    match summary["flight_log"]["dropped"].as_u64() {
-        Some(d) if d > 0 => eprintln!(
+    match &flight_log {
+        Some(f) if f.dropped > 0 => eprintln!(
             "margbus-logger: {marg_rows} sample rows, {gaps} sequence gaps; the flight log dropped \
-             {d} messages ({})",
-            summary["flight_log"]["last_error"].as_str().unwrap_or("at its budget")
+             {} messages ({})",
+            f.dropped,
+            f.last_error.as_deref().unwrap_or("at its budget")
         ),
         _ => eprintln!("margbus-logger: {marg_rows} sample rows, {gaps} sequence gaps"),
     }
-    write_json(&cli.out.join("logger.json"), &summary).map_err(|e| e.to_string())
+    let summary = summary::Logger {
+        marg_rows,
+        marg_sequence_gaps: marg_v.gaps,
+        marg_restarts: marg_v.restarts,
+        marg_foreign_writer_samples: marg_w.foreign,
+        attitude,
+        sequence_gaps: gaps,
+        flight_log,
+        cpu: margbus_runtime::cpu_since(cpu0, wall0),
+    };
+    summary.write(&cli.out, "").map_err(|e| e.to_string())
 }

@@ -15,6 +15,9 @@ pub struct Spec {
     pub restart_args: Option<Vec<String>>,
     /// The ingest waits for it to subscribe to the samples before it starts publishing.
     pub waited_for: bool,
+    /// What it prints on stdout after `READY` is the demo's output too (not for a process
+    /// whose summary the demo prints itself).
+    pub forward_stdout: bool,
     /// Stopped in ascending rank: the controller first (its failsafe clock must not count
     /// the shutdown), then the ingest, the estimators once the pipeline drained, the
     /// observers, and the logger last so that it has every row.
@@ -28,6 +31,7 @@ impl Spec {
             args: Vec::new(),
             restart_args: None,
             waited_for: false,
+            forward_stdout: true,
             stop_rank,
         }
     }
@@ -97,12 +101,14 @@ pub fn demo_graph(d: &Demo, domain: &str, out: &str) -> Vec<Spec> {
                 .arg("--port", port),
         );
     }
-    if d.filters.len() > 1 {
-        g.push(
-            node("margbus-compare", 3)
-                .arg("--estimators", &all)
-                .waited(),
-        );
+    // the accuracy table, against the simulator's truth (a replay's, if its samples have
+    // it), and with several filters their agreement: the demo prints it from compare.json
+    if !d.no_accuracy {
+        let mut compare = node("margbus-compare", 3)
+            .arg("--estimators", &all)
+            .waited();
+        compare.forward_stdout = false;
+        g.push(compare);
     }
     for f in &d.filters {
         g.push(match python_plugin(f) {
@@ -153,7 +159,7 @@ mod tests {
     #[test]
     fn the_ingest_starts_last_and_waits_for_every_estimator_the_logger_and_compare() {
         for (args, waited) in [
-            (&["--filters", "afcf-plus"][..], 2),
+            (&["--filters", "afcf-plus"][..], 3),
             (&["--filters", "afcf,ekf,vqf-py"][..], 5),
         ] {
             let g = graph(args);

@@ -15,8 +15,8 @@ mod supervisor;
 
 use clap::{Parser, Subcommand};
 use graph::demo_graph;
+use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::wait::Mode;
-use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -186,6 +186,10 @@ pub struct Demo {
     /// `marg.csv` and `attitude_<name>.csv`.
     #[arg(long)]
     pub no_csv: bool,
+    /// Without `margbus compare` and its accuracy table: the pipeline as deployed, one 2 kHz
+    /// reader fewer (the latency benchmarks measure it so).
+    #[arg(long)]
+    pub no_accuracy: bool,
     /// Estimators to run side by side (the controller follows the first): afcf-plus (the
     /// default), afcf, fcf, ekf, or a Python plug-in, `vqf-py` (plugins/python, set up on
     /// first use). With more than one, `margbus compare` reports them side by side.
@@ -400,12 +404,7 @@ fn command(name: &str) -> Result<Command, String> {
     Ok(c)
 }
 
-fn read_json(p: &Path) -> Result<Value, String> {
-    let t = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-    serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
-}
-
-pub fn demo(d: Demo) -> Result<Value, String> {
+pub fn demo(d: Demo) -> Result<summary::Demo, String> {
     if !(d.seconds > 0.0 && d.seconds.is_finite()) {
         return Err(format!("--seconds {}: must be > 0", d.seconds));
     }
@@ -489,131 +488,170 @@ pub fn demo(d: Demo) -> Result<Value, String> {
     if !errors.is_empty() {
         return Err(errors.join("; "));
     }
+    let s = demo_summary(&d, restarts, stopped_by).map_err(|e| e.to_string())?;
+    s.write(&d.out, "").map_err(|e| e.to_string())?;
+    Ok(s)
+}
+
+/// The run's account, from the summaries its processes wrote into `d.out`.
+fn demo_summary(
+    d: &Demo,
+    restarts: std::collections::BTreeMap<String, u32>,
+    stopped_by: Option<(i32, f64)>,
+) -> Result<summary::Demo, summary::SummaryError> {
     let dir = &d.out;
-    let ingest = read_json(&dir.join("ingest.json"))?;
-    let logger = read_json(&dir.join("logger.json"))?;
-    let controller = read_json(&dir.join("controller.json"))?;
-    let mut latency = serde_json::Map::new();
-    let pick = |v: &Value| json!({"p50": v["p50"], "p90": v["p90"], "p99": v["p99"], "p999": v["p999"], "max": v["max"], "count": v["count"]});
-    for (k, v) in ingest["latency_ns"].as_object().into_iter().flatten() {
-        latency.insert(k.clone(), pick(v));
-    }
-    let mut estimators = serde_json::Map::new();
-    let mut attitudes = 0;
-    let mut gaps = logger["sequence_gaps"].as_u64().unwrap_or(0);
+    let ingest = summary::Ingest::read(dir, "")?;
+    let logger = summary::Logger::read(dir, "")?;
+    let controller = summary::Controller::read(dir, "")?;
+    let mut latency = ingest.latency_ns.clone();
+    let mut estimators = std::collections::BTreeMap::new();
     for f in &d.filters {
-        let e = read_json(&dir.join(format!("estimator_{f}.json")))?;
-        attitudes += e["attitudes_published"].as_u64().unwrap_or(0);
-        gaps += e["sequence_gaps"].as_u64().unwrap_or(0);
-        for (k, v) in e["latency_ns"].as_object().into_iter().flatten() {
+        let e = summary::Estimator::read(dir, f)?;
+        for (k, v) in &e.latency_ns {
             let key = if d.filters.len() == 1 {
                 k.clone()
             } else {
                 format!("{f}/{k}")
             };
-            latency.insert(key, pick(v));
+            latency.insert(key, *v);
         }
         estimators.insert(f.clone(), e);
     }
-    gaps += controller["sequence_gaps"].as_u64().unwrap_or(0);
-    let compare = if d.filters.len() > 1 {
-        read_json(&dir.join("compare.json"))?
-    } else {
-        Value::Null
-    };
-    for (k, v) in controller["latency_ns"].as_object().into_iter().flatten() {
-        latency.insert(k.clone(), pick(v));
-    }
-    let logger_rows: u64 = d
-        .filters
-        .iter()
-        .map(|f| logger["attitude"][f]["rows"].as_u64().unwrap_or(0))
-        .sum();
-    let summary = json!({
-        "samples_published": ingest["samples_published"],
-        "attitudes_published": attitudes,
-        "logger_rows": logger_rows,
-        "logger_sample_rows": logger["marg_rows"],
-        "sequence_gaps": gaps,
-        "failsafe_ms": controller["failsafe_ms"],
-        "controller_attitudes_received": controller["attitudes_received"],
-        "controller_engage": controller["engage"],
-        "controller_waited_unsettled": controller["waited_unsettled"],
-        "controller_commands": controller["commands_published"],
-        "controller_final_state": controller["final_state"],
-        "ingest_deadline_misses": ingest["deadline_misses"],
-        "ingest_realtime": ingest["realtime"],
-        "restarts": restarts,
-        "compare": compare,
-        "mavlink": if d.mavlink.is_some() {
-            read_json(&dir.join("mavlink.json"))?
-        } else {
-            Value::Null
+    latency.extend(controller.latency_ns.clone());
+    Ok(summary::Demo {
+        samples_published: ingest.samples_published,
+        attitudes_published: estimators.values().map(|e| e.attitudes_published).sum(),
+        logger_rows: d
+            .filters
+            .iter()
+            .filter_map(|f| logger.attitude.get(f))
+            .map(|a| a.rows)
+            .sum(),
+        logger_sample_rows: logger.marg_rows,
+        sequence_gaps: logger.sequence_gaps
+            + estimators.values().map(|e| e.sequence_gaps).sum::<u64>()
+            + controller.sequence_gaps,
+        failsafe_ms: controller.failsafe_ms,
+        controller_attitudes_received: controller.attitudes_received,
+        controller_engage: controller.engage,
+        controller_waited_unsettled: controller.waited_unsettled,
+        controller_commands: controller.commands_published,
+        controller_final_state: controller.final_state,
+        ingest_deadline_misses: ingest.deadline_misses,
+        ingest_realtime: ingest.realtime,
+        restarts,
+        compare: match d.no_accuracy {
+            true => None,
+            false => Some(summary::Compare::read(dir, "")?),
         },
-        "kills": d.kill,
-        "stopped_by_signal": stopped_by.map(|(sig, t)| json!({ "signal": sig, "after_s": t })),
-        "filters": d.filters,
-        "mode": d.mode.name(),
-        "controller_mode": controller_mode(&d).name(),
-        "seconds": d.seconds,
-        "latency_ns": latency,
-        "estimators": estimators,
-    });
-    std::fs::write(
-        dir.join("summary.json"),
-        serde_json::to_string_pretty(&summary).expect("json") + "\n",
-    )
-    .map_err(|e| e.to_string())?;
-    Ok(summary)
+        mavlink: match d.mavlink {
+            Some(_) => Some(summary::Mavlink::read(dir, "")?),
+            None => None,
+        },
+        kills: d.kill.clone(),
+        stopped_by_signal: stopped_by
+            .map(|(signal, after_s)| summary::StoppedBy { signal, after_s }),
+        filters: d.filters.clone(),
+        mode: d.mode.name().into(),
+        controller_mode: controller_mode(d).name().into(),
+        seconds: d.seconds,
+        latency_ns: latency,
+        estimators,
+    })
+}
+
+/// Each estimator's error against the samples' truth (RMSE, degrees), the samples it
+/// answered, and with several estimators how far each is from the first (p99, degrees).
+fn print_accuracy(s: &summary::Demo) {
+    let Some(c) = &s.compare else {
+        return;
+    };
+    let several = s.filters.len() > 1;
+    let deg = |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:.3}"));
+    println!(
+        "\n{:<20} {:>9} {:>9} {:>9} {:>9} {:>9}{}",
+        "estimator (RMSE °)",
+        "total",
+        "heading",
+        "incl.",
+        "answers",
+        "missing",
+        if several {
+            format!(" {:>12}", format!("p99 ° vs {}", c.reference))
+        } else {
+            String::new()
+        }
+    );
+    for f in &s.filters {
+        let Some(e) = c.estimators.get(f) else {
+            continue;
+        };
+        println!(
+            "{:<20} {:>9} {:>9} {:>9} {:>9} {:>9}{}",
+            f,
+            deg(e.truth.total_rmse_deg),
+            deg(e.truth.heading_rmse_deg),
+            deg(e.truth.inclination_rmse_deg),
+            e.answers,
+            e.missing,
+            if several {
+                format!(" {:>12}", deg(e.angle_to_reference_deg.p99))
+            } else {
+                String::new()
+            }
+        );
+    }
+    if c.samples_with_truth == 0 {
+        println!("(the samples carry no truth: no error to show)");
+    } else {
+        println!("against the truth of {} samples", c.samples_with_truth);
+    }
 }
 
 /// The human-readable summary.
-pub fn print_summary(s: &Value, out: &Path) {
-    println!("samples published    {}", s["samples_published"]);
-    println!("attitudes published  {}", s["attitudes_published"]);
-    let stale: u64 = s["estimators"]
-        .as_object()
-        .into_iter()
-        .flatten()
-        .map(|(_, e)| e["stale_published"].as_u64().unwrap_or(0))
-        .sum();
+pub fn print_summary(s: &summary::Demo, out: &Path) {
+    println!("samples published    {}", s.samples_published);
+    println!("attitudes published  {}", s.attitudes_published);
+    let stale: u64 = s.estimators.values().map(|e| e.stale_published).sum();
     println!(
         "logger rows          {} attitude ({stale} of them INPUT_STALE republishes while the pipeline shut down), {} sample",
-        s["logger_rows"], s["logger_sample_rows"]
+        s.logger_rows, s.logger_sample_rows
     );
-    println!("sequence gaps        {}", s["sequence_gaps"]);
-    println!("controller failsafe  {} ms", s["failsafe_ms"]);
+    println!("sequence gaps        {}", s.sequence_gaps);
+    println!("controller failsafe  {} ms", s.failsafe_ms);
     println!(
         "controller           {} commands, {} valid attitudes waited through before it engaged ({}), ended {}",
-        s["controller_commands"],
-        s["controller_waited_unsettled"],
-        s["controller_engage"].as_str().unwrap_or("?"),
-        s["controller_final_state"].as_str().unwrap_or("?")
+        s.controller_commands,
+        s.controller_waited_unsettled,
+        s.controller_engage,
+        s.controller_final_state
     );
-    if let Some(r) = s["restarts"].as_object().filter(|r| !r.is_empty()) {
+    if !s.restarts.is_empty() {
         println!(
             "restarts             {} (counts above are the last instance's of each process)",
-            r.iter()
+            s.restarts
+                .iter()
                 .map(|(k, v)| format!("{k} x{v}"))
                 .collect::<Vec<_>>()
                 .join(", ")
         );
     }
+    print_accuracy(s);
     println!();
     println!(
         "{:<36} {:>9} {:>9} {:>9} {:>9} {:>8}",
         "latency stage (µs)", "p50", "p99", "p99.9", "max", "count"
     );
-    for (k, v) in s["latency_ns"].as_object().into_iter().flatten() {
-        let us = |x: &Value| x.as_f64().unwrap_or(f64::NAN) / 1000.0;
+    for (k, v) in &s.latency_ns {
+        let us = |x: u64| x as f64 / 1000.0;
         println!(
             "{:<36} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
             k,
-            us(&v["p50"]),
-            us(&v["p99"]),
-            us(&v["p999"]),
-            us(&v["max"]),
-            v["count"]
+            us(v.p50),
+            us(v.p99),
+            us(v.p999),
+            us(v.max),
+            v.count
         );
     }
     println!("\nlogs, .hgrm files and summary.json in {}", out.display());

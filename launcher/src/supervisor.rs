@@ -39,20 +39,25 @@ pub struct Supervisor {
 
 /// Spawns `name args…` as a supervised child and waits for its `READY` line
 /// (10 s at most, less if the demo is asked to stop); what it prints after that is the
-/// demo's output too.
-fn spawn(name: &str, args: &[String]) -> Result<Child, String> {
+/// demo's output too, if the spec says so.
+fn spawn(spec: &Spec, args: &[String]) -> Result<Child, String> {
+    let name = &spec.name;
     let mut c = command(name)?;
     supervise(&mut c);
     c.args(args).stderr(Stdio::inherit());
     let limit = Duration::from_secs(10);
-    Child::start(name, &mut c, AfterReady::Forward, limit, &|| {
-        stop_signal().is_some()
-    })
-    .map_err(|e| match (e, stop_signal()) {
-        (ChildError::Cancelled { .. }, Some(sig)) => {
-            format!("stopped by signal {sig} while starting {name}")
+    let after = if spec.forward_stdout {
+        AfterReady::Forward
+    } else {
+        AfterReady::Discard
+    };
+    Child::start(name, &mut c, after, limit, &|| stop_signal().is_some()).map_err(|e| {
+        match (e, stop_signal()) {
+            (ChildError::Cancelled { .. }, Some(sig)) => {
+                format!("stopped by signal {sig} while starting {name}")
+            }
+            (e, _) => e.to_string(),
         }
-        (e, _) => e.to_string(),
     })
 }
 
@@ -61,7 +66,7 @@ impl Supervisor {
     /// error, the ones already started keep running until [`Supervisor::stop`].
     pub fn start(&mut self, graph: Vec<Spec>) -> Result<(), String> {
         for spec in graph {
-            let child = spawn(&spec.name, &spec.args)?;
+            let child = spawn(&spec, &spec.args)?;
             self.procs.push(Proc {
                 spec,
                 child,
@@ -99,7 +104,7 @@ impl Supervisor {
             }
             if p.respawn_at.is_some_and(|r| Instant::now() >= r) {
                 let args = p.spec.restart_args.as_ref().unwrap_or(&p.spec.args);
-                p.child = spawn(&p.spec.name, args)?;
+                p.child = spawn(&p.spec, args)?;
                 p.restarts += 1;
                 p.started = Instant::now();
                 p.respawn_at = None;
@@ -134,11 +139,11 @@ impl Supervisor {
     }
 
     /// How often each restarted process was restarted.
-    pub fn restarts(&self) -> serde_json::Map<String, serde_json::Value> {
+    pub fn restarts(&self) -> std::collections::BTreeMap<String, u32> {
         self.procs
             .iter()
             .filter(|p| p.restarts > 0)
-            .map(|p| (p.spec.name.clone(), p.restarts.into()))
+            .map(|p| (p.spec.name.clone(), p.restarts))
             .collect()
     }
 }

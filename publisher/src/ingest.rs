@@ -19,9 +19,9 @@ fn parse_face(s: &str) -> Result<Face, String> {
 use clap::{Parser, Subcommand};
 use margbus_filters::quat::Q_NED_TO_ENU;
 use margbus_msg::{validity, MargSample};
-use margbus_runtime::stats::{write_json, Stage};
+use margbus_runtime::stats::Stage;
+use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
-use serde_json::json;
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
@@ -191,12 +191,6 @@ impl PublishCost {
     fn stages(&self) -> [&Stage; 3] {
         [&self.loan, &self.send, &self.notify]
     }
-
-    fn summary(&self, into: &mut serde_json::Value) {
-        for s in self.stages() {
-            into[s.key()] = s.summary();
-        }
-    }
 }
 
 impl Outlet {
@@ -277,16 +271,14 @@ impl Outlet {
     }
 }
 
-/// Writes the summary JSON (and the histograms beside it) when `--summary` asks for it.
-fn write_summary(cli: &Cli, summary: &serde_json::Value, stages: &[&Stage]) -> Result<(), String> {
+/// Writes the summary (with the stages' latencies, and their histograms beside it) when
+/// `--summary` asks for it.
+fn write_summary(cli: &Cli, mut summary: summary::Ingest, stages: &[&Stage]) -> Result<(), String> {
     let Some(p) = &cli.summary else {
         return Ok(());
     };
-    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    }
-    write_json(p, summary).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    summary.latency_ns = margbus_runtime::stats::latencies(stages.iter().copied());
+    summary.write_file(p).map_err(|e| e.to_string())?;
     if let Some(dir) = p.parent() {
         for s in stages {
             let _ = s.write_hgrm(&dir.join(format!("{}.hgrm", s.key())));
@@ -302,6 +294,7 @@ fn run_iio(cli: &Cli, args: &crate::iio::IioArgs) -> Result<(), String> {
     let rt = margbus_runtime::rt::setup("margbus-ingest", cli.rt);
     let mut out = Outlet::open(cli)?;
     out.wait_subscribers(cli.wait_subscribers)?;
+    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let end_ns = cli.seconds.map(|s| now_ns() + (s * 1e9) as u64);
     let result = iio.run(end_ns, &mut |s| out.send(s));
     let published = out.seq;
@@ -310,20 +303,26 @@ fn run_iio(cli: &Cli, args: &crate::iio::IioArgs) -> Result<(), String> {
         "margbus-ingest: published {published} samples from {} gyro scans ({} without the accelerometer, {} with a field)",
         c.gyro_scans, c.accel_missing, c.magn_published
     );
-    let mut summary = json!({
-        "process": "ingest",
-        "source": "iio",
-        "samples_published": published,
-        "iio": c,
-        "rates_hz": iio.rates.iter().map(|(d, r)| json!({"device": d, "rate_hz": r})).collect::<Vec<_>>(),
-        "realtime": rt,
-        "calibrated": out.calibration.is_some(),
-        "latency_ns": { "iio_timestamp_to_publish": iio.added_latency.summary() },
-    });
-    out.cost.summary(&mut summary["latency_ns"]);
+    let summary = summary::Ingest {
+        source: "iio".into(),
+        samples_published: published,
+        cpu: Some(margbus_runtime::cpu_since(cpu0, wall0)),
+        realtime: rt,
+        calibrated: out.calibration.is_some(),
+        iio: Some(c.clone()),
+        rates_hz: iio
+            .rates
+            .iter()
+            .map(|(device, rate_hz)| summary::DeviceRate {
+                device: device.clone(),
+                rate_hz: *rate_hz,
+            })
+            .collect(),
+        ..Default::default()
+    };
     write_summary(
         cli,
-        &summary,
+        summary,
         &[&[&iio.added_latency][..], &out.cost.stages()].concat(),
     )?;
     result
@@ -485,6 +484,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
     out.wait_subscribers(cli.wait_subscribers)?;
 
     let mut lateness = Stage::new("ingest deadline -> publish");
+    let source = match feed {
+        Feed::Sim(..) => "sim",
+        Feed::Cal(..) => "calibration",
+        Feed::Replay(..) | Feed::Log(..) => "replay",
+    };
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let t0 = now_ns() + 2_000_000;
     let end_ns = cli.seconds.map(|s| t0 + (s * 1e9) as u64);
@@ -583,21 +587,20 @@ pub fn run(cli: Cli) -> Result<(), String> {
         lateness.record(t_pub.saturating_sub(deadline));
         published += 1;
     }
-    let mut summary = json!({
-        "process": "ingest",
-        "samples_published": published,
-        "deadline_misses": deadline_misses,
-        "period_ns": period_ns,
-        "cpu": margbus_runtime::cpu_since(cpu0, wall0),
-        "realtime": rt,
-        "calibrated": out.calibration.is_some(),
-        "latency_ns": { "ingest_deadline_to_publish": lateness.summary() },
-    });
+    let summary = summary::Ingest {
+        source: source.into(),
+        samples_published: published,
+        deadline_misses,
+        period_ns: Some(period_ns),
+        cpu: Some(margbus_runtime::cpu_since(cpu0, wall0)),
+        realtime: rt,
+        calibrated: out.calibration.is_some(),
+        ..Default::default()
+    };
     eprintln!("margbus-ingest: published {published} samples, {deadline_misses} deadlines missed by more than a period");
-    out.cost.summary(&mut summary["latency_ns"]);
     write_summary(
         &cli,
-        &summary,
+        summary,
         &[&[&lateness][..], &out.cost.stages()].concat(),
     )?;
     Ok(())

@@ -172,6 +172,11 @@ pub fn logger_and_afcf_plus(dom: &str, out: &str, estimator_args: &[&str]) -> (P
 /// The name of the estimator's default filter (its service, log and summary names).
 pub const DEFAULT_FILTER: &str = "afcf-plus";
 
+/// A process's summary in `dir` (`name`: the estimator's, for `estimator_<name>.json`).
+pub fn summary<S: margbus_runtime::summary::Summary>(dir: &Path, name: &str) -> S {
+    S::read(dir, name).unwrap_or_else(|e| panic!("{e}"))
+}
+
 pub fn read_json(p: &Path) -> serde_json::Value {
     serde_json::from_str(
         &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),

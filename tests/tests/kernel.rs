@@ -6,6 +6,7 @@
 //! guest for about a minute); `.ci/run` runs it with `--ignored`.
 
 use margbus_filters::Quat;
+use margbus_runtime::summary::{Ingest, Logger};
 use margbus_tests::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -229,17 +230,17 @@ fn every_sample_of_the_real_bmi160_and_ak8975_is_what_the_feeder_wrote() {
     seen.dedup();
     assert_eq!(seen, (0..rows).collect::<Vec<_>>(), "rows published");
     let mean_dt = monotonic_timestamps(&m);
-    let s = read_json(&run.join("ingest.json"));
+    let s: Ingest = summary(&run, "");
     // stamped on CLOCK_MONOTONIC, as the ingest asked: on the kernel's default (realtime) the
     // age at publish would be decades
-    let age = &s["latency_ns"]["iio_timestamp_to_publish"];
-    assert_eq!(age["count"], m.published.len(), "{s}");
-    assert!(age["max"].as_u64().unwrap() < 10_000_000_000, "{age}");
-    assert_eq!(s["iio"]["accel_missing"], 0, "{s}");
-    let logger = read_json(&run.join("logger.json"));
-    assert_eq!(logger["sequence_gaps"], 0, "{logger}");
+    let age = s.latency_ns["iio_timestamp_to_publish"];
+    assert_eq!(age.count as usize, m.published.len(), "{s:?}");
+    assert!(age.max < 10_000_000_000, "{age:?}");
+    assert_eq!(s.iio.as_ref().map(|c| c.accel_missing), Some(0), "{s:?}");
+    let logger: Logger = summary(&run, "");
+    assert_eq!(logger.sequence_gaps, 0, "{logger:?}");
     // the rate the ingest says is the trigger's, not the chip's own register
-    let rates = s["rates_hz"].to_string();
+    let rates = format!("{:?}", s.rates_hz);
     eprintln!(
         "real kernel ({}): {rows} rows written, {} samples published ({} repeats, {} torn), {} fields, \
          max |published - raw x scale| {:e}, mean interval {:.4} ms, IIO timestamp -> publish \
@@ -253,8 +254,8 @@ fn every_sample_of_the_real_bmi160_and_ak8975_is_what_the_feeder_wrote() {
         m.fields,
         m.max_diff,
         mean_dt * 1e3,
-        age["p50"].as_u64().unwrap() / 1000,
-        age["p99"].as_u64().unwrap() / 1000,
+        age.p50 / 1000,
+        age.p99 / 1000,
     );
     assert!(m.fields > 0, "no field published");
     let set = read_json(&guest().join("settings.json"));
@@ -336,8 +337,8 @@ fn afcf_plus_on_the_real_kernels_stream_equals_the_replay_of_its_samples() {
 #[ignore = "boots Debian's kernel under qemu as root: tests/kernel/run.sh, run by .ci/run"]
 fn unbinding_the_real_driver_makes_the_estimate_stale_and_the_ingest_recovers_on_bind() {
     let f = guest().join("faults");
-    let s = read_json(&f.join("ingest.json"));
-    assert_eq!(s["iio"]["reopened"], 1, "{s}");
+    let s: Ingest = summary(&f, "");
+    assert_eq!(s.iio.as_ref().map(|c| c.reopened), Some(1), "{s:?}");
     let att = attitudes(&f.join("attitude_afcf-plus.csv"));
     let stale = margbus_msg::attitude_flags::INPUT_STALE;
     let restart = margbus_msg::attitude_flags::STREAM_RESTART;
@@ -361,8 +362,8 @@ fn unbinding_the_real_driver_makes_the_estimate_stale_and_the_ingest_recovers_on
     );
     // the samples before and after are still what the feeder wrote
     let m = match_rows(&f);
-    let logger = read_json(&f.join("logger.json"));
-    assert_eq!(logger["sequence_gaps"], 0, "{logger}");
+    let logger: Logger = summary(&f, "");
+    assert_eq!(logger.sequence_gaps, 0, "{logger:?}");
     let after = snapshot(&f.join("after.txt"));
     assert_eq!(
         after,

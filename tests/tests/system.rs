@@ -4,6 +4,7 @@
 //! sandboxed units, `systemctl stop` ends it and `apt purge` takes it all out again. The
 //! guest boots once for all the tests here; they check what it left.
 
+use margbus_runtime::summary::{Estimator, Logger};
 use margbus_tests::*;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -156,15 +157,15 @@ fn the_installed_pipeline_runs_under_systemd_with_every_sample_logged() {
             read("journal.txt")
         );
     }
-    let logger = json("state/log/logger.json");
-    let rows = logger["marg_rows"].as_u64().unwrap();
-    let est = json("state/estimator_afcf-plus.json");
+    let logger: Logger = summary(&guest().join("state/log"), "");
+    let rows = logger.marg_rows;
+    let est: Estimator = summary(&guest().join("state"), "afcf-plus");
     eprintln!(
-        "guest: logger {rows} rows, gaps {}; estimator {est}",
-        logger["sequence_gaps"]
+        "guest: logger {rows} rows, gaps {}; estimator {est:?}",
+        logger.sequence_gaps
     );
-    assert_eq!(logger["sequence_gaps"], 0, "{logger}");
-    assert_eq!(logger["marg_sequence_gaps"], 0, "{logger}");
+    assert_eq!(logger.sequence_gaps, 0, "{logger:?}");
+    assert_eq!(logger.marg_sequence_gaps, 0, "{logger:?}");
     // the ingest's rate, for the seconds it ran (at least)
     let settings = json("settings.json");
     let (hz, secs) = (
@@ -175,22 +176,19 @@ fn the_installed_pipeline_runs_under_systemd_with_every_sample_logged() {
         rows as f64 > 0.95 * secs * hz,
         "{rows} rows in {secs} s at {hz} Hz"
     );
-    assert_eq!(est["sequence_gaps"], 0, "{est}");
+    assert_eq!(est.sequence_gaps, 0, "{est:?}");
     // (the services stop in parallel: the estimator may miss the logger's last few)
-    let received = est["samples_received"].as_u64().unwrap();
+    let received = est.samples_received;
     assert!(
         received as f64 >= 0.99 * rows as f64,
-        "{received} of {rows}: {est}"
+        "{received} of {rows}: {est:?}"
     );
-    let att = &logger["attitude"]["afcf-plus"];
-    assert!(
-        att["rows"].as_u64().unwrap() > 0 && att["sequence_gaps"] == 0,
-        "{att}"
-    );
+    let att = &logger.attitude["afcf-plus"];
+    assert!(att.rows > 0 && att.sequence_gaps == 0, "{att:?}");
     // the network edge ran beside it, sandboxed, on loopback
     assert_eq!(read("viz-port.txt").trim(), "open");
-    let mavlink = json("state/mavlink.json");
-    eprintln!("guest: mavlink {mavlink}");
+    let mavlink: margbus_runtime::summary::Mavlink = summary(&guest().join("state"), "");
+    eprintln!("guest: mavlink {mavlink:?}");
     // iceoryx2 shared its directory through /run/margbus, and /dev/shm holds segments
     assert!(read("shm-running.txt").contains("mb_margbus_"));
     assert!(read("iceoryx2-running.txt").lines().count() > 2);

@@ -19,9 +19,9 @@ use clap::Parser;
 use foxglove::{Context, RawChannel, Schema, WebSocketServer};
 use margbus_consumers::foxglove as fx;
 use margbus_msg::{ActuatorCommand, Attitude};
-use margbus_runtime::stats::write_json;
+use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
-use serde_json::{json, Value};
+use serde_json::Value;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -169,23 +169,21 @@ pub fn run(cli: Cli) -> Result<(), String> {
     }
     let clients = server.client_count();
     server.stop().wait_blocking();
-    let summary = json!({
-        "process": "viz",
-        "port": cli.port,
-        "rate_hz": cli.rate_hz,
-        "attitudes_received": received,
-        "sent": shown.iter().map(|s| (s.name.clone(), Value::from(s.sent))).collect::<serde_json::Map<_, _>>(),
-        "actuator_sent": act_sent,
-        "clients_at_exit": clients,
-        "seconds": (now_ns() - start) as f64 / 1e9,
-    });
+    let summary = summary::Viz {
+        port: cli.port,
+        rate_hz: cli.rate_hz,
+        attitudes_received: received,
+        sent: shown.iter().map(|s| (s.name.clone(), s.sent)).collect(),
+        actuator_sent: act_sent,
+        clients_at_exit: clients,
+        seconds: (now_ns() - start) as f64 / 1e9,
+    };
     eprintln!(
         "margbus-viz: {} attitude messages per estimator at most, {act_sent} actuator; {clients} clients at exit",
         shown.iter().map(|s| s.sent).max().unwrap_or(0)
     );
     if let Some(dir) = &cli.out {
-        std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-        write_json(&dir.join("viz.json"), &summary).map_err(|e| e.to_string())?;
+        summary.write(dir, "").map_err(|e| e.to_string())?;
     }
     drop((shown, topics, act_sub, act_topic, node));
     Ok(())

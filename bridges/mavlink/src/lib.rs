@@ -25,11 +25,10 @@
 use clap::Parser;
 use margbus_filters::Quat;
 use margbus_msg::{validity, Attitude, MargSample};
-use margbus_runtime::stats::write_json;
+use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
 use mavlink::dialects::common::{self as mav, MavMessage};
 use mavlink::{MavConnection, MavHeader, MavlinkVersion};
-use serde_json::json;
 use std::path::PathBuf;
 
 #[derive(Parser, Debug, Clone)]
@@ -328,29 +327,27 @@ pub fn run(cli: Cli) -> Result<(), String> {
             header.sequence = header.sequence.wrapping_add(1);
         }
     }
-    let summary = json!({
-        "process": "mavlink",
-        "target": cli.target,
-        "attitude": cli.attitude,
-        "sent": {
-            "HEARTBEAT": sent[0],
-            "ATTITUDE_QUATERNION": sent[1],
-            "ATTITUDE": sent[2],
-            "HIGHRES_IMU": sent[3],
-            "ESTIMATOR_STATUS": sent[4],
-            "NAMED_VALUE_INT": sent[5],
+    let summary = summary::Mavlink {
+        target: cli.target.clone(),
+        attitude: cli.attitude.clone(),
+        sent: summary::MavlinkSent {
+            HEARTBEAT: sent[0],
+            ATTITUDE_QUATERNION: sent[1],
+            ATTITUDE: sent[2],
+            HIGHRES_IMU: sent[3],
+            ESTIMATOR_STATUS: sent[4],
+            NAMED_VALUE_INT: sent[5],
         },
-        "attitude_withheld_stale": stale_skipped,
-        "send_errors": send_errors,
-        "seconds": (now_ns() - start) as f64 / 1e9,
-    });
+        attitude_withheld_stale: stale_skipped,
+        send_errors,
+        seconds: (now_ns() - start) as f64 / 1e9,
+    };
     eprintln!(
         "margbus-mavlink: sent {} ATTITUDE_QUATERNION, {} ATTITUDE, {} HIGHRES_IMU, {} HEARTBEAT; {stale_skipped} attitudes withheld (stale)",
         sent[1], sent[2], sent[3], sent[0]
     );
     if let Some(dir) = &cli.out {
-        std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-        write_json(&dir.join("mavlink.json"), &summary).map_err(|e| e.to_string())?;
+        summary.write(dir, "").map_err(|e| e.to_string())?;
     }
     Ok(())
 }

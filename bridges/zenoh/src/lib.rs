@@ -34,9 +34,9 @@
 use clap::Parser;
 use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
 use margbus_msg::{ActuatorCommand, Attitude, MargSample, Topic};
-use margbus_runtime::stats::{write_json, Stage};
+use margbus_runtime::stats::Stage;
+use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
-use serde_json::{json, Value};
 use std::fmt::Debug;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -474,17 +474,17 @@ impl<T: Wire> Out<T> {
         }
     }
 
-    fn summary(&self) -> Value {
-        json!({
-            "topic": self.topic.name,
-            "key": self.publisher.key_expr().as_str(),
-            "rate_hz": self.spec.hz,
-            "received": self.received,
-            "sent": self.sent,
-            "send_errors": self.send_errors,
-            "last_seq": self.last_seq,
-            "latency_ns": self.latency.summary(),
-        })
+    fn summary(&self) -> summary::BridgeExport {
+        summary::BridgeExport {
+            topic: self.topic.name.clone(),
+            key: self.publisher.key_expr().as_str().into(),
+            rate_hz: self.spec.hz,
+            received: self.received,
+            sent: self.sent,
+            send_errors: self.send_errors,
+            last_seq: self.last_seq,
+            latency_ns: self.latency.summary(),
+        }
     }
 }
 
@@ -502,7 +502,7 @@ impl AnyOut {
             AnyOut::Actuator(o) => o.drain(),
         }
     }
-    fn summary(&self) -> Value {
+    fn summary(&self) -> summary::BridgeExport {
         match self {
             AnyOut::Marg(o) => o.summary(),
             AnyOut::Attitude(o) => o.summary(),
@@ -520,7 +520,8 @@ impl AnyOut {
 
 /// What an import thread hands back.
 struct InReport {
-    summary: Value,
+    /// `None`: the import could not be set up (and said why).
+    summary: Option<summary::BridgeImport>,
     latency: Stage,
 }
 
@@ -551,7 +552,7 @@ fn import<T: Wire>(
         Err(e) => {
             let _ = ready.send(Err(e));
             return InReport {
-                summary: Value::Null,
+                summary: None,
                 latency: Stage::new("publish -> bridge import"),
             };
         }
@@ -605,17 +606,17 @@ fn import<T: Wire>(
             Err(_) => publish_errors += 1,
         }
     }
-    let summary = json!({
-        "key": sub.key_expr().as_str(),
-        "local": topic.name,
-        "received": received,
-        "published": published,
-        "publish_errors": publish_errors,
-        "refused": refused,
-        "seq_gaps": gaps,
-        "seq_restarts": restarts,
-        "last_seq": last_seq,
-        "latency_ns": latency.summary(),
+    let summary = Some(summary::BridgeImport {
+        key: sub.key_expr().as_str().into(),
+        local: topic.name.clone(),
+        received,
+        published,
+        publish_errors,
+        refused,
+        seq_gaps: gaps,
+        seq_restarts: restarts,
+        last_seq,
+        latency_ns: latency.summary(),
     });
     drop((notifier, publisher, topic, node));
     InReport { summary, latency }
@@ -712,29 +713,27 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
     }
     let ins: Vec<InReport> = threads.into_iter().filter_map(|t| t.join().ok()).collect();
-    let summary = json!({
-        "process": "bridge",
-        "host": host,
-        "zenoh_id": session.zid().to_string(),
-        "exports": outs.iter().map(AnyOut::summary).collect::<Vec<_>>(),
-        "imports": ins.iter().map(|r| r.summary.clone()).collect::<Vec<_>>(),
-        "seconds": (now_ns() - start) as f64 / 1e9,
-    });
-    for o in &summary["exports"].as_array().cloned().unwrap_or_default() {
+    let summary = summary::Bridge {
+        host: host.clone(),
+        zenoh_id: session.zid().to_string(),
+        exports: outs.iter().map(AnyOut::summary).collect(),
+        imports: ins.iter().filter_map(|r| r.summary.clone()).collect(),
+        seconds: (now_ns() - start) as f64 / 1e9,
+    };
+    for o in &summary.exports {
         eprintln!(
             "margbus-bridge: export {}: {} received, {} sent",
-            o["key"], o["received"], o["sent"]
+            o.key, o.received, o.sent
         );
     }
-    for i in &summary["imports"].as_array().cloned().unwrap_or_default() {
+    for i in &summary.imports {
         eprintln!(
-            "margbus-bridge: import {}: {} received, {} published, refused {}",
-            i["key"], i["received"], i["published"], i["refused"]
+            "margbus-bridge: import {}: {} received, {} published, refused {:?}",
+            i.key, i.received, i.published, i.refused
         );
     }
     if let Some(dir) = &cli.out {
-        std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-        write_json(&dir.join("bridge.json"), &summary).map_err(|e| e.to_string())?;
+        summary.write(dir, "").map_err(|e| e.to_string())?;
         for (i, o) in outs.iter().enumerate() {
             o.latency()
                 .write_hgrm(&dir.join(format!("bridge_export_{i}.hgrm")))

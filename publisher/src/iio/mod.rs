@@ -143,23 +143,7 @@ pub fn parse_board_to_body(s: &str) -> Result<device::Matrix, String> {
 }
 
 /// What the capture counted, for the summary.
-#[derive(Debug, Default, Clone, serde::Serialize)]
-pub struct Counts {
-    pub gyro_scans: u64,
-    pub accel_scans: u64,
-    pub magn_scans: u64,
-    /// Samples published without the accelerometer (it skipped or was late).
-    pub accel_missing: u64,
-    /// Accelerometer scans that matched no gyro scan (dropped).
-    pub accel_unpaired: u64,
-    /// Field readings replaced by a newer one before a sample took them.
-    pub magn_superseded: u64,
-    /// Samples that carried a field.
-    pub magn_published: u64,
-    /// The device went away and came back.
-    pub reopened: u64,
-    pub partial_reads: u64,
-}
+pub use margbus_runtime::summary::IioCounts as Counts;
 
 struct Dev {
     cap: Capture,

@@ -19,9 +19,9 @@ use margbus_msg::{attitude_flags, estimator_field, validity, Attitude, MargSampl
 
 /// The field passed to a filter for a sample without a fresh magnetometer reading.
 const NO_FIELD: [f64; 3] = [f64::NAN; 3];
-use margbus_runtime::stats::{table_header, write_json, Stage};
+use margbus_runtime::stats::{table_header, Stage};
+use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::{now_ns, termination_requested};
-use serde_json::json;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -519,34 +519,27 @@ pub fn run_with(
     }
 
     let v = proc.validator();
-    let mut lat = serde_json::Map::new();
-    for s in st.all() {
-        if s.count() > 0 {
-            lat.insert(s.key(), s.summary());
-        }
-    }
-    let summary = json!({
-        "process": "estimator",
-        "name": name,
-        "filter": label,
-        "mode": cli.mode.name(),
-        "samples_received": v.received,
-        "attitudes_published": published,
-        "stale_published": stale_published,
-        "history_used": proc.history_used,
-        "rejected_uncalibrated": uncalibrated,
-        "sequence_gaps": v.gaps,
-        "stream_restarts": v.restarts,
-        "rejected_samples": v.rejected(),
-        "send_errors": send_errors,
-        "receive_errors": receive_errors,
-        "foreign_writer_samples": writers.foreign,
-        "deadline_misses": waiter.deadline_misses(),
-        "wait": waiter.summary(),
-        "cpu": margbus_runtime::cpu_since(cpu0, start),
-        "realtime": rt,
-        "latency_ns": lat,
-    });
+    let summary = summary::Estimator {
+        name: name.clone(),
+        filter: label,
+        mode: cli.mode.name().into(),
+        samples_received: v.received,
+        attitudes_published: published,
+        stale_published,
+        history_used: proc.history_used,
+        rejected_uncalibrated: uncalibrated,
+        sequence_gaps: v.gaps,
+        stream_restarts: v.restarts,
+        rejected_samples: v.rejected(),
+        send_errors,
+        receive_errors,
+        foreign_writer_samples: writers.foreign,
+        deadline_misses: waiter.deadline_misses(),
+        wait: waiter.summary(),
+        cpu: Some(margbus_runtime::cpu_since(cpu0, start)),
+        realtime: rt,
+        latency_ns: margbus_runtime::stats::latencies(st.all()),
+    };
     eprintln!(
         "margbus-estimator[{name}]: {} samples received, {published} attitudes published, {} gaps",
         v.received, v.gaps
@@ -561,8 +554,7 @@ pub fn run_with(
                     .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
             }
         }
-        let p = dir.join(format!("estimator_{name}.json"));
-        write_json(&p, &summary).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        summary.write(dir, &name).map_err(|e| e.to_string())?;
     }
     Ok(())
 }

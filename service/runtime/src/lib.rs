@@ -4,7 +4,7 @@
 //!   periodic loops), and [`termination_requested`] (SIGINT/SIGTERM, read without a syscall).
 //! * [`wait`]: how a reader waits for the next sample (event, timer, poll).
 //! * [`rt`]: real-time set-up (CPU pinning, SCHED_FIFO, mlockall) as asked and as granted.
-//! * [`stats`]: HdrHistogram latency stages and the JSON summaries.
+//! * [`stats`]: HdrHistogram latency stages; [`summary`]: every process's summary file, typed.
 //! * [`cli_config`]: clap arguments that may also come from a TOML file.
 //! * [`calfile`]: the calibration file the ingest applies.
 //! * [`child`]: child processes started, made ready (`READY`), stopped and reaped.
@@ -23,6 +23,7 @@ pub mod flightlog;
 pub mod process;
 pub mod rt;
 pub mod stats;
+pub mod summary;
 pub mod wait;
 
 use iceoryx2::prelude::*;
@@ -52,14 +53,14 @@ pub fn process_cpu_ns() -> u64 {
 
 /// A process's CPU use since `(cpu_ns, wall_ns)` were read, for its summary:
 /// `{busy_ns, wall_ns, pct}` (pct of one core).
-pub fn cpu_since(cpu_ns: u64, wall_ns: u64) -> serde_json::Value {
+pub fn cpu_since(cpu_ns: u64, wall_ns: u64) -> summary::Cpu {
     let busy = process_cpu_ns().saturating_sub(cpu_ns);
     let wall = now_ns().saturating_sub(wall_ns).max(1);
-    serde_json::json!({
-        "busy_ns": busy,
-        "wall_ns": wall,
-        "pct": (busy as f64 / wall as f64 * 1000.0).round() / 10.0,
-    })
+    summary::Cpu {
+        busy_ns: busy,
+        wall_ns: wall,
+        pct: (busy as f64 / wall as f64 * 1000.0).round() / 10.0,
+    }
 }
 
 /// Sleeps until the CLOCK_MONOTONIC instant `t_ns` (absolute: drift-free periodic loops).

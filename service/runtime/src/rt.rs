@@ -3,7 +3,7 @@
 //! in the returned JSON (`granted: false`), never fatal, so the same command runs on a
 //! developer laptop and on the flight computer.
 
-use serde_json::{json, Value};
+use crate::summary::{Granted, Realtime};
 
 /// What a process asks for: the same three flags on every hot-path process
 /// (`#[command(flatten)]`), so their command lines and TOML keys agree.
@@ -38,14 +38,17 @@ impl Request {
 }
 
 /// Applies `req` to the calling thread / process; `who` prefixes the refusal messages.
-pub fn setup(who: &str, req: Request) -> Value {
-    let mut granted = json!({});
+pub fn setup(who: &str, req: Request) -> Realtime {
+    let mut granted = Realtime::default();
     if let Some(cpu) = req.cpu {
         let ok = core_affinity::set_for_current(core_affinity::CoreId { id: cpu });
         if !ok {
             eprintln!("{who}: could not pin to CPU {cpu}; running unpinned");
         }
-        granted["cpu"] = json!({ "requested": cpu, "granted": ok });
+        granted.cpu = Some(Granted {
+            requested: cpu,
+            granted: ok,
+        });
     }
     if let Some(p) = req.rt_priority {
         let param = libc::sched_param { sched_priority: p };
@@ -57,7 +60,10 @@ pub fn setup(who: &str, req: Request) -> Value {
                 std::io::Error::last_os_error()
             );
         }
-        granted["rt_priority"] = json!({ "requested": p, "granted": r == 0 });
+        granted.rt_priority = Some(Granted {
+            requested: p,
+            granted: r == 0,
+        });
     }
     if req.mlockall {
         // SAFETY: plain syscall with valid flags.
@@ -68,7 +74,7 @@ pub fn setup(who: &str, req: Request) -> Value {
                 std::io::Error::last_os_error()
             );
         }
-        granted["mlockall"] = json!(r == 0);
+        granted.mlockall = Some(r == 0);
     }
     granted
 }

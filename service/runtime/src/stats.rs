@@ -2,8 +2,9 @@
 //! significant digits), written as HdrHistogram's percentile-distribution text (`.hgrm`,
 //! values in µs) and summarised as JSON (`p50, p90, p99, p999, max, count`, ns).
 
+use crate::summary::{Latencies, Latency};
 use hdrhistogram::Histogram;
-use serde_json::{json, Value};
+use serde_json::Value;
 use std::io::Write;
 use std::path::Path;
 
@@ -49,16 +50,16 @@ impl Stage {
         self.hist.value_at_quantile(q)
     }
 
-    pub fn summary(&self) -> Value {
+    pub fn summary(&self) -> Latency {
         let h = &self.hist;
-        json!({
-            "p50": h.value_at_quantile(0.50),
-            "p90": h.value_at_quantile(0.90),
-            "p99": h.value_at_quantile(0.99),
-            "p999": h.value_at_quantile(0.999),
-            "max": h.max(),
-            "count": h.len(),
-        })
+        Latency {
+            p50: h.value_at_quantile(0.50),
+            p90: h.value_at_quantile(0.90),
+            p99: h.value_at_quantile(0.99),
+            p999: h.value_at_quantile(0.999),
+            max: h.max(),
+            count: h.len(),
+        }
     }
 
     /// One line of a table: `name p50 p99 p99.9 max count` in µs.
@@ -171,6 +172,15 @@ pub fn table_header() -> String {
         "{:<28} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "stage (µs)", "p50", "p99", "p99.9", "max", "count"
     )
+}
+
+/// The stages that recorded anything, by key: a summary's `latency_ns`.
+pub fn latencies<'a>(stages: impl IntoIterator<Item = &'a Stage>) -> Latencies {
+    stages
+        .into_iter()
+        .filter(|s| s.count() > 0)
+        .map(|s| (s.key(), s.summary()))
+        .collect()
 }
 
 /// Writes `value` as pretty JSON to `path` (the per-process summary the launcher merges).

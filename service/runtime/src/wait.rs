@@ -23,10 +23,10 @@
 //! lost.
 
 use crate::stats::Stage;
+use crate::summary::HybridWait;
 use crate::{now_ns, sleep_until_ns};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::ipc;
-use serde_json::{json, Value};
 use std::time::Duration;
 
 /// A reader's wait strategy.
@@ -608,34 +608,28 @@ impl Waiter {
     }
 
     /// `hybrid` mode's summary: what it predicted, the lead it settled on, and how its wakes
-    /// went (`null` in the other modes).
-    pub fn summary(&self) -> Value {
+    /// went (`None` in the other modes).
+    pub fn summary(&self) -> Option<HybridWait> {
         if self.mode != Mode::Hybrid {
-            return Value::Null;
+            return None;
         }
         let h = &self.hybrid;
         let p = &self.predictor;
-        let mut dist = serde_json::Map::new();
-        for s in self.stages() {
-            if s.count() > 0 {
-                dist.insert(s.key(), s.summary());
-            }
-        }
-        json!({
-            "period_ns": p.period_ns().round(),
-            "lead_ns": p.lead_ns().round(),
-            "locked": p.locked(),
-            "arrivals": p.arrivals,
-            "acquisitions": p.acquisitions,
-            "missing": p.missing,
-            "timed_wakes": h.timed_wakes,
-            "on_time": h.on_time,
-            "late": h.late,
-            "fallbacks": h.fallbacks,
-            "event_waits": h.event_waits,
-            "backoffs": h.backoffs,
-            "late_fraction_target": p.p.late_fraction,
-            "distributions_ns": dist,
+        Some(HybridWait {
+            period_ns: p.period_ns().round(),
+            lead_ns: p.lead_ns().round(),
+            locked: p.locked(),
+            arrivals: p.arrivals,
+            acquisitions: p.acquisitions,
+            missing: p.missing,
+            timed_wakes: h.timed_wakes,
+            on_time: h.on_time,
+            late: h.late,
+            fallbacks: h.fallbacks,
+            event_waits: h.event_waits,
+            backoffs: h.backoffs,
+            late_fraction_target: p.p.late_fraction,
+            distributions_ns: crate::stats::latencies(self.stages()),
         })
     }
 }

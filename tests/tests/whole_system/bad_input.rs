@@ -7,6 +7,7 @@
 use margbus_filters::Flags;
 use margbus_msg::{attitude_flags, validity, Attitude, MargSample};
 use margbus_runtime::now_ns;
+use margbus_runtime::summary::Estimator;
 use margbus_tests::*;
 use std::time::Duration;
 
@@ -145,15 +146,11 @@ fn garbage_samples_never_produce_a_bad_attitude_and_the_estimator_recovers() {
     assert_domain_clean(&dom);
 
     // the estimator answered every sample it accepted; the duplicates are the refused ones
-    let e = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
+    let e: Estimator = summary(&out, DEFAULT_FILTER);
     let dup = 3 * 2;
-    assert_eq!(
-        e["samples_received"].as_u64().unwrap() as usize,
-        stream.len(),
-        "{e}"
-    );
-    assert_eq!(e["rejected_samples"].as_u64().unwrap(), dup, "{e}\n{err}");
-    assert_eq!(got.len(), stream.len() - dup as usize, "{e}");
+    assert_eq!(e.samples_received as usize, stream.len(), "{e:?}");
+    assert_eq!(e.rejected_samples, dup, "{e:?}\n{err}");
+    assert_eq!(got.len(), stream.len() - dup as usize, "{e:?}");
     // never a non-finite or non-unit quaternion
     for a in &got {
         let q = a.q_body_to_ned;
@@ -176,7 +173,7 @@ fn garbage_samples_never_produce_a_bad_attitude_and_the_estimator_recovers() {
         assert!(any(bit), "no attitude flagged {what}");
     }
     // the skipped seq numbers were counted as a gap
-    assert!(e["sequence_gaps"].as_u64().unwrap() >= 27, "{e}");
+    assert!(e.sequence_gaps >= 27, "{e:?}");
     // and it recovered: the clean tail is valid, level, and not flagged
     let tail = &got[got.len() - 100..];
     for a in tail {

@@ -3,6 +3,7 @@
 //! attitude sent at the configured rate arrives, in order, bit for bit; a killed peer and a
 //! restarted one are both survived.
 
+use margbus_runtime::summary::Bridge;
 use margbus_tests::*;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -188,12 +189,12 @@ fn two_hosts_bridged_over_zenoh_get_every_attitude_in_order_and_survive_a_peer_r
         assert_eq!(&r[0], &a[0], "source_seq of {seq}");
         assert_eq!(&r[2..], &a[2..], "q and flags of {seq}");
     }
-    let b = read_json(&b_dir.join("bridge.json"));
-    let imp = &b["imports"][0];
-    assert_eq!(imp["refused"], serde_json::json!({}), "{imp}");
-    assert_eq!(imp["publish_errors"], 0);
-    let a2 = read_json(&out.join("board-bridge-2/bridge.json"));
-    assert_eq!(a2["exports"][0]["send_errors"], 0, "{a2}");
+    let b: Bridge = summary(&b_dir, "");
+    let imp = &b.imports[0];
+    assert!(imp.refused.is_empty(), "{imp:?}");
+    assert_eq!(imp.publish_errors, 0);
+    let a2: Bridge = summary(&out.join("board-bridge-2"), "");
+    assert_eq!(a2.exports[0].send_errors, 0, "{a2:?}");
 
     // the foreign subscriber, connected to the board all along, decodes every attitude
     let py_rows: Vec<serde_json::Value> = std::fs::read_to_string(&py_file)
@@ -263,9 +264,9 @@ fn two_hosts_bridged_over_zenoh_get_every_attitude_in_order_and_survive_a_peer_r
         v
     };
     eprintln!(
-        "estimator publish -> python: p50 {} us, p99 {} us; -> ground republish: {}",
+        "estimator publish -> python: p50 {} us, p99 {} us; -> ground republish: {:?}",
         lat[lat.len() / 2] / 1000,
         lat[lat.len() * 99 / 100] / 1000,
-        imp["latency_ns"]
+        imp.latency_ns
     );
 }

@@ -21,34 +21,28 @@ fn a_demo_with_bridge_viz_and_mavlink_runs_them_and_stops_them_all() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert_domain_clean(&dom);
-    let bridge = read_json(&out.join("bridge.json"));
-    let ex = &bridge["exports"][0];
+    let bridge: margbus_runtime::summary::Bridge = summary(&out, "");
+    let ex = &bridge.exports[0];
     assert_eq!(
-        ex["key"],
+        ex.key,
         format!("margbus/{}/attitude/{DEFAULT_FILTER}", hostname())
     );
     // 4 s of samples at 2 kHz, decimated to 100 Hz on the sample clock: one in 20
-    let (sent, got) = (
-        ex["sent"].as_u64().unwrap(),
-        ex["received"].as_u64().unwrap(),
-    );
+    let (sent, got) = (ex.sent, ex.received);
     assert!(
         sent >= 300 && sent <= got / 20 + 2,
         "bridge sent {sent} of {got}"
     );
     // the latest attitude at most 50 times a second, for as long as the server ran
-    let viz = read_json(&out.join("viz.json"));
-    let shown = viz["sent"][DEFAULT_FILTER].as_u64().unwrap() as f64;
-    let up = viz["seconds"].as_f64().unwrap();
+    let viz: margbus_runtime::summary::Viz = summary(&out, "");
+    let shown = viz.sent[DEFAULT_FILTER] as f64;
+    let up = viz.seconds;
     assert!(
         shown >= 150.0 && shown <= 50.0 * up + 1.0,
         "viz sent {shown} in {up} s at 50 Hz"
     );
-    let mav = read_json(&out.join("mavlink.json"));
-    assert!(
-        mav["sent"]["ATTITUDE_QUATERNION"].as_u64().unwrap() > 100,
-        "{mav}"
-    );
+    let mav: margbus_runtime::summary::Mavlink = summary(&out, "");
+    assert!(mav.sent.ATTITUDE_QUATERNION > 100, "{mav:?}");
     // the demo says how to look at it with iceoryx2's tools
     assert!(err.contains("iox2 service list"), "{err}");
     let cfg = std::fs::read_to_string(out.join("config/iceoryx2.toml")).unwrap();

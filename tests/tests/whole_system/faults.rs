@@ -6,6 +6,7 @@
 use margbus_filters::quat::Q_NED_TO_ENU;
 use margbus_filters::Quat;
 use margbus_msg::attitude_flags::{ATTITUDE_VALID, INPUT_STALE, STREAM_RESTART, WARM_START};
+use margbus_runtime::summary::{Controller, Demo, Estimator, Ingest, Logger, Summary};
 use margbus_tests::*;
 use std::collections::HashMap;
 use std::path::Path;
@@ -69,8 +70,8 @@ fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f
     );
     let mut args = vec!["--domain", &dom, "--wait-subscribers", "2"];
     args.push("--summary");
-    let summary = out.join("ingest.json");
-    args.push(summary.to_str().unwrap());
+    let ingest_json = out.join("ingest.json");
+    args.push(ingest_json.to_str().unwrap());
     args.extend_from_slice(ingest_args);
     let ingest = start("margbus-ingest", &args);
     sleep_ms(700);
@@ -90,18 +91,15 @@ fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f
     assert_domain_clean(&dom);
 
     // the controller went to failsafe for the gap and came back
-    let c = read_json(&out.join("controller.json"));
-    assert!(
-        c["failsafe_entries"].as_u64().unwrap() >= 1,
-        "{c}\n{ctl_err}"
-    );
-    assert!(c["failsafe_ms"].as_f64().unwrap() > 250.0, "{c}");
-    assert_eq!(c["final_state"], "active", "{ctl_err}");
+    let c: Controller = summary(&out, "");
+    assert!(c.failsafe_entries >= 1, "{c:?}\n{ctl_err}");
+    assert!(c.failsafe_ms > 250.0, "{c:?}");
+    assert_eq!(c.final_state, "active", "{ctl_err}");
     // the ingest and the logger never noticed: every sample published was logged
-    let i = read_json(&out.join("ingest.json"));
-    let l = read_json(&out.join("logger.json"));
-    assert_eq!(i["samples_published"], l["marg_rows"], "{i}\n{l}");
-    assert_eq!(l["sequence_gaps"].as_u64(), Some(0), "{l}");
+    let i: Ingest = summary(&out, "");
+    let l: Logger = summary(&out, "");
+    assert_eq!(i.samples_published, l.marg_rows, "{i:?}\n{l:?}");
+    assert_eq!(l.sequence_gaps, 0, "{l:?}");
     // the second estimator's first attitude (seq 0 again) is valid and accurate
     let rows = attitudes(&out.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     let restart = rows
@@ -204,17 +202,14 @@ fn a_dead_ingest_is_flagged_stale_and_a_new_ingest_restarts_the_filter() {
     assert_eq!(next.source_seq, 0, "the new ingest's first sample");
     assert!(next.flags & STREAM_RESTART != 0, "flags {:#x}", next.flags);
     assert!(next.flags & ATTITUDE_VALID != 0, "flags {:#x}", next.flags);
-    let e = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
-    assert!(e["stream_restarts"].as_u64().unwrap() >= 1, "{e}");
-    assert_eq!(e["stale_published"].as_u64().unwrap() as usize, stale.len());
+    let e: Estimator = summary(&out, DEFAULT_FILTER);
+    assert!(e.stream_restarts >= 1, "{e:?}");
+    assert_eq!(e.stale_published as usize, stale.len());
     // the controller treated stale as no attitude, and came back with the new stream
-    let c = read_json(&out.join("controller.json"));
-    assert!(
-        c["failsafe_entries"].as_u64().unwrap() >= 1,
-        "{c}\n{ctl_err}"
-    );
-    assert!(c["failsafe_ms"].as_f64().unwrap() > 200.0, "{c}");
-    assert_eq!(c["final_state"], "active", "{ctl_err}");
+    let c: Controller = summary(&out, "");
+    assert!(c.failsafe_entries >= 1, "{c:?}\n{ctl_err}");
+    assert!(c.failsafe_ms > 200.0, "{c:?}");
+    assert_eq!(c.final_state, "active", "{ctl_err}");
 }
 
 #[test]
@@ -231,7 +226,7 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
         "margbus-estimator",
         &["--domain", &dom, "--report-every-s", "0", "--out", o1],
     );
-    let summary = out.join("ingest.json");
+    let ingest_json = out.join("ingest.json");
     let ingest = start(
         "margbus-ingest",
         &[
@@ -240,7 +235,7 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
             "--wait-subscribers",
             "2",
             "--summary",
-            summary.to_str().unwrap(),
+            ingest_json.to_str().unwrap(),
             "sim",
         ],
     );
@@ -274,22 +269,22 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
     assert_domain_clean(&dom);
 
     // the producers noticed nothing: no send error, every sample answered
-    let i = read_json(&summary);
-    let e = read_json(&out1.join(format!("estimator_{DEFAULT_FILTER}.json")));
-    assert_eq!(i["samples_published"], e["samples_received"], "{i}\n{e}");
-    assert_eq!(e["samples_received"], e["attitudes_published"], "{e}");
-    assert_eq!(e["send_errors"].as_u64(), Some(0), "{e}");
-    assert_eq!(e["sequence_gaps"].as_u64(), Some(0), "{e}");
+    let i = Ingest::read_file(&ingest_json).unwrap();
+    let e: Estimator = summary(&out1, DEFAULT_FILTER);
+    assert_eq!(i.samples_published, e.samples_received, "{i:?}\n{e:?}");
+    assert_eq!(e.samples_received, e.attitudes_published, "{e:?}");
+    assert_eq!(e.send_errors, 0, "{e:?}");
+    assert_eq!(e.sequence_gaps, 0, "{e:?}");
     // the killed logger's files are whole up to its last flush (100 ms)
     let (_, rows1) = read_csv_strict(&out1.join("marg.csv"));
     assert!(rows1.len() > 600, "{} rows before the kill", rows1.len());
     read_csv_strict(&out1.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     // the restarted ones resumed: a gap-free stream of their own, the controller active
-    let l2 = read_json(&out2.join("logger.json"));
-    assert!(l2["marg_rows"].as_u64().unwrap() > 600, "{l2}");
-    assert_eq!(l2["sequence_gaps"].as_u64(), Some(0), "{l2}");
-    let c2 = read_json(&out2.join("controller.json"));
-    assert_eq!(c2["final_state"], "active", "{ctl_err}");
+    let l2: Logger = summary(&out2, "");
+    assert!(l2.marg_rows > 600, "{l2:?}");
+    assert_eq!(l2.sequence_gaps, 0, "{l2:?}");
+    let c2: Controller = summary(&out2, "");
+    assert_eq!(c2.final_state, "active", "{ctl_err}");
 }
 
 #[test]
@@ -353,28 +348,19 @@ fn a_demo_with_kills_and_restarts_recovers_and_leaves_no_shared_memory() {
         .unwrap();
     let err = String::from_utf8_lossy(&st.stderr);
     assert!(st.status.success(), "demo failed: {err}");
-    let s = read_json(&out.join("summary.json"));
+    let s: Demo = summary(&out, "");
     for p in [
         "margbus-estimator",
         "margbus-ingest",
         "margbus-logger",
         "margbus-controller",
     ] {
-        assert_eq!(
-            s["restarts"][p].as_u64(),
-            Some(1),
-            "{p}: {}\n{err}",
-            s["restarts"]
-        );
+        assert_eq!(s.restarts.get(p), Some(&1), "{p}: {:?}\n{err}", s.restarts);
     }
     // the last instance of each ran and shut down cleanly with its counters
     // (how many depends on the machine's speed: under qemu-user on aarch64 the controller
     // restarted at 3 s received 473 attitudes in one run; the bound is that it ran at all)
-    assert!(s["samples_published"].as_u64().unwrap() > 1000, "{s}");
-    assert_eq!(
-        s["controller_attitudes_received"].as_u64().map(|n| n > 0),
-        Some(true),
-        "{s}"
-    );
+    assert!(s.samples_published > 1000, "{s:?}");
+    assert!(s.controller_attitudes_received > 0, "{s:?}");
     assert!(margbus_runtime::domain_resources(&dom).is_empty());
 }

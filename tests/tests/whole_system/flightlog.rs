@@ -4,6 +4,7 @@
 //! domain.
 
 use margbus_runtime::flightlog::{read_attitudes, read_samples};
+use margbus_runtime::summary::{Controller, Estimator, Ingest, Logger};
 use margbus_tests::*;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -71,9 +72,7 @@ fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
         ],
     );
     ingest.wait_clean(Duration::from_secs(60));
-    let published = read_json(&out.join("ingest.json"))["samples_published"]
-        .as_u64()
-        .unwrap();
+    let published = summary::<Ingest>(&out, "").samples_published;
     // the kill comes more than a chunk interval after the last sample (and the logger's
     // 5 ms batches): every sample's chunk is on disk by then, so the crash loses none
     sleep_ms(chunk_ms + 1500);
@@ -179,22 +178,23 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
     log.stop();
     assert_domain_clean(&dom);
 
-    let published = read_json(&out.join("ingest.json"))["samples_published"]
-        .as_u64()
-        .unwrap();
-    let e = read_json(&out.join("estimator_afcf-plus.json"));
-    assert_eq!(e["sequence_gaps"].as_u64(), Some(0), "{e}");
-    let c = read_json(&out.join("controller.json"));
-    assert_eq!(c["sequence_gaps"].as_u64(), Some(0), "{c}");
+    let published = summary::<Ingest>(&out, "").samples_published;
+    let e: Estimator = summary(&out, "afcf-plus");
+    assert_eq!(e.sequence_gaps, 0, "{e:?}");
+    let c: Controller = summary(&out, "");
+    assert_eq!(c.sequence_gaps, 0, "{c:?}");
     // the logger itself received every sample; only its file dropped some
-    let l = read_json(&disk.0.join("logger.json"));
-    assert_eq!(l["marg_rows"].as_u64(), Some(published), "{l}");
-    let f = &l["flight_log"];
-    assert!(f["dropped"].as_u64().unwrap() > 0, "{l}");
-    assert!(f["write_errors"].as_u64().unwrap() >= 1, "{l}");
+    let l: Logger = summary(&disk.0, "");
+    assert_eq!(l.marg_rows, published, "{l:?}");
+    let f = l.flight_log.as_ref().expect("the flight log's account");
+    assert!(f.dropped > 0, "{l:?}");
+    assert!(f.write_errors >= 1, "{l:?}");
     assert!(
-        f["last_error"].as_str().unwrap().contains("No space left"),
-        "{l}"
+        f.last_error
+            .as_deref()
+            .unwrap_or("")
+            .contains("No space left"),
+        "{l:?}"
     );
     // logging resumed in a new segment, which was finished cleanly and holds the end
     let segs = segments(&disk.0);
@@ -275,21 +275,18 @@ fn segments_rotate_within_the_budget_or_logging_stops_at_it() {
     };
     // a chunk at 100 ms is about 30 kB: the budget holds to within one
     let limit = (0.3 * 1048576.0) as u64 + (64 << 10);
-    let r = read_json(&rot.join("logger.json"));
-    assert!(
-        r["flight_log"]["segments_removed"].as_u64().unwrap() >= 2,
-        "{r}"
-    );
-    assert!(bytes(&rot) <= limit, "{} bytes: {r}", bytes(&rot));
+    let r = summary::<Logger>(&rot, "").flight_log.unwrap();
+    assert!(r.segments_removed >= 2, "{r:?}");
+    assert!(bytes(&rot) <= limit, "{} bytes: {r:?}", bytes(&rot));
     // the oldest went first: what is left is the newest, numbered on, each one whole
     let segs = segments(&rot);
     let newest = read_samples(segs.last().unwrap()).unwrap();
     assert!(!newest.truncated);
     assert!(!segs[0].ends_with("margbus-0001.mcap"), "{segs:?}");
-    let s = read_json(&stop.join("logger.json"));
-    assert_eq!(s["flight_log"]["stopped_at_budget"], true, "{s}");
-    assert!(s["flight_log"]["dropped"].as_u64().unwrap() > 0, "{s}");
-    assert!(bytes(&stop) <= limit, "{} bytes: {s}", bytes(&stop));
+    let s = summary::<Logger>(&stop, "").flight_log.unwrap();
+    assert!(s.stopped_at_budget, "{s:?}");
+    assert!(s.dropped > 0, "{s:?}");
+    assert!(bytes(&stop) <= limit, "{} bytes: {s:?}", bytes(&stop));
     // stopping keeps the oldest: the first segment is still there
     assert!(stop.join("margbus-0001.mcap").exists());
 }
@@ -330,11 +327,8 @@ fn a_replayed_flight_log_reproduces_the_logged_attitudes_bit_for_bit() {
     ]);
     assert!(!again.join("marg.csv").exists(), "--no-csv");
     let samples = read_samples(&log).unwrap().samples;
-    let replayed = read_json(&again.join("ingest.json"));
-    assert_eq!(
-        replayed["samples_published"].as_u64(),
-        Some(samples.len() as u64)
-    );
+    let replayed: Ingest = summary(&again, "");
+    assert_eq!(replayed.samples_published, samples.len() as u64);
     // the replay's log holds the same samples, bit for bit
     let samples2 = read_samples(&again.join("margbus-0001.mcap"))
         .unwrap()

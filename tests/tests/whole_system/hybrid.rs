@@ -2,6 +2,7 @@
 //! the event (and stops costing CPU) when the ingest stops, and locks again onto a new ingest.
 //! What it costs and gains in latency is `margbus-bench latency`'s job, not a test's.
 
+use margbus_runtime::summary::{Controller, Estimator};
 use margbus_tests::*;
 use std::time::Duration;
 
@@ -59,31 +60,24 @@ fn hybrid_mode_locks_on_falls_back_when_the_source_stops_and_relocks_after_a_res
 
     // a spinning reader would have used the whole second
     assert!(idle < 0.3, "{idle} s of CPU in 1 s without a source");
-    let e = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
-    let w = &e["wait"];
-    assert_eq!(e["mode"], "hybrid", "{e}");
+    let e: Estimator = summary(&out, DEFAULT_FILTER);
+    let w = e.wait.as_ref().expect("the hybrid wait's summary");
+    assert_eq!(e.mode, "hybrid", "{e:?}");
     // it locked onto both streams (STREAM_START of the second makes it re-acquire)
-    assert!(w["acquisitions"].as_u64().unwrap() >= 2, "{w}");
+    assert!(w.acquisitions >= 2, "{w:?}");
     // the period it settled on (an emulated ingest publishes in bursts: within 10 %)
-    assert!(
-        (w["period_ns"].as_f64().unwrap() - 500_000.0).abs() < 50_000.0,
-        "{w}"
-    );
+    assert!((w.period_ns - 500_000.0).abs() < 50_000.0, "{w:?}");
     // it woke on its own timer and polled (how often that beats the event depends on the
     // machine: the bench's business), and the event took over while the source was gone
-    let received = e["samples_received"].as_u64().unwrap();
-    assert!(received > 4000, "{e}");
-    assert!(w["timed_wakes"].as_u64().unwrap() > 0, "{w}");
-    assert!(
-        w["on_time"].as_u64().unwrap() + w["late"].as_u64().unwrap() > 0,
-        "{w}"
-    );
-    assert!(w["event_waits"].as_u64().unwrap() >= 20, "{w}");
-    assert_eq!(e["sequence_gaps"].as_u64().unwrap(), 0, "{e}");
-    assert_eq!(e["samples_received"], e["attitudes_published"], "{e}");
+    assert!(e.samples_received > 4000, "{e:?}");
+    assert!(w.timed_wakes > 0, "{w:?}");
+    assert!(w.on_time + w.late > 0, "{w:?}");
+    assert!(w.event_waits >= 20, "{w:?}");
+    assert_eq!(e.sequence_gaps, 0, "{e:?}");
+    assert_eq!(e.samples_received, e.attitudes_published, "{e:?}");
     // the controller followed the attitudes the same way
-    let c = read_json(&out.join("controller.json"));
-    assert_eq!(c["mode"], "hybrid", "{c}");
-    assert!(c["wait"]["timed_wakes"].as_u64().unwrap() > 0, "{c}");
-    assert_eq!(c["sequence_gaps"].as_u64().unwrap(), 0, "{c}");
+    let c: Controller = summary(&out, "");
+    assert_eq!(c.mode, "hybrid", "{c:?}");
+    assert!(c.wait.as_ref().is_some_and(|w| w.timed_wakes > 0), "{c:?}");
+    assert_eq!(c.sequence_gaps, 0, "{c:?}");
 }

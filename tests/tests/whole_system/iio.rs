@@ -5,6 +5,7 @@
 use margbus_filters::Quat;
 use margbus_publisher::iio::device::{apply, Kind, IDENTITY};
 use margbus_publisher::iio::fake::{FakeTree, Family, Writer};
+use margbus_runtime::summary::{Ingest, Logger};
 use margbus_tests::*;
 use std::path::Path;
 use std::process::Command;
@@ -168,7 +169,8 @@ fn replay_through(family: Family, mag_every: usize) {
         .configfs()
         .join("iio/triggers/hrtimer/magn-100")
         .exists());
-    let summary = read_json(&o.join("ingest.json"));
+    let ingest_summary: Ingest = summary(&o, "");
+    let counts = ingest_summary.iio.clone().expect("the IIO counts");
 
     // 2. the CSV replay of the same quantized data
     let (dom2, o2) = (domain(&format!("csv{tag}")), out.join("csv"));
@@ -219,18 +221,15 @@ fn replay_through(family: Family, mag_every: usize) {
         }
         fields += x[7].is_finite() as usize;
     }
-    let gaps = read_json(&o.join("logger.json"))["sequence_gaps"]
-        .as_u64()
-        .unwrap();
+    let gaps = summary::<Logger>(&o, "").sequence_gaps;
     assert_eq!(gaps, 0, "{tag}: sequence gaps");
-    assert_eq!(summary["iio"]["accel_missing"], 0, "{tag}: {summary}");
-    assert!(summary["iio"]["partial_reads"].as_u64().is_some());
+    assert_eq!(counts.accel_missing, 0, "{tag}: {ingest_summary:?}");
     eprintln!(
         "{tag}: {} scans, {} samples, {fields} with a field, {gaps} gaps, partial reads {}, \
          max |q_iio - q_csv| {worst:e}",
         rows.len(),
         a.len(),
-        summary["iio"]["partial_reads"]
+        counts.partial_reads
     );
     assert!(
         worst <= 1e-12,
@@ -367,9 +366,9 @@ fn a_removed_device_makes_the_estimate_stale_and_the_ingest_recovers_when_it_ret
     logger.stop();
     assert_domain_clean(&dom);
     assert!(err.contains("went away") && err.contains("back:"), "{err}");
-    let s = read_json(&o.join("ingest.json"));
-    assert_eq!(s["iio"]["reopened"], 1, "{s}");
-    assert_eq!(s["samples_published"], 200, "{s}");
+    let s: Ingest = summary(&o, "");
+    assert_eq!(s.iio.as_ref().map(|c| c.reopened), Some(1), "{s:?}");
+    assert_eq!(s.samples_published, 200, "{s:?}");
     let (_, rows) = read_csv(&o.join("attitude_afcf-plus.csv"));
     let stale = margbus_msg::attitude_flags::INPUT_STALE;
     let restart = margbus_msg::attitude_flags::STREAM_RESTART;
@@ -391,10 +390,7 @@ fn a_removed_device_makes_the_estimate_stale_and_the_ingest_recovers_when_it_ret
         flags[first_stale..].iter().any(|f| f & restart != 0),
         "the returned device starts a new stream"
     );
-    let gaps = read_json(&o.join("logger.json"))["sequence_gaps"]
-        .as_u64()
-        .unwrap();
-    assert_eq!(gaps, 0);
+    assert_eq!(summary::<Logger>(&o, "").sequence_gaps, 0);
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -465,8 +461,8 @@ fn a_gyro_that_goes_away_is_noticed_while_the_magnetometer_keeps_streaming() {
         "the ingest did not notice the gyro had gone ({status}, {written} fields after): {err}"
     );
     eprintln!("noticed after {written} of 50 fields at 100 Hz: {err}");
-    let s = read_json(&o.join("ingest.json"));
-    assert_eq!(s["samples_published"], 100, "{s}");
+    let s: Ingest = summary(&o, "");
+    assert_eq!(s.samples_published, 100, "{s:?}");
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -51,7 +51,7 @@ fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
     let t = Instant::now();
     let att = format!("margbus/attitude/{DEFAULT_FILTER}");
     let wanted = ["margbus/marg", att.as_str(), "margbus/actuator"];
-    // the demo is up: every service exists and its four processes are alive (slow under
+    // the demo is up: every service exists and its five processes are alive (slow under
     // emulation, so a generous start-up wait, not a timing check)
     let list = loop {
         std::thread::sleep(Duration::from_millis(300));
@@ -60,7 +60,7 @@ fn iox2_lists_the_services_of_a_running_demo_and_counts_its_rate() {
             let all = wanted
                 .iter()
                 .all(|s| l.contains(&format!("PublishSubscribe(\"{s}\")")));
-            if all && margbus_runtime::alive_nodes(&dom).unwrap_or(0) >= 4 {
+            if all && margbus_runtime::alive_nodes(&dom).unwrap_or(0) >= 5 {
                 break l;
             }
         }

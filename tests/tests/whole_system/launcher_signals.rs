@@ -47,7 +47,7 @@ fn demo_then(signal: i32, tag: &str) {
         .spawn()
         .unwrap();
     let lpid = launcher.id() as i32;
-    // the four children (controller, logger, estimator, ingest) are up
+    // the five children (controller, logger, compare, estimator, ingest) are up
     let t = Instant::now();
     let children = loop {
         let c: Vec<i32> = processes()
@@ -55,7 +55,7 @@ fn demo_then(signal: i32, tag: &str) {
             .filter(|(_, pp, _)| *pp == lpid)
             .map(|(p, ..)| p)
             .collect();
-        if c.len() == 4 && !domain_resources(&dom).is_empty() {
+        if c.len() == 5 && !domain_resources(&dom).is_empty() {
             break c;
         }
         assert!(
@@ -96,9 +96,9 @@ fn demo_then(signal: i32, tag: &str) {
     }
     if signal != libc::SIGKILL {
         assert!(status.success(), "signal {signal}: {status}: {err}");
-        let s = read_json(&out.join("summary.json"));
-        assert_eq!(s["stopped_by_signal"]["signal"], signal, "{s}");
-        assert_eq!(s["sequence_gaps"], 0, "{s}");
+        let s: margbus_runtime::summary::Demo = summary(&out, "");
+        assert_eq!(s.stopped_by_signal.map(|b| b.signal), Some(signal), "{s:?}");
+        assert_eq!(s.sequence_gaps, 0, "{s:?}");
     }
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -219,6 +219,6 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
         after.iter().all(|m| m["system_status"] == 5),
         "MAV_STATE_CRITICAL"
     );
-    let s = read_json(&out.join("mavlink.json"));
-    assert!(s["attitude_withheld_stale"].as_u64().unwrap() > 0, "{s}");
+    let s: margbus_runtime::summary::Mavlink = summary(&out, "");
+    assert!(s.attitude_withheld_stale > 0, "{s:?}");
 }

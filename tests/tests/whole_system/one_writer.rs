@@ -67,12 +67,12 @@ fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
     est2.stop();
     logger.stop();
     assert_domain_clean(&dom);
-    let l = read_json(&out.join("logger.json"));
-    assert_eq!(l["marg_sequence_gaps"], 0, "{l}");
-    assert_eq!(l["marg_foreign_writer_samples"], 0, "{l}");
+    let l: margbus_runtime::summary::Logger = summary(&out, "");
+    assert_eq!(l.marg_sequence_gaps, 0, "{l:?}");
+    assert_eq!(l.marg_foreign_writer_samples, 0, "{l:?}");
     assert_eq!(
-        l["attitude"][DEFAULT_FILTER]["foreign_writer_samples"], 0,
-        "{l}"
+        l.attitude[DEFAULT_FILTER].foreign_writer_samples, 0,
+        "{l:?}"
     );
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -161,8 +161,8 @@ fn a_reader_counts_and_skips_a_second_writer_that_slipped_in() {
         1,
         "said once: {err}"
     );
-    let s = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
-    let foreign = s["foreign_writer_samples"].as_u64().unwrap();
-    assert!(foreign > 0 && foreign <= 200, "{s}");
+    let s: margbus_runtime::summary::Estimator = summary(&out, DEFAULT_FILTER);
+    let foreign = s.foreign_writer_samples;
+    assert!(foreign > 0 && foreign <= 200, "{s:?}");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -2,6 +2,7 @@
 //! domain. Latency is recorded by the processes, never asserted here.
 
 use margbus_filters::Quat;
+use margbus_runtime::summary::{Controller, Estimator, Ingest, Logger};
 use margbus_tests::*;
 use std::time::Duration;
 
@@ -61,21 +62,16 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     logger.stop();
     assert_domain_clean(&dom);
 
-    let n = read_json(&out.join("ingest.json"))["samples_published"]
-        .as_u64()
-        .unwrap();
+    let n = summary::<Ingest>(&out, "").samples_published;
     assert_eq!(n, 4000, "2 s at 2 kHz");
-    let e = read_json(&out.join(format!("estimator_{DEFAULT_FILTER}.json")));
-    assert_eq!(e["attitudes_published"].as_u64(), Some(n));
-    assert_eq!(e["sequence_gaps"].as_u64(), Some(0));
-    let l = read_json(&out.join("logger.json"));
-    assert_eq!(l["marg_rows"].as_u64(), Some(n));
-    let stale = e["stale_published"].as_u64().unwrap();
-    assert_eq!(
-        l["attitude"][DEFAULT_FILTER]["rows"].as_u64(),
-        Some(n + stale)
-    );
-    assert_eq!(l["sequence_gaps"].as_u64(), Some(0));
+    let e: Estimator = summary(&out, DEFAULT_FILTER);
+    assert_eq!(e.attitudes_published, n);
+    assert_eq!(e.sequence_gaps, 0);
+    let l: Logger = summary(&out, "");
+    assert_eq!(l.marg_rows, n);
+    let stale = e.stale_published;
+    assert_eq!(l.attitude[DEFAULT_FILTER].rows, n + stale);
+    assert_eq!(l.sequence_gaps, 0);
 
     // one attitude per sample, in order
     let att = attitudes(&out.join(format!("attitude_{DEFAULT_FILTER}.csv")));
@@ -321,16 +317,16 @@ fn the_controller_leaves_and_reenters_failsafe_with_the_attitude_stream() {
     est2.stop();
     ingest.stop();
     assert_domain_clean(&dom);
-    let c = read_json(&out.join("controller.json"));
+    let c: Controller = summary(&out, "");
     // at least the one entry for the 300 ms without an estimator (a VM stall of > 20 ms while
     // active would rightly add another: ~21 ms scheduling stalls were seen on this machine)
-    assert!(c["failsafe_entries"].as_u64().unwrap() >= 1, "{c}\n{err}");
-    let fs = c["failsafe_ms"].as_f64().unwrap();
+    assert!(c.failsafe_entries >= 1, "{c:?}\n{err}");
+    let fs = c.failsafe_ms;
     assert!(
         fs > 250.0,
         "about 300 ms without attitude, measured {fs} ms"
     );
-    assert_eq!(c["final_state"], "active", "{err}");
+    assert_eq!(c.final_state, "active", "{err}");
 }
 
 #[test]
@@ -361,17 +357,14 @@ fn the_controller_waits_until_the_filter_says_the_tilt_is_settled() {
     est.stop();
     ingest.stop();
     assert_domain_clean(&dom);
-    let c = read_json(&out.join("controller.json"));
-    assert_eq!(c["engage"], "tilt-settled", "{c}");
+    let c: Controller = summary(&out, "");
+    assert_eq!(c.engage, "tilt-settled", "{c:?}");
     // it waited through the valid but unsettled attitudes of the first seconds ...
-    let waited = c["waited_unsettled"].as_u64().unwrap();
-    assert!(waited > 2000, "{c}\n{err}");
+    let waited = c.waited_unsettled;
+    assert!(waited > 2000, "{c:?}\n{err}");
     // ... and then acted (on the newest attitude of each wake, as it does once active)
-    let commands = c["commands_published"].as_u64().unwrap();
-    assert!(commands > 1000, "{c}\n{err}");
-    assert!(
-        commands + waited <= c["attitudes_received"].as_u64().unwrap(),
-        "{c}"
-    );
-    assert_eq!(c["final_state"], "active", "{c}\n{err}");
+    let commands = c.commands_published;
+    assert!(commands > 1000, "{c:?}\n{err}");
+    assert!(commands + waited <= c.attitudes_received, "{c:?}");
+    assert_eq!(c.final_state, "active", "{c:?}\n{err}");
 }

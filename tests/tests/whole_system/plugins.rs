@@ -106,15 +106,15 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
     let rec = margbus_publisher::read_recording(&trial).unwrap();
     let n = rec.rows.len();
     // every estimator answered every sample, by source_seq
-    let c = read_json(&out.join("compare.json"));
-    assert_eq!(c["samples"].as_u64(), Some(n as u64), "{c}");
+    let c: margbus_runtime::summary::Compare = summary(&out, "");
+    assert_eq!(c.samples, n as u64, "{c:?}");
     for e in ["afcf", "ekf", "vqf-py", "vqf-rs"] {
-        let r = &c["estimators"][e];
-        assert_eq!(r["answers"].as_u64(), Some(n as u64), "{e}: {r}\n{cmp_out}");
-        assert_eq!(r["missing"].as_u64(), Some(0), "{e}: {r}");
-        assert_eq!(r["duplicates"].as_u64(), Some(0), "{e}: {r}");
+        let r = &c.estimators[e];
+        assert_eq!(r.answers, n as u64, "{e}: {r:?}\n{cmp_out}");
+        assert_eq!(r.missing, 0, "{e}: {r:?}");
+        assert_eq!(r.duplicates, 0, "{e}: {r:?}");
     }
-    eprintln!("side by side:\n{cmp_out}\n{c:#}");
+    eprintln!("side by side:\n{cmp_out}\n{c:#?}");
 
     // the live plug-in's accuracy, from what the logger recorded (source_seq = row)
     let (_, rows) = read_csv_strict(&out.join("attitude_vqf-py.csv"));
@@ -244,7 +244,10 @@ fn a_plugin_on_margbus_msg_alone_answers_every_sample_with_its_attitude() {
     let said = plugin.stop();
     logger.stop();
     assert_domain_clean(&dom);
-    let published = read_json(&summary)["samples_published"].as_u64().unwrap();
+    use margbus_runtime::summary::Summary;
+    let published = margbus_runtime::summary::Ingest::read_file(&summary)
+        .unwrap()
+        .samples_published;
     assert!(published > 3000, "{published}");
     let (_, marg) = read_csv_strict(&out.join("marg.csv"));
     let (_, att) = read_csv_strict(&out.join("attitude_triad.csv"));
