@@ -7,6 +7,8 @@ use crate::math;
 use crate::quat::{vec_is_finite, Quat, Vec3};
 use crate::{AttitudeFilter, Estimate, ParamError};
 use serde::{Deserialize, Serialize};
+// the gyro step lives with the quaternion algebra; AFCF names it as its own (SPEC §4.1)
+pub use crate::quat::{propagate, GyroMode};
 
 /// Which quaternion the accelerometer projector acts on (SPEC §5).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -17,17 +19,6 @@ pub enum AccOn {
     Prev,
     /// The gyro-predicted `q_g` (removes a one-sample lag; not in the paper).
     Pred,
-}
-
-/// Gyro quaternion propagation (SPEC §4.1).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum GyroMode {
-    /// `q + (dt/2) Omega(w) q` (the golden vectors use it).
-    #[default]
-    FirstOrder,
-    /// Exact for a constant rate over `dt`.
-    Exact,
 }
 
 /// Adaptive weight shape (SPEC §4.6).
@@ -480,24 +471,6 @@ impl AttitudeFilter for Afcf {
 
     fn attitude(&self) -> Quat {
         self.state.q
-    }
-}
-
-/// Gyro propagation of SPEC §4.1.
-#[inline(always)]
-pub fn propagate(q: &Quat, w: &Vec3, dt: f64, mode: GyroMode) -> Quat {
-    let oq = q.omega_mul(w);
-    match mode {
-        GyroMode::FirstOrder => q.add(&oq.scale(0.5 * dt)),
-        GyroMode::Exact => {
-            let n = w.norm();
-            let half = 0.5 * n * dt;
-            if half < 1e-9 {
-                q.add(&oq.scale(0.5 * dt))
-            } else {
-                q.blend(math::cos(half), &oq, math::sin(half) / n)
-            }
-        }
     }
 }
 

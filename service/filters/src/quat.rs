@@ -264,3 +264,32 @@ pub fn wrap_pi(a: f64) -> f64 {
 pub(crate) fn vec_is_finite(v: &Vec3) -> bool {
     v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
 }
+
+/// Gyro quaternion propagation (SPEC §4.1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GyroMode {
+    /// `q + (dt/2) Omega(w) q` (the golden vectors use it).
+    #[default]
+    FirstOrder,
+    /// Exact for a constant rate over `dt`.
+    Exact,
+}
+
+/// Gyro propagation of SPEC §4.1.
+#[inline(always)]
+pub fn propagate(q: &Quat, w: &Vec3, dt: f64, mode: GyroMode) -> Quat {
+    let oq = q.omega_mul(w);
+    match mode {
+        GyroMode::FirstOrder => q.add(&oq.scale(0.5 * dt)),
+        GyroMode::Exact => {
+            let n = w.norm();
+            let half = 0.5 * n * dt;
+            if half < 1e-9 {
+                q.add(&oq.scale(0.5 * dt))
+            } else {
+                q.blend(math::cos(half), &oq, math::sin(half) / n)
+            }
+        }
+    }
+}
