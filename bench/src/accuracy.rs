@@ -16,8 +16,7 @@ pub struct Row {
 
 /// Every filter name this harness runs: margbus's own first, then the peers.
 pub fn all_filters() -> Vec<String> {
-    FilterKind::ALL
-        .iter()
+    FilterKind::all()
         .map(|k| k.name().to_string())
         .chain(peers::PEERS.iter().map(|p| p.to_string()))
         .collect()
@@ -50,9 +49,9 @@ pub fn build(
     filter: &str,
     dt: f64,
 ) -> Result<Box<dyn margbus_filters::AttitudeFilter + Send>, String> {
-    match <FilterKind as clap::ValueEnum>::from_str(filter, true) {
-        Ok(k) => Ok(k.build()),
-        Err(_) => peers::build(filter, dt).ok_or_else(|| {
+    match FilterKind::named(filter) {
+        Some(k) => Ok(k.build()),
+        None => peers::build(filter, dt).ok_or_else(|| {
             format!(
                 "unknown filter `{filter}`; known: {}",
                 all_filters().join(", ")

@@ -6,7 +6,7 @@
 
 use clap::Parser;
 use margbus_bench::{accuracy, eval, FilterKind};
-use margbus_filters::{afcf, ekf};
+use margbus_filters::afcf;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -77,15 +77,13 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let built = match <FilterKind as clap::ValueEnum>::from_str(&cli.filter, true) {
-        Ok(kind) => kind
-            .build_with(
-                ap,
-                ekf::Params::default(),
-                margbus_filters::plus::Params::default(),
-            )
-            .map_err(|e| e.to_string()),
-        Err(_) => accuracy::build(&cli.filter, accuracy::period(&rec)),
+    // the profile and the gain options are AFCF's (and FCF's) parameters
+    let built = match FilterKind::named(&cli.filter) {
+        Some(kind) if kind.entry().table == "afcf" => {
+            kind.build_with(&ap).map_err(|e| e.to_string())
+        }
+        Some(kind) => Ok(kind.build()),
+        None => accuracy::build(&cli.filter, accuracy::period(&rec)),
     };
     let mut filter = match built {
         Ok(f) => f,

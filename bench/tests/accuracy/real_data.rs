@@ -32,7 +32,7 @@ fn every_filter_gives_a_finite_unit_estimate_on_every_broad_sample() {
     let mut afcf_total = Vec::new();
     for t in BROAD_TRIALS {
         let rec = load(&format!("broad/{t}.csv"));
-        for kind in FilterKind::ALL {
+        for kind in FilterKind::all() {
             let (r, q) = eval::evaluate(kind.build().as_mut(), &rec);
             assert_eq!(r.bad_outputs, 0, "{t} {kind:?}");
             assert_eq!(q.len(), rec.rows.len());
@@ -40,7 +40,7 @@ fn every_filter_gives_a_finite_unit_estimate_on_every_broad_sample() {
                 r.total_rmse_deg.is_finite() && r.rmse_samples > 10_000,
                 "{t} {kind:?}"
             );
-            if kind == FilterKind::Afcf {
+            if kind.name() == "afcf" {
                 afcf_total.push(r.total_rmse_deg);
             }
         }
@@ -61,7 +61,7 @@ fn every_filter_gives_a_finite_unit_estimate_on_every_broad_sample() {
 fn afcf_defaults_beat_published_madgwick_on_the_undisturbed_slow_trial() {
     let t = BROAD_TRIALS[0];
     let (r, _) = eval::evaluate(
-        FilterKind::Afcf.build().as_mut(),
+        FilterKind::named("afcf").unwrap().build().as_mut(),
         &load(&format!("broad/{t}.csv")),
     );
     assert!(
@@ -79,7 +79,7 @@ fn afcf_first_sample_on_broad_is_within_3_degrees() {
     let mut checked = 0;
     for t in BROAD_TRIALS {
         let (r, _) = eval::evaluate(
-            FilterKind::Afcf.build().as_mut(),
+            FilterKind::named("afcf").unwrap().build().as_mut(),
             &load(&format!("broad/{t}.csv")),
         );
         if r.first_truth_s == 0.0 {
@@ -98,7 +98,7 @@ fn xio_recording_with_uneven_dt_runs_without_a_bad_output() {
         .iter()
         .fold((f64::MAX, 0f64), |(l, h), &d| (l.min(d), h.max(d)));
     assert!(hi / lo > 2.0, "the recording's dt is uneven ({lo}..{hi})");
-    for kind in FilterKind::ALL {
+    for kind in FilterKind::all() {
         let (r, q) = eval::evaluate(kind.build().as_mut(), &rec);
         assert_eq!(r.bad_outputs, 0, "{kind:?}");
         assert_eq!(q.len(), rec.rows.len());
@@ -116,7 +116,7 @@ fn the_slow_stage_every_20_ms_costs_afcf_plus_no_accuracy() {
     let (mut total, mut every_sample) = (Vec::new(), Vec::new());
     for t in BROAD_TRIALS {
         let rec = load(&format!("broad/{t}.csv"));
-        let (r, _) = eval::evaluate(FilterKind::AfcfPlus.build().as_mut(), &rec);
+        let (r, _) = eval::evaluate(FilterKind::default().build().as_mut(), &rec);
         total.push(r.total_rmse_deg);
         let mut full = margbus_filters::plus::AfcfPlus::new(margbus_filters::plus::Params {
             slow_period_s: 0.0,

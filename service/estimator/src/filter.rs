@@ -1,70 +1,293 @@
-//! The filters a margbus estimator can run, by their command-line names.
+//! The filters a margbus estimator can run: the registry. Adding a filter is its module in
+//! `margbus-filters` and one entry in [`REGISTRY`]; the estimator's `--filter`, the
+//! parameters file, `margbus-eval` and the benchmarks all take their names from here.
+//!
+//! The parameters file has one table per filter (`[<table>]`, keys as the filter's
+//! `Params`, missing keys at their defaults); each table is checked by building its filter,
+//! so a filter validates its own parameters, and a table no filter reads is refused.
 
-use margbus_filters::{afcf, ekf, plus, Afcf, AttitudeFilter, Ekf, ParamError};
+use margbus_filters::{afcf, plus, Afcf, AttitudeFilter, Ekf, ParamError};
+use serde::de::DeserializeOwned;
+use std::path::{Path, PathBuf};
 
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
-)]
-#[serde(rename_all = "kebab-case")]
-pub enum FilterKind {
-    /// AFCF (Li et al. 2017) with margbus's real-data defaults.
-    Afcf,
-    /// Plain FCF (Wu et al. 2016): AFCF without switching and adaptation, same gains.
-    Fcf,
-    /// The comparison EKF (SPEC §9), gated, two-vector init.
-    Ekf,
-    /// The default: AFCF's first-sample start with a non-starving tilt correction,
-    /// tracked-field heading and online gyro bias (docs/accuracy.md).
-    AfcfPlus,
+/// A running filter.
+pub type BoxedFilter = Box<dyn AttitudeFilter + Send>;
+
+/// One filter margbus can run.
+pub struct Entry {
+    /// Its `--filter` name, and its service's (`margbus/attitude/<name>`) by default.
+    pub name: &'static str,
+    /// What it is (`--help`).
+    pub about: &'static str,
+    /// Its table in the parameters file (several filters may share one).
+    pub table: &'static str,
+    /// The filter from its table (`None`: every parameter at its default).
+    pub build: fn(Option<&toml::Value>) -> Result<BoxedFilter, TableError>,
 }
+
+/// Every filter, the default first.
+pub static REGISTRY: &[Entry] = &[
+    Entry {
+        name: "afcf-plus",
+        about: "the default: AFCF's first-sample start with a non-starving tilt correction, \
+                tracked-field heading and online gyro bias (docs/accuracy.md)",
+        table: "afcf-plus",
+        build: |t| boxed(plus::AfcfPlus::new(params(t)?)),
+    },
+    Entry {
+        name: "afcf",
+        about: "AFCF (Li et al. 2017) with margbus's real-data defaults",
+        table: "afcf",
+        build: |t| boxed(Afcf::new(params(t)?)),
+    },
+    Entry {
+        name: "fcf",
+        about: "plain FCF (Wu et al. 2016): AFCF without switching and adaptation, same gains",
+        table: "afcf",
+        build: |t| boxed(Afcf::new(params::<afcf::Params>(t)?.fcf())),
+    },
+    Entry {
+        name: "ekf",
+        about: "the comparison EKF (SPEC §9), gated, two-vector init",
+        table: "ekf",
+        build: |t| boxed(Ekf::new(params(t)?)),
+    },
+];
+
+/// A table's keys as the filter's parameters (defaults without a table).
+fn params<P: DeserializeOwned + Default>(table: Option<&toml::Value>) -> Result<P, TableError> {
+    match table {
+        None => Ok(P::default()),
+        Some(t) => t
+            .clone()
+            .try_into()
+            .map_err(|e| TableError::Keys(Box::new(e))),
+    }
+}
+
+fn boxed<F: AttitudeFilter + Send + 'static>(
+    f: Result<F, ParamError>,
+) -> Result<BoxedFilter, TableError> {
+    Ok(Box::new(f.map_err(TableError::Value)?))
+}
+
+/// Why a table does not build its filter.
+#[derive(Debug)]
+pub enum TableError {
+    /// A key the filter does not have, or a value of the wrong type.
+    Keys(Box<toml::de::Error>),
+    /// A value out of its range.
+    Value(ParamError),
+}
+
+impl std::fmt::Display for TableError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TableError::Keys(e) => write!(f, "{e}"),
+            TableError::Value(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// Why a parameters file was refused; each names the file and the table.
+#[derive(Debug)]
+pub enum ParamsError {
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    Toml {
+        path: PathBuf,
+        error: Box<toml::de::Error>,
+    },
+    /// A table no registered filter reads.
+    UnknownTable { path: PathBuf, table: String },
+    Table {
+        path: Option<PathBuf>,
+        table: &'static str,
+        error: TableError,
+    },
+}
+
+impl std::fmt::Display for ParamsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ParamsError::Read { path, error } => {
+                write!(f, "cannot read {}: {error}", path.display())
+            }
+            ParamsError::Toml { path, error } => write!(f, "{}: {error}", path.display()),
+            ParamsError::UnknownTable { path, table } => write!(
+                f,
+                "{}: [{table}] is no filter's table; the tables are {}",
+                path.display(),
+                tables().collect::<Vec<_>>().join(", ")
+            ),
+            ParamsError::Table { path, table, error } => {
+                if let Some(p) = path {
+                    write!(f, "{}: ", p.display())?;
+                }
+                match error {
+                    TableError::Keys(e) => write!(f, "[{table}]: {e}"),
+                    TableError::Value(e) => write!(f, "[{table}] {e}"),
+                }
+            }
+        }
+    }
+}
+
+impl std::error::Error for ParamsError {}
+
+/// The tables of the parameters file, each once.
+fn tables() -> impl Iterator<Item = &'static str> {
+    REGISTRY
+        .iter()
+        .enumerate()
+        .filter(|(i, e)| REGISTRY[..*i].iter().all(|o| o.table != e.table))
+        .map(|(_, e)| e.table)
+}
+
+/// A registered filter, by name.
+#[derive(Clone, Copy)]
+pub struct FilterKind(&'static Entry);
 
 impl Default for FilterKind {
     /// `afcf-plus`: on real data (BROAD) it is 4× more accurate than `afcf` (README).
     fn default() -> Self {
-        FilterKind::AfcfPlus
+        FilterKind(&REGISTRY[0])
+    }
+}
+
+impl PartialEq for FilterKind {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.name == other.0.name
+    }
+}
+
+impl Eq for FilterKind {}
+
+impl std::fmt::Debug for FilterKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.0.name)
     }
 }
 
 impl FilterKind {
-    pub const ALL: [FilterKind; 4] = [
-        FilterKind::Afcf,
-        FilterKind::Fcf,
-        FilterKind::Ekf,
-        FilterKind::AfcfPlus,
-    ];
+    /// Every registered filter.
+    pub fn all() -> impl Iterator<Item = FilterKind> {
+        REGISTRY.iter().map(FilterKind)
+    }
+
+    /// The filter registered as `name`.
+    pub fn named(name: &str) -> Option<FilterKind> {
+        FilterKind::all().find(|k| k.name() == name)
+    }
 
     pub fn name(self) -> &'static str {
-        match self {
-            FilterKind::Afcf => "afcf",
-            FilterKind::Fcf => "fcf",
-            FilterKind::Ekf => "ekf",
-            FilterKind::AfcfPlus => "afcf-plus",
-        }
+        self.0.name
+    }
+
+    pub fn entry(self) -> &'static Entry {
+        self.0
     }
 
     /// The filter with its default parameters.
-    pub fn build(self) -> Box<dyn AttitudeFilter + Send> {
-        self.build_with(
-            afcf::Params::default(),
-            ekf::Params::default(),
-            plus::Params::default(),
-        )
-        .expect("default parameters are valid")
+    pub fn build(self) -> BoxedFilter {
+        (self.0.build)(None).expect("default parameters are valid")
     }
 
-    /// The filter with the given AFCF/FCF, EKF or afcf-plus parameters (the others are
-    /// unused).
-    pub fn build_with(
-        self,
-        ap: afcf::Params,
-        ep: ekf::Params,
-        pp: plus::Params,
-    ) -> Result<Box<dyn AttitudeFilter + Send>, ParamError> {
-        Ok(match self {
-            FilterKind::Afcf => Box::new(Afcf::new(ap)?),
-            FilterKind::Fcf => Box::new(Afcf::new(ap.fcf())?),
-            FilterKind::Ekf => Box::new(Ekf::new(ep)?),
-            FilterKind::AfcfPlus => Box::new(plus::AfcfPlus::new(pp)?),
+    /// The filter with `params` as its table (a filter's `Params`, or any struct with its
+    /// keys), for the tools that set parameters in code.
+    pub fn build_with(self, params: &impl serde::Serialize) -> Result<BoxedFilter, TableError> {
+        let table = toml::Value::try_from(params)
+            .map_err(|e| TableError::Keys(Box::new(serde::de::Error::custom(e))))?;
+        (self.0.build)(Some(&table))
+    }
+
+    /// The filter with the parameters of `file`'s table (defaults without one).
+    pub fn build_from(self, file: &ParamsFile) -> Result<BoxedFilter, ParamsError> {
+        let table = self.0.table;
+        (self.0.build)(file.tables.get(table)).map_err(|error| ParamsError::Table {
+            path: file.path.clone(),
+            table,
+            error,
         })
+    }
+
+    /// clap's parser for `--filter`: the registered names, each with its description.
+    pub fn parser() -> impl clap::builder::TypedValueParser<Value = FilterKind> {
+        use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+        PossibleValuesParser::new(
+            REGISTRY
+                .iter()
+                .map(|e| PossibleValue::new(e.name).help(e.about)),
+        )
+        .map(|name| FilterKind::named(&name).expect("a registered name"))
+    }
+}
+
+/// A parameters file, every table checked.
+#[derive(Default)]
+pub struct ParamsFile {
+    path: Option<PathBuf>,
+    tables: toml::Table,
+}
+
+impl ParamsFile {
+    /// Reads `path` and checks every table by building its filters: a bad value is an error
+    /// whichever filter runs today.
+    pub fn load(path: &Path) -> Result<ParamsFile, ParamsError> {
+        let text = std::fs::read_to_string(path).map_err(|error| ParamsError::Read {
+            path: path.into(),
+            error,
+        })?;
+        let file = ParamsFile {
+            path: Some(path.into()),
+            tables: toml::from_str(&text).map_err(|error| ParamsError::Toml {
+                path: path.into(),
+                error: Box::new(error),
+            })?,
+        };
+        if let Some(t) = file
+            .tables
+            .keys()
+            .find(|t| !tables().any(|k| k == t.as_str()))
+        {
+            return Err(ParamsError::UnknownTable {
+                path: path.into(),
+                table: t.clone(),
+            });
+        }
+        for k in FilterKind::all() {
+            k.build_from(&file)?;
+        }
+        Ok(file)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_name_is_registered_once_and_builds_with_its_defaults() {
+        let names: Vec<&str> = FilterKind::all().map(FilterKind::name).collect();
+        for (i, n) in names.iter().enumerate() {
+            assert!(!names[..i].contains(n), "{n} twice");
+            assert_eq!(FilterKind::named(n).unwrap().name(), *n);
+            FilterKind::named(n).unwrap().build();
+        }
+        assert_eq!(FilterKind::default().name(), "afcf-plus");
+    }
+
+    #[test]
+    fn a_table_no_filter_reads_is_refused_with_the_tables_there_are() {
+        let p = std::env::temp_dir().join(format!("margbus-params-{}.toml", std::process::id()));
+        std::fs::write(&p, "[afcf_plus]\ntau_acc_s = 5.0\n").unwrap();
+        let e = ParamsFile::load(&p).err().expect("refused").to_string();
+        std::fs::remove_file(&p).unwrap();
+        assert!(
+            e.contains("[afcf_plus] is no filter's table") && e.contains("afcf-plus, afcf, ekf"),
+            "{e}"
+        );
     }
 }

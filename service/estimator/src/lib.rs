@@ -11,7 +11,7 @@
 #![allow(rustdoc::invalid_html_tags)]
 pub mod filter;
 
-pub use filter::FilterKind;
+pub use filter::{BoxedFilter, FilterKind, ParamsError, ParamsFile, REGISTRY};
 
 use clap::Parser;
 use margbus_filters::{AttitudeFilter, Vec3};
@@ -37,7 +37,7 @@ use margbus_runtime::wait::Waiter;
 pub struct Cli {
     #[arg(long, default_value = "margbus")]
     pub domain: String,
-    #[arg(long, value_enum, default_value_t = FilterKind::default())]
+    #[arg(long, value_parser = FilterKind::parser(), default_value = FilterKind::default().name())]
     pub filter: FilterKind,
     /// Service name suffix: publishes on margbus/attitude/<name> (default: the filter's name).
     #[arg(long)]
@@ -67,9 +67,9 @@ pub struct Cli {
     /// Print a latency table every this many seconds (0: only at exit).
     #[arg(long, default_value_t = 5.0)]
     pub report_every_s: f64,
-    /// Filter parameters: a TOML file with an `[afcf]` table (AFCF and FCF), an `[ekf]` and/or
-    /// an `[afcf-plus]` table, keys as in `margbus_filters::afcf::Params` / `ekf::Params` /
-    /// `plus::Params`; missing keys keep their defaults.
+    /// Filter parameters: a TOML file with a table per filter (`[afcf-plus]`, `[afcf]` for
+    /// AFCF and FCF, `[ekf]`), keys as in the filter's `Params` (`margbus_filters::plus`,
+    /// `afcf`, `ekf`); missing keys keep their defaults.
     #[arg(long)]
     pub filter_params: Option<PathBuf>,
 }
@@ -80,50 +80,16 @@ impl margbus_runtime::process::ProcessArgs for Cli {
     }
 }
 
-/// The filter-parameter file.
-#[derive(serde::Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct ParamsFile {
-    afcf: Option<margbus_filters::afcf::Params>,
-    ekf: Option<margbus_filters::ekf::Params>,
-    #[serde(rename = "afcf-plus")]
-    afcf_plus: Option<margbus_filters::plus::Params>,
-}
-
-/// Builds the chosen filter with the parameters of `file` (defaults without one).
+/// Builds the chosen filter with the parameters of `file` (defaults without one); every
+/// table of the file is checked, whichever filter is chosen.
 pub fn build_filter(
     kind: FilterKind,
     file: Option<&std::path::Path>,
-) -> Result<Box<dyn AttitudeFilter + Send>, String> {
-    let pf = match file {
-        None => ParamsFile::default(),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-            toml::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?
-        }
-    };
-    let where_ = file
-        .map(|p| format!("{}: ", p.display()))
-        .unwrap_or_default();
-    // every table in the file is checked, also those of the filters not chosen: a bad value
-    // is an error whichever filter runs today
-    let check = |r: Result<(), margbus_filters::ParamError>| r.map_err(|e| format!("{where_}{e}"));
-    if let Some(p) = &pf.afcf {
-        check(p.validate())?;
+) -> Result<BoxedFilter, ParamsError> {
+    match file {
+        None => Ok(kind.build()),
+        Some(p) => kind.build_from(&ParamsFile::load(p)?),
     }
-    if let Some(p) = &pf.ekf {
-        check(p.validate())?;
-    }
-    if let Some(p) = &pf.afcf_plus {
-        check(p.validate())?;
-    }
-    kind.build_with(
-        pf.afcf.unwrap_or_default(),
-        pf.ekf.unwrap_or_default(),
-        pf.afcf_plus.unwrap_or_default(),
-    )
-    .map_err(|e| format!("{where_}{e}"))
 }
 
 /// The latency stages this process measures (ARCHITECTURE.md).
@@ -206,7 +172,7 @@ impl Processor {
     /// sample, 3.9° from a 1 s window, over 387 restart times while swinging). `None`
     /// without usable history.
     fn warm_mean(&self, s: &MargSample) -> Option<(Vec3, Vec3)> {
-        use margbus_filters::afcf::{propagate, GyroMode};
+        use margbus_filters::quat::{propagate, GyroMode};
         let fin = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
         // a magnetometer at its own rate leaves most samples without a field: the field is
         // averaged over the samples that have one
@@ -350,7 +316,8 @@ impl Processor {
 
 /// Runs the estimator until SIGINT/SIGTERM or `--seconds`.
 pub fn run(cli: Cli) -> Result<(), String> {
-    let filter = build_filter(cli.filter, cli.filter_params.as_deref())?;
+    let filter =
+        build_filter(cli.filter, cli.filter_params.as_deref()).map_err(|e| e.to_string())?;
     run_with(cli, filter, None)
 }
 

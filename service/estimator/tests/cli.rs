@@ -46,25 +46,47 @@ fn bad_values_are_refused_with_exit_code_2() {
 fn filter_parameters_come_from_toml_and_bad_ones_are_named() {
     let dir = std::env::temp_dir().join(format!("margbus-fp-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
+    use margbus_estimator::filter::TableError;
+    use margbus_estimator::{build_filter, FilterKind, ParamsError};
+    let afcf = FilterKind::named("afcf").unwrap();
     let run = |text: &str| {
         let p = dir.join("p.toml");
         std::fs::write(&p, text).unwrap();
-        margbus_estimator::build_filter(margbus_estimator::FilterKind::Afcf, Some(&p)).map(|_| ())
+        build_filter(afcf, Some(&p)).map(|_| ())
     };
     assert!(run("[afcf]\nmu_a0 = 0.02\n").is_ok());
     let e = run("[afcf]\nmu_a = 0.02\n").unwrap_err();
-    assert!(e.contains("mu_a"), "{e}");
+    assert!(
+        matches!(
+            e,
+            ParamsError::Table {
+                table: "afcf",
+                error: TableError::Keys(_),
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("mu_a"), "{e}");
     let e = run("[afcf]\nmu_a0 = 2.0\n").unwrap_err();
-    assert!(e.contains("`mu_a0` must be in (0, 1]"), "{e}");
+    assert!(
+        matches!(&e, ParamsError::Table { error: TableError::Value(v), .. } if v.key == "mu_a0"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("`mu_a0` must be in (0, 1]"), "{e}");
+    assert!(e.to_string().contains("p.toml: [afcf]"), "{e}");
     let e = run("[kalman]\n").unwrap_err();
-    assert!(e.contains("kalman"), "{e}");
-    // the [ekf] table is checked when the EKF is built
-    let p = dir.join("e.toml");
-    std::fs::write(&p, "[ekf]\nsigma_acc = -1\n").unwrap();
-    let e = margbus_estimator::build_filter(margbus_estimator::FilterKind::Ekf, Some(&p))
-        .map(|_| ())
-        .unwrap_err();
-    assert!(e.contains("`sigma_acc` must be finite and > 0"), "{e}");
+    assert!(
+        matches!(&e, ParamsError::UnknownTable { table, .. } if table == "kalman"),
+        "{e}"
+    );
+    // the [ekf] table is checked whichever filter is built
+    let e = run("[ekf]\nsigma_acc = -1\n").unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("[ekf] parameter `sigma_acc` must be finite and > 0"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -36,7 +36,7 @@ fn every_example_config_is_accepted() {
 #[test]
 fn the_example_filter_parameters_build_every_filter() {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy/config/filter-params.toml");
-    for kind in margbus_estimator::FilterKind::ALL {
+    for kind in margbus_estimator::FilterKind::all() {
         margbus_estimator::build_filter(kind, Some(&p)).unwrap_or_else(|e| panic!("{kind:?}: {e}"));
     }
 }
