@@ -16,6 +16,7 @@
 //!   space returns. Nothing here blocks: the logger's subscriptions overflow safely.
 
 use margbus_msg::{Attitude, MargSample};
+use margbus_runtime::error::{Action, Error};
 use margbus_runtime::flightlog::{self as fl, AttitudeRecord, MargRecord};
 use prost::Message;
 use std::cell::Cell;
@@ -132,11 +133,10 @@ fn segment_index(p: &Path) -> Option<u32> {
 
 impl Recorder {
     /// Opens the first segment of this run in `cfg.dir` (after any segments already there).
-    pub fn open(cfg: Config, now_ns: u64) -> Result<Self, String> {
-        std::fs::create_dir_all(&cfg.dir)
-            .map_err(|e| format!("cannot create {}: {e}", cfg.dir.display()))?;
+    pub fn open(cfg: Config, now_ns: u64) -> Result<Self, Error> {
+        std::fs::create_dir_all(&cfg.dir).map_err(|e| Error::file(&cfg.dir, Action::Create, e))?;
         let mut closed: Vec<(u32, PathBuf, u64)> = std::fs::read_dir(&cfg.dir)
-            .map_err(|e| format!("cannot read {}: {e}", cfg.dir.display()))?
+            .map_err(|e| Error::file(&cfg.dir, Action::Read, e))?
             .filter_map(|e| e.ok())
             .filter_map(|e| {
                 let p = e.path();
@@ -163,7 +163,7 @@ impl Recorder {
             // configuration error, not a full disk
             let seg = r
                 .new_segment(now_ns)
-                .map_err(|e| format!("flight log: {e}"))?;
+                .map_err(|e| Error::content(&r.cfg.dir, format!("flight log: {e}")))?;
             r.seg = Some(seg);
         }
         Ok(r)

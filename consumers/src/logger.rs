@@ -137,9 +137,10 @@ pub struct LineFile {
 }
 
 impl LineFile {
-    pub fn create(path: &std::path::Path) -> Result<Self, String> {
+    pub fn create(path: &std::path::Path) -> Result<Self, margbus_runtime::Error> {
+        use margbus_runtime::error::{Action, Error};
         Ok(LineFile {
-            f: File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?,
+            f: File::create(path).map_err(|e| Error::file(path, Action::Create, e))?,
             buf: Vec::with_capacity(1 << 16),
         })
     }

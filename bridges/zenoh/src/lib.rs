@@ -36,6 +36,7 @@ use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
 use margbus_msg::{ActuatorCommand, Attitude, MargSample, Topic};
 use margbus_runtime::stats::Stage;
 use margbus_runtime::summary::{self, Summary};
+use margbus_runtime::Error;
 use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
 use std::fmt::Debug;
 use std::path::PathBuf;
@@ -228,7 +229,7 @@ pub enum Kind {
 
 /// `marg`, `actuator` or `attitude/<name>` (the estimator name as the ABI allows it: 1–16
 /// bytes of letters, digits, `-` and `_`).
-pub fn topic_kind(t: &str) -> Result<Kind, String> {
+pub fn topic_kind(t: &str) -> Result<Kind, Error> {
     match t {
         "marg" => Ok(Kind::Marg),
         "actuator" => Ok(Kind::Actuator),
@@ -240,9 +241,11 @@ pub fn topic_kind(t: &str) -> Result<Kind, String> {
             {
                 Ok(Kind::Attitude)
             }
-            _ => Err(format!(
-                "topic `{t}`: expected `marg`, `actuator` or `attitude/<name>` (name: 1-16 \
-                 letters, digits, - or _)"
+            _ => Err(Error::value(
+                "topic",
+                format!("`{t}`"),
+                "expected `marg`, `actuator` or `attitude/<name>` (name: 1-16 letters, digits, \
+                 - or _)",
             )),
         },
     }
@@ -270,20 +273,21 @@ pub struct Export {
 }
 
 /// `TOPIC[@HZ]`.
-pub fn parse_export(s: &str) -> Result<Export, String> {
+pub fn parse_export(s: &str) -> Result<Export, Error> {
+    let bad = |why: String| Error::value("--export", s, why);
     let (topic, hz) = match s.split_once('@') {
         Some((t, r)) => {
             let hz: f64 = r
                 .parse()
-                .map_err(|_| format!("--export {s}: `{r}` is not a rate in Hz"))?;
+                .map_err(|_| bad(format!("`{r}` is not a rate in Hz")))?;
             if !(hz > 0.0 && hz <= 10_000.0) {
-                return Err(format!("--export {s}: the rate must be in (0, 10000] Hz"));
+                return Err(bad("the rate must be in (0, 10000] Hz".into()));
             }
             (t, Some(hz))
         }
         None => (s, None),
     };
-    let kind = topic_kind(topic).map_err(|e| format!("--export {s}: {e}"))?;
+    let kind = topic_kind(topic).map_err(|e| bad(e.to_string()))?;
     Ok(Export {
         topic: topic.into(),
         kind,
@@ -301,22 +305,23 @@ pub struct Import {
 }
 
 /// `HOST/TOPIC[=LOCAL]`.
-pub fn parse_import(s: &str) -> Result<Import, String> {
+pub fn parse_import(s: &str) -> Result<Import, Error> {
+    let bad = |why: String| Error::value("--import", s, why);
     let (remote, local) = match s.split_once('=') {
         Some((r, l)) => (r, Some(l)),
         None => (s, None),
     };
     let (host, topic) = remote
         .split_once('/')
-        .ok_or_else(|| format!("--import {s}: expected HOST/TOPIC[=LOCAL]"))?;
-    host_ok(host).map_err(|e| format!("--import {s}: {e}"))?;
-    let kind = topic_kind(topic).map_err(|e| format!("--import {s}: {e}"))?;
+        .ok_or_else(|| bad("expected HOST/TOPIC[=LOCAL]".into()))?;
+    host_ok(host).map_err(bad)?;
+    let kind = topic_kind(topic).map_err(|e| bad(e.to_string()))?;
     let local = local.unwrap_or(topic);
-    let lkind = topic_kind(local).map_err(|e| format!("--import {s}: {e}"))?;
+    let lkind = topic_kind(local).map_err(|e| bad(e.to_string()))?;
     if lkind != kind {
-        return Err(format!(
-            "--import {s}: `{topic}` and `{local}` carry different payloads"
-        ));
+        return Err(bad(format!(
+            "`{topic}` and `{local}` carry different payloads"
+        )));
     }
     Ok(Import {
         host: host.into(),

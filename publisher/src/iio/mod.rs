@@ -107,9 +107,14 @@ pub struct IioArgs {
 
 /// The body-from-board rotation `--board-to-body` describes: a signed permutation with
 /// determinant +1 (the 24 orientations).
-pub fn parse_board_to_body(s: &str) -> Result<device::Matrix, String> {
-    let bad =
-        |why: &str| format!("--board-to-body `{s}`: {why} (e.g. `x,y,z`, `y,x,-z`, `-x,-y,z`)");
+pub fn parse_board_to_body(s: &str) -> Result<device::Matrix, margbus_runtime::Error> {
+    let bad = |why: &str| {
+        margbus_runtime::Error::value(
+            "--board-to-body",
+            format!("`{s}`"),
+            format!("{why} (e.g. `x,y,z`, `y,x,-z`, `-x,-y,z`)"),
+        )
+    };
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     if parts.len() != 3 {
         return Err(bad("three comma-separated axes"));
@@ -771,10 +776,16 @@ mod tests {
         assert_eq!(parse_board_to_body("x,y,z").unwrap(), device::IDENTITY);
         let m = parse_board_to_body("y,x,-z").unwrap();
         assert_eq!(device::apply(&m, [1.0, 2.0, 3.0]), [2.0, 1.0, -3.0]);
-        assert!(parse_board_to_body("x,y,-z")
+        let mirror = parse_board_to_body("x,y,-z").unwrap_err();
+        assert!(
+            matches!(&mirror, margbus_runtime::Error::Value { what, why, .. }
+                if what == "--board-to-body" && why.contains("mirror")),
+            "{mirror}"
+        );
+        assert!(parse_board_to_body("x,x,z")
             .unwrap_err()
-            .contains("mirror"));
-        assert!(parse_board_to_body("x,x,z").unwrap_err().contains("once"));
+            .to_string()
+            .contains("once"));
         assert!(parse_board_to_body("x,y").is_err());
         assert!(parse_board_to_body("x,y,w").is_err());
         let mut n = 0;

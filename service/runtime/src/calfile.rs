@@ -2,6 +2,7 @@
 //! (TOML, versioned). Matrices are rows (`k[0]` is the first row), so the file reads as the
 //! math: `f = K raw − B`, `w = w_raw − gyro_bias`, `h = W (raw − c)`.
 
+use crate::error::{Action, Error};
 use serde::{Deserialize, Serialize};
 
 /// The format version this build reads and writes.
@@ -69,16 +70,16 @@ fn mat(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
 
 impl CalibrationFile {
     /// Reads and checks a file: version, finite values, invertible-looking matrices.
-    pub fn load(path: &std::path::Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        let f: CalibrationFile =
-            toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn load(path: &std::path::Path) -> Result<Self, Error> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, Action::Read, e))?;
+        let f: CalibrationFile = toml::from_str(&text).map_err(|e| Error::content(path, e))?;
         if f.version != CALIBRATION_FILE_VERSION {
-            return Err(format!(
-                "{}: calibration file version {} (this build reads {CALIBRATION_FILE_VERSION})",
-                path.display(),
-                f.version
+            return Err(Error::content(
+                path,
+                format!(
+                    "calibration file version {} (this build reads {CALIBRATION_FILE_VERSION})",
+                    f.version
+                ),
             ));
         }
         let all = f
@@ -92,20 +93,20 @@ impl CalibrationFile {
             .chain(&f.mag.c)
             .chain([&f.mag.m0]);
         if all.into_iter().any(|v| !v.is_finite()) {
-            return Err(format!("{}: a value is not finite", path.display()));
+            return Err(Error::content(path, "a value is not finite"));
         }
         if f.mag.m0 <= 0.0 {
-            return Err(format!("{}: mag.m0 must be > 0", path.display()));
+            return Err(Error::content(path, "mag.m0 must be > 0"));
         }
         Ok(f)
     }
 
-    pub fn save(&self, path: &std::path::Path) -> Result<(), String> {
-        let text = toml::to_string(self).map_err(|e| e.to_string())?;
+    pub fn save(&self, path: &std::path::Path) -> Result<(), Error> {
+        let text = toml::to_string(self).map_err(|e| Error::content(path, e))?;
         let header = "# margbus sensor calibration (margbus calibrate). f = K raw - B,\n\
                       # w = w_raw - gyro.bias_rad_s, h = W (raw - c); matrices are rows.\n";
         std::fs::write(path, format!("{header}{text}"))
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))
+            .map_err(|e| Error::file(path, Action::Write, e))
     }
 
     /// Corrected (gyro, specific force, field) from raw readings.

@@ -80,7 +80,6 @@ fn table_args(
     cmd: &Command,
     table: &toml::Table,
     given: &[String],
-    file: &str,
     section: &str,
 ) -> Result<TableArgs, String> {
     let known = long_names(cmd);
@@ -98,7 +97,7 @@ fn table_args(
         }
         if !known.contains(&key) {
             return Err(format!(
-                "{file}: unknown key `{k}`{section}; accepted keys: {}{}",
+                "unknown key `{k}`{section}; accepted keys: {}{}",
                 known
                     .iter()
                     .map(|n| n.replace('-', "_"))
@@ -202,7 +201,8 @@ pub fn parse_from<T: clap::CommandFactory + FromArgMatches>(argv: Vec<OsString>)
 /// [`parse`] on explicit arguments (tests). `Err` carries the message.
 pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
     argv: Vec<OsString>,
-) -> Result<T, String> {
+) -> Result<T, crate::Error> {
+    use crate::error::{Action, Error};
     let cmd = add_own_args(T::command());
     // first pass: only to find --config and what the command line sets; the subcommand may
     // still come from the file
@@ -217,16 +217,17 @@ pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
         let skip = |_: &Command| false;
         match crate::docs::write(cmd, std::path::Path::new(dir), skip) {
             Ok(files) => files.iter().for_each(|f| println!("{}", f.display())),
-            Err(e) => return Err(e.to_string()),
+            Err(e) => return Err(Error::value("--generate-docs", dir, e)),
         }
         std::process::exit(0);
     }
     let mut argv = argv;
     if let Some(file) = first.get_one::<String>("config") {
-        let text = std::fs::read_to_string(file).map_err(|e| format!("cannot read {file}: {e}"))?;
-        let table: toml::Table = text.parse().map_err(|e| format!("{file}: {e}"))?;
+        let text = std::fs::read_to_string(file).map_err(|e| Error::file(file, Action::Read, e))?;
+        let table: toml::Table = text.parse().map_err(|e| Error::content(file, e))?;
         let given = given_on_cli(&cmd, &first);
-        let (top, sub) = table_args(&cmd, &table, &given, file, "")?;
+        let (top, sub) =
+            table_args(&cmd, &table, &given, "").map_err(|e| Error::content(file, e))?;
         // top-level flags go right after the program name, subcommand flags after its name
         let mut new: Vec<OsString> = vec![argv[0].clone()];
         new.extend(top);
@@ -237,7 +238,8 @@ pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
                 new.extend(rest);
                 new.push(name.clone().into());
                 let sc = cmd.find_subcommand(&name).expect("listed");
-                let (args, _) = table_args(sc, &t, &[], file, &format!(" in [{name}]"))?;
+                let (args, _) = table_args(sc, &t, &[], &format!(" in [{name}]"))
+                    .map_err(|e| Error::content(file, e))?;
                 new.extend(args);
             }
             (Some((name, t)), Some(cli)) if name == cli => {
@@ -249,7 +251,8 @@ pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
                     .position(|a| a.to_str() == Some(name.as_str()))
                     .expect("subcommand in argv");
                 new.extend(rest[..=pos].iter().cloned());
-                let (args, _) = table_args(sc, &t, &given, file, &format!(" in [{name}]"))?;
+                let (args, _) = table_args(sc, &t, &given, &format!(" in [{name}]"))
+                    .map_err(|e| Error::content(file, e))?;
                 new.extend(args);
                 new.extend(rest[pos + 1..].iter().cloned());
             }
@@ -265,5 +268,5 @@ pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
         print_toml(&cmd, &m, None);
         std::process::exit(0);
     }
-    T::from_arg_matches(&m).map_err(|e| e.to_string())
+    T::from_arg_matches(&m).map_err(|e| Error::value("the command line", "", e))
 }

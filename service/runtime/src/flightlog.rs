@@ -156,10 +156,15 @@ impl MargRecord {
     }
 
     /// The sample, or what is wrong with the record.
-    pub fn to_sample(&self) -> Result<MargSample, String> {
-        fn arr<const N: usize>(v: &[f64], what: &str) -> Result<[f64; N], String> {
-            v.try_into()
-                .map_err(|_| format!("{what} has {} values, not {N}", v.len()))
+    pub fn to_sample(&self) -> Result<MargSample, crate::Error> {
+        fn arr<const N: usize>(v: &[f64], what: &str) -> Result<[f64; N], crate::Error> {
+            v.try_into().map_err(|_| {
+                crate::Error::value(
+                    format!("MargSample.{what}"),
+                    "",
+                    format!("{} values, not {N}", v.len()),
+                )
+            })
         }
         Ok(MargSample {
             seq: self.seq,
@@ -396,7 +401,7 @@ pub fn read_samples(path: &Path) -> Result<Samples, FlightLogError> {
             r.to_sample().map_err(|why| FlightLogError::BadRecord {
                 path: path.into(),
                 index,
-                why,
+                why: why.to_string(),
             })
         })
         .collect::<Result<_, _>>()?;

@@ -7,6 +7,7 @@
 //! * [`stats`]: HdrHistogram latency stages; [`summary`]: every process's summary file, typed.
 //! * [`cli_config`]: clap arguments that may also come from a TOML file.
 //! * [`calfile`]: the calibration file the ingest applies.
+//! * [`error`]: the library functions' errors, naming the file, argument or key.
 //! * [`child`]: child processes started, made ready (`READY`), stopped and reaped.
 //! * Domain clean-up: [`domain_resources`] and [`cleanup_domain`], so nothing of a domain stays
 //!   in `/dev/shm` after its processes exit.
@@ -19,6 +20,7 @@ pub mod calfile;
 pub mod child;
 pub mod cli_config;
 pub mod docs;
+pub mod error;
 pub mod flightlog;
 pub mod process;
 pub mod rt;
@@ -26,6 +28,7 @@ pub mod stats;
 pub mod summary;
 pub mod wait;
 
+pub use error::Error;
 use iceoryx2::prelude::*;
 use margbus_msg::{config_for_domain, OpenError};
 

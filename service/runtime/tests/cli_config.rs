@@ -56,7 +56,9 @@ fn the_file_sets_values_and_the_command_line_wins() {
 #[test]
 fn an_unknown_key_is_refused_by_name() {
     let f = file("b", "rate = 5\n");
-    let e = try_parse::<Cli>(args(&["--config", &f])).unwrap_err();
+    let e = try_parse::<Cli>(args(&["--config", &f]))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("unknown key `rate`") && e.contains("rate_hz"),
         "{e}"
@@ -71,13 +73,17 @@ fn a_subcommand_table_supplies_the_subcommand_and_its_flags() {
     let c: Cli = try_parse(args(&["--config", &f, "sim", "--seed", "9"])).unwrap();
     assert_eq!(c.source, Some(Source::Sim { seed: 9 }));
     let f = file("d", "[sim]\nsed = 7\n");
-    let e = try_parse::<Cli>(args(&["--config", &f])).unwrap_err();
+    let e = try_parse::<Cli>(args(&["--config", &f]))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("unknown key `sed` in [sim]"), "{e}");
 }
 
 #[test]
 fn a_missing_or_malformed_file_says_so() {
-    let e = try_parse::<Cli>(args(&["--config", "/nonexistent.toml"])).unwrap_err();
+    let e = try_parse::<Cli>(args(&["--config", "/nonexistent.toml"]))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("cannot read /nonexistent.toml"), "{e}");
     let f = file("e", "rate_hz = \n");
     assert!(try_parse::<Cli>(args(&["--config", &f])).is_err());

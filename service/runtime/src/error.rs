@@ -1,0 +1,122 @@
+//! The errors of margbus's library functions as values a caller can match on. Each one names
+//! what it is about: the file (and whether reading, writing or creating it failed), or the
+//! argument, key or field and the value refused. `Display` is the one line a process prints
+//! before it exits 2.
+//!
+//! A process's `run` still reports a `String`; `From<Error> for String` lets it use `?` on
+//! these.
+
+use std::path::PathBuf;
+
+/// What was being done to a file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Action {
+    Read,
+    Write,
+    Create,
+}
+
+/// A refused file, content or value.
+#[derive(Debug)]
+pub enum Error {
+    /// `path` could not be read, written or created.
+    File {
+        path: PathBuf,
+        action: Action,
+        error: std::io::Error,
+    },
+    /// `path` was read, but what it holds is refused: `why`.
+    Content { path: PathBuf, why: String },
+    /// `what` (an argument, a configuration key, a record's field) `value` is refused: `why`.
+    Value {
+        what: String,
+        value: String,
+        why: String,
+    },
+}
+
+impl Error {
+    pub fn file(path: impl Into<PathBuf>, action: Action, error: std::io::Error) -> Error {
+        Error::File {
+            path: path.into(),
+            action,
+            error,
+        }
+    }
+
+    pub fn content(path: impl Into<PathBuf>, why: impl ToString) -> Error {
+        Error::Content {
+            path: path.into(),
+            why: why.to_string(),
+        }
+    }
+
+    pub fn value(what: impl ToString, value: impl ToString, why: impl ToString) -> Error {
+        Error::Value {
+            what: what.to_string(),
+            value: value.to_string(),
+            why: why.to_string(),
+        }
+    }
+}
+
+impl std::fmt::Display for Error {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Error::File {
+                path,
+                action,
+                error,
+            } => {
+                let verb = match action {
+                    Action::Read => "read",
+                    Action::Write => "write",
+                    Action::Create => "create",
+                };
+                write!(f, "cannot {verb} {}: {error}", path.display())
+            }
+            Error::Content { path, why } => write!(f, "{}: {why}", path.display()),
+            Error::Value { what, value, why } if value.is_empty() => write!(f, "{what}: {why}"),
+            Error::Value { what, value, why } => write!(f, "{what} {value}: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Error::File { error, .. } => Some(error),
+            _ => None,
+        }
+    }
+}
+
+impl From<Error> for String {
+    fn from(e: Error) -> String {
+        e.to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_error_names_its_file_or_value() {
+        let e = Error::file(
+            "/x/cal.toml",
+            Action::Read,
+            std::io::Error::from(std::io::ErrorKind::NotFound),
+        );
+        assert!(
+            e.to_string().starts_with("cannot read /x/cal.toml: "),
+            "{e}"
+        );
+        assert!(std::error::Error::source(&e).is_some());
+        let e = Error::value("--export", "marg@0", "the rate must be in (0, 10000] Hz");
+        assert_eq!(
+            String::from(e),
+            "--export marg@0: the rate must be in (0, 10000] Hz"
+        );
+    }
+}
