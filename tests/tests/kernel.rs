@@ -260,8 +260,11 @@ fn every_sample_of_the_real_bmi160_and_ak8975_is_what_the_feeder_wrote() {
     assert!(m.fields > 0, "no field published");
     let set = read_json(&guest().join("settings.json"));
     for hz in [&set["imu_hz"], &set["magn_hz"]] {
-        let want = format!("\"rate_hz\":{:?}", hz.as_f64().unwrap());
-        assert!(rates.contains(&want), "{want} not in {rates}");
+        let want = hz.as_f64();
+        assert!(
+            s.rates_hz.iter().any(|r| r.rate_hz == want),
+            "{want:?} Hz not in {rates}"
+        );
     }
 }
 
