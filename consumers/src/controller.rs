@@ -273,14 +273,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
         wait: waiter.summary(),
         cpu: margbus_runtime::cpu_since(cpu0, wall0),
         realtime: rt,
-        latency_ns: [
-            ("attitude_publish_to_controller", &hop),
-            ("end_to_end", &e2e),
-            ("attitude_age_at_use", &age),
-        ]
-        .into_iter()
-        .map(|(k, s)| (k.to_string(), s.summary()))
-        .collect(),
+        // every stage, also one that recorded nothing (the age, before it engaged)
+        latency_ns: [&hop, &e2e, &age]
+            .into_iter()
+            .map(|s| (s.key(), s.summary()))
+            .collect(),
     };
     eprintln!(
         "margbus-controller: {received} attitudes, {:.1} ms in failsafe ({failsafe_entries} entries)",
@@ -288,12 +285,9 @@ pub fn run(cli: Cli) -> Result<(), String> {
     );
     if let Some(dir) = &cli.out {
         std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-        for (s, f) in [
-            (&hop, "attitude_publish_to_controller"),
-            (&e2e, "end_to_end"),
-        ] {
+        for s in [&hop, &e2e] {
             if s.count() > 0 {
-                s.write_hgrm(&dir.join(format!("{f}.hgrm")))
+                s.write_hgrm(&dir.join(format!("{}.hgrm", s.key())))
                     .map_err(|e| e.to_string())?;
             }
         }
