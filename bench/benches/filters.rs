@@ -1,36 +1,40 @@
 //! Per-update cost of margbus's filters and the peer crates a user would pick instead
 //! (ahrs Madgwick and Mahony, imu-fusion, vqf-rs), on the same recorded samples (BROAD trial
-//! 07, fast rotation, 20 000 samples looped) in one run, concrete types (no dynamic dispatch).
+//! 07, fast rotation, 20 000 samples looped) in one run, concrete types (no dynamic dispatch),
+//! and margbus's in f32 too.
 //! Prints a table of the medians and their ratios to AFCF and to VQF after criterion's own
 //! output.
 //! `cargo bench -p margbus-bench --bench filters`
 
 use criterion::{criterion_group, Criterion, Throughput};
 use margbus_bench::{data_dir, peers};
-use margbus_filters::{afcf, ekf, Afcf, AttitudeFilter, Ekf};
+use margbus_filters::{afcf, ekf, plus, Afcf, AfcfPlus, AttitudeFilter, Ekf, Real, Vec3};
 use margbus_publisher::Row;
 use std::hint::black_box;
 
-fn bench_one<F: AttitudeFilter>(
+fn bench_one<R: Real, F: AttitudeFilter<R>>(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     name: &str,
     mut f: F,
-    rows: &[Row],
+    rows: &[[Vec3<R>; 3]],
     dt: f64,
 ) {
     let mut k = 0;
+    let dt = R::c(dt);
     g.bench_function(name, |b| {
         b.iter(|| {
-            let r = &rows[k];
+            let [w, a, m] = &rows[k];
             k = if k + 1 == rows.len() { 0 } else { k + 1 };
-            black_box(f.update(
-                black_box(&r.gyro_rad_s),
-                black_box(&r.accel_m_s2),
-                black_box(&r.mag_ut),
-                dt,
-            ))
+            black_box(f.update(black_box(w), black_box(a), black_box(m), dt))
         })
     });
+}
+
+/// The rows' gyro, specific force and field in `R` (f32: as an f32 board would read them).
+fn inputs<R: Real>(rows: &[Row]) -> Vec<[Vec3<R>; 3]> {
+    rows.iter()
+        .map(|r| [r.gyro_rad_s.cast(), r.accel_m_s2.cast(), r.mag_ut.cast()])
+        .collect()
 }
 
 fn per_update(c: &mut Criterion) {
@@ -38,8 +42,10 @@ fn per_update(c: &mut Criterion) {
         &data_dir().join("broad/07_undisturbed_fast_rotation_B.csv"),
     )
     .expect("BROAD trial 07 in ../shared/data");
-    let rows = &rec.rows[..20_000.min(rec.rows.len())];
-    let dt = rows[1].t_s - rows[0].t_s;
+    let recorded = &rec.rows[..20_000.min(rec.rows.len())];
+    let dt = recorded[1].t_s - recorded[0].t_s;
+    let rows = &inputs::<f64>(recorded);
+    let rows32 = &inputs::<f32>(recorded);
     let mut g = c.benchmark_group("update");
     g.throughput(Throughput::Elements(1));
     bench_one(
@@ -83,6 +89,28 @@ fn per_update(c: &mut Criterion) {
         rows,
         dt,
     );
+    // the same sources in single precision (the Cortex-M4F's, bench/cortex-m4)
+    bench_one(
+        &mut g,
+        "afcf-f32",
+        Afcf::<f32>::in_precision(afcf::Params::default()).unwrap(),
+        rows32,
+        dt,
+    );
+    bench_one(
+        &mut g,
+        "ekf-f32",
+        Ekf::<f32>::in_precision(ekf::Params::default()).unwrap(),
+        rows32,
+        dt,
+    );
+    bench_one(
+        &mut g,
+        "afcf-plus-f32",
+        AfcfPlus::<f32>::in_precision(plus::Params::default()).unwrap(),
+        rows32,
+        dt,
+    );
     bench_one(&mut g, "madgwick", peers::Madgwick::new(dt), rows, dt);
     bench_one(&mut g, "mahony", peers::Mahony::new(dt), rows, dt);
     bench_one(&mut g, "fusion", peers::Fusion::new(dt), rows, dt);
@@ -112,6 +140,9 @@ fn table() {
         "ekf",
         "afcf-plus",
         "afcf-plus-every-sample",
+        "afcf-f32",
+        "ekf-f32",
+        "afcf-plus-f32",
         "madgwick",
         "mahony",
         "fusion",

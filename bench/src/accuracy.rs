@@ -44,11 +44,15 @@ pub fn recordings(dir: &Path, select: &[String]) -> Result<Vec<PathBuf>, String>
     Ok(v)
 }
 
-/// A margbus filter or a peer, by name, for sample period `dt`.
+/// A margbus filter (in f32 with the suffix `@f32`) or a peer, by name, for sample period `dt`.
 pub fn build(
     filter: &str,
     dt: f64,
 ) -> Result<Box<dyn margbus_filters::AttitudeFilter + Send>, String> {
+    if let Some(name) = filter.strip_suffix(crate::single::SUFFIX) {
+        return crate::single::build(name)
+            .ok_or_else(|| format!("`{filter}`: only afcf-plus, afcf, fcf and ekf run in f32"));
+    }
     match FilterKind::named(filter) {
         Some(k) => Ok(k.build()),
         None => peers::build(filter, dt).ok_or_else(|| {

@@ -10,6 +10,7 @@ pub mod latency;
 pub mod peers;
 pub mod plot;
 pub mod simeval;
+pub mod single;
 pub mod soak;
 
 use std::path::PathBuf;

@@ -1,21 +1,19 @@
-//! The filter core on a Cortex-M4F, as the seed paper ran it: the golden AFCF vectors
-//! (`golden_100hz.csv`, 301 samples at 100 Hz) through `margbus-filters` built for
-//! `thumbv7em-none-eabihf`, checked against the reference quaternions, on qemu's
-//! `mps2-an386` machine. Output and the exit status go through semihosting. With qemu's
-//! `-icount shift=0` (one instruction per virtual nanosecond) SysTick's count gives the
-//! instructions per update.
+//! The filter core on a Cortex-M4F, as the seed paper ran it: AFCF, afcf-plus and the EKF
+//! of `margbus-filters`, each in f32 (the M4F's FPU) and in f64 (software floating point),
+//! built for `thumbv7em-none-eabihf` and run on qemu's `mps2-an386` machine. The golden AFCF
+//! vectors (`golden_100hz.csv`, 301 samples at 100 Hz) are checked in both precisions;
+//! afcf-plus and the EKF must give unit quaternions and agree across precisions. Output and
+//! the exit status go through semihosting. With qemu's `-icount shift=0` (one instruction per
+//! virtual nanosecond) SysTick's count gives the instructions per update; each measured loop
+//! starts with a call of [`mark`], so that an execution trace splits into the loops
+//! (`bench/cortex-m4/cycles.py` turns it into cycles).
 //!
 //! No runtime crate: the vector table and the reset handler are the few lines below.
 #![no_std]
 #![no_main]
 
 use core::fmt::Write;
-#[cfg(feature = "afcf")]
-use margbus_filters::afcf::{Afcf, Params};
-#[cfg(feature = "plus")]
-use margbus_filters::plus::{self, AfcfPlus};
-#[allow(unused_imports)]
-use margbus_filters::{AttitudeFilter, Quat, Vec3};
+use margbus_filters::{afcf, ekf, plus, Afcf, AfcfPlus, AttitudeFilter, Ekf, Real, Vec3};
 
 /// Rows of (gyro, force, field, AFCF reference q) as f64, from build.rs.
 static GOLDEN: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/golden.bin"));
@@ -150,7 +148,14 @@ unsafe extern "C" fn fault() -> ! {
     exit(false)
 }
 
-#[cfg_attr(not(any(feature = "afcf", feature = "plus")), allow(dead_code))]
+/// Where a measured loop starts (`phase` > 0) and ends (0): the trace's phase boundaries. Never inlined, so it has one
+/// address; `black_box` keeps the call.
+#[inline(never)]
+#[no_mangle]
+pub extern "C" fn mark(phase: u32) {
+    core::hint::black_box(phase);
+}
+
 fn ticks_per_update(run: &mut dyn FnMut(usize), n: usize) -> u32 {
     systick_start();
     let t0 = systick_now();
@@ -180,30 +185,100 @@ fn calibration_ticks() -> u32 {
     t0.wrapping_sub(t1) & 0x00FF_FFFF
 }
 
-/// One update of `f` with a golden row's gyro, specific force and field.
-#[cfg_attr(not(any(feature = "afcf", feature = "plus")), allow(dead_code))]
-fn update(f: &mut dyn AttitudeFilter, r: &[f64; COLS], dt: f64) -> margbus_filters::Estimate {
-    f.update(
-        &Vec3::new(r[0], r[1], r[2]),
-        &Vec3::new(r[3], r[4], r[5]),
-        &Vec3::new(r[6], r[7], r[8]),
-        dt,
-    )
+/// A golden row's gyro, specific force and field, in `R`.
+fn inputs<R: Real>(r: &[f64; COLS]) -> [Vec3<R>; 3] {
+    let v = |i: usize| Vec3::new(R::c(r[i]), R::c(r[i + 1]), R::c(r[i + 2]));
+    [v(0), v(3), v(6)]
 }
 
-/// SysTick ticks for 256 updates of `f` over the first 16 golden rows at interval `dt`,
-/// after 64 updates that take it past its start.
-#[cfg_attr(not(any(feature = "afcf", feature = "plus")), allow(dead_code))]
-fn cost(f: &mut dyn AttitudeFilter, dt: f64) -> u32 {
-    let rows: [[f64; COLS]; 16] = core::array::from_fn(row);
+/// Updates measured per loop, after [`WARM`] that take each filter past its start. The `mix`
+/// build, which qemu traces instruction by instruction for the cycle estimate, measures 40
+/// (one slow period of afcf-plus at 2 kHz) after 8, and the EKF 8 after 8.
+const UPDATES: usize = if cfg!(feature = "mix") { 40 } else { 256 };
+const WARM: usize = if cfg!(feature = "mix") { 8 } else { 64 };
+const EKF_UPDATES: usize = if cfg!(feature = "mix") { 8 } else { 256 };
+
+/// SysTick ticks for `n` updates of `f` over the first 16 golden rows at interval `dt`,
+/// after [`WARM`]; the loop is phase `phase` of a trace.
+fn cost<R: Real>(f: &mut dyn AttitudeFilter<R>, dt: f64, n: usize, phase: u32) -> u32 {
+    let rows: [[Vec3<R>; 3]; 16] = core::array::from_fn(|k| inputs(&row(k)));
+    let dt = R::c(dt);
     let mut step = |k: usize| {
-        core::hint::black_box(update(f, &rows[k % 16], dt));
+        let [w, a, m] = &rows[k % 16];
+        core::hint::black_box(f.update(w, a, m, dt));
     };
-    for k in 0..64 {
+    for k in 0..WARM {
         step(k);
     }
-    ticks_per_update(&mut step, 256)
+    mark(phase);
+    let t = ticks_per_update(&mut step, n);
+    mark(0);
+    t
 }
+
+/// The largest component difference from the golden AFCF quaternions, over all 301 rows.
+fn golden_afcf<R: Real>(n: usize) -> f64 {
+    let p = afcf::Params {
+        mu_a0: 0.01,
+        mu_m0: 0.01,
+        scale_with_dt: false,
+        ..afcf::Params::spec()
+    };
+    let Ok(mut f) = Afcf::<R>::in_precision(p) else {
+        exit(false)
+    };
+    let mut worst = 0.0f64;
+    for k in 0..n {
+        let r = row(k);
+        let [w, a, m] = inputs::<R>(&r);
+        let q = f.update(&w, &a, &m, R::c(0.01)).q.to_array();
+        for i in 0..4 {
+            let d = q[i].to_f64() - r[9 + i];
+            worst = worst.max(if d < 0.0 { -d } else { d });
+        }
+    }
+    worst
+}
+
+/// The 301 golden rows through `f` at 100 Hz: every output's `| |q|² − 1 |` (the largest), and
+/// its quaternions in f64, for the other precision to be compared with.
+fn outputs<R: Real>(f: &mut dyn AttitudeFilter<R>, q: &mut [[f64; 4]; 301]) -> f64 {
+    let mut worst = 0.0f64;
+    for (k, out) in q.iter_mut().enumerate() {
+        let [w, a, m] = inputs::<R>(&row(k));
+        let e = f.update(&w, &a, &m, R::c(0.01)).q;
+        let n2 = e.norm_squared().to_f64() - 1.0;
+        worst = worst.max(if n2 < 0.0 { -n2 } else { n2 });
+        *out = e.to_array().map(|x| x.to_f64());
+    }
+    worst
+}
+
+/// The largest angle (degrees) between two runs' quaternions, sign-blind.
+fn largest_angle(a: &[[f64; 4]; 301], b: &[[f64; 4]; 301]) -> f64 {
+    let mut worst = 0.0f64;
+    for (p, q) in a.iter().zip(b) {
+        let dot =
+            |a: &[f64; 4], b: &[f64; 4]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+        // normalised: an f32 quaternion's norm is 1 only to ~1e-7, which alone reads as 0.1°
+        let d = dot(p, q) / margbus_filters::math::sqrt(dot(p, p) * dot(q, q));
+        let d = if d < 0.0 { -d } else { d };
+        // 2 acos(d) ≈ 2 sqrt(2 (1 − d)) for d near 1 (no libm call needed for a check)
+        let x = if d < 1.0 { 2.0 * (1.0 - d) } else { 0.0 };
+        worst = worst.max(2.0 * margbus_filters::math::sqrt(x) * 180.0 / core::f64::consts::PI);
+    }
+    worst
+}
+
+/// Golden AFCF rows within this of the reference in f64 (the reference is f64 too).
+const GOLDEN_TOL_F64: f64 = 1e-9;
+/// ... and in f32: the filter's memory (1/μ = 100 samples at the golden gain 0.01) times
+/// 16 ulp of a component below 1 (2⁻²⁴ each) per update, 1e-4. An error the filter carries
+/// over from earlier samples decays by 1 − μ per sample, so rounding of up to 16 ulp per
+/// update adds up to at most 16 ulp / μ; the inputs' own rounding to f32 is within it.
+const GOLDEN_TOL_F32: f64 = 100.0 * 16.0 / 16_777_216.0;
+/// `| |q|² − 1 |` of every output: the filters' own numeric guard in each precision.
+const UNIT_TOL: [f64; 2] = [1e-9, 2e-5];
 
 fn main() -> ! {
     let mut c = Console {
@@ -211,7 +286,6 @@ fn main() -> ! {
         len: 0,
     };
     let n = GOLDEN.len() / (COLS * 8);
-    #[allow(unused_mut)]
     let mut ok = n == 301;
     let _ = writeln!(
         c,
@@ -219,56 +293,144 @@ fn main() -> ! {
     );
     let cal = calibration_ticks();
     let _ = writeln!(c, "calibration: 200000 instructions = {cal} SysTick ticks");
-    #[cfg(feature = "afcf")]
-    {
-        let p = Params {
-            mu_a0: 0.01,
-            mu_m0: 0.01,
-            scale_with_dt: false,
-            ..Params::spec()
-        };
-        let mut f = Afcf::new(p).unwrap_or_else(|_| exit(false));
-        let mut worst = 0.0f64;
-        for k in 0..n {
-            let r = row(k);
-            let e = update(&mut f, &r, 0.01);
-            let q = e.q.to_array();
-            for i in 0..4 {
-                let d = q[i] - r[9 + i];
-                worst = worst.max(if d < 0.0 { -d } else { d });
-            }
+    let mut phase = 0;
+    let mut next = || {
+        phase += 1;
+        phase
+    };
+    // the golden AFCF vectors in each precision
+    // (not in the traced build: the checks would be most of its trace)
+    if cfg!(all(feature = "afcf", not(feature = "mix"))) {
+        if cfg!(feature = "f64") {
+            ok &= golden(&mut c, "f64", golden_afcf::<f64>(n), GOLDEN_TOL_F64);
         }
-        ok &= worst <= 1e-9;
-        let _ = writeln!(c, "afcf: worst component difference {worst:e} (limit 1e-9)");
-        for dt in [0.01, 0.0005] {
-            f.reset();
-            let t = cost(&mut f, dt);
-            let _ = writeln!(c, "afcf: {t} SysTick ticks for 256 updates at dt {dt} s");
+        if cfg!(feature = "f32") {
+            ok &= golden(&mut c, "f32", golden_afcf::<f32>(n), GOLDEN_TOL_F32);
         }
     }
-    #[cfg(feature = "plus")]
-    {
-        let mut f = AfcfPlus::new(plus::Params::default()).unwrap_or_else(|_| exit(false));
-        let mut valid = true;
-        for k in 0..n {
-            let r = row(k);
-            let e = update(&mut f, &r, 0.01);
-            let q = e.q.to_array();
-            let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
-            valid &= (n2 - 1.0) * (n2 - 1.0) < 1e-18;
-        }
-        ok &= valid;
-        let _ = writeln!(c, "afcf-plus: {n} updates, every output unit: {valid}");
-        for dt in [0.01, 0.0005] {
-            f.reset();
-            let t = cost(&mut f, dt);
+    // afcf-plus and the EKF: unit outputs, and f32 within 0.02° of f64
+    if cfg!(all(feature = "f32", feature = "f64", not(feature = "mix"))) {
+        let mut q64 = [[0.0; 4]; 301];
+        let mut q32 = [[0.0; 4]; 301];
+        for name in ["afcf-plus", "ekf"] {
+            let (n64, n32) = match name {
+                "afcf-plus" if cfg!(feature = "plus") => (
+                    outputs(&mut plus_in::<f64>(), &mut q64),
+                    outputs(&mut plus_in::<f32>(), &mut q32),
+                ),
+                "ekf" if cfg!(feature = "ekf") => (
+                    outputs(&mut ekf_in::<f64>(), &mut q64),
+                    outputs(&mut ekf_in::<f32>(), &mut q32),
+                ),
+                _ => continue,
+            };
+            let a = largest_angle(&q64, &q32);
+            ok &= n64 <= UNIT_TOL[0] && n32 <= UNIT_TOL[1] && a < 0.02;
             let _ = writeln!(
                 c,
-                "afcf-plus: {t} SysTick ticks for 256 updates at dt {dt} s"
+                "{name}: 301 updates, | |q|^2 - 1 | at most {n64:e} (f64), {n32:e} (f32); \
+                 f32 within {a:.6} deg of f64 (limit 0.02)"
+            );
+        }
+    }
+    // the cost of each, in each precision
+    let mut report = |name: &str, tag: &str, dt: f64, n: usize, t: u32| {
+        let _ = writeln!(
+            c,
+            "{name}/{tag}: {t} SysTick ticks for {n} updates at dt {dt} s"
+        );
+    };
+    for dt in [0.01, 0.0005] {
+        if cfg!(feature = "afcf") {
+            if cfg!(feature = "f32") {
+                report(
+                    "afcf",
+                    "f32",
+                    dt,
+                    UPDATES,
+                    cost(&mut afcf_in::<f32>(), dt, UPDATES, next()),
+                );
+            }
+            if cfg!(feature = "f64") {
+                report(
+                    "afcf",
+                    "f64",
+                    dt,
+                    UPDATES,
+                    cost(&mut afcf_in::<f64>(), dt, UPDATES, next()),
+                );
+            }
+        }
+        if cfg!(feature = "plus") {
+            if cfg!(feature = "f32") {
+                report(
+                    "afcf-plus",
+                    "f32",
+                    dt,
+                    UPDATES,
+                    cost(&mut plus_in::<f32>(), dt, UPDATES, next()),
+                );
+            }
+            if cfg!(feature = "f64") {
+                report(
+                    "afcf-plus",
+                    "f64",
+                    dt,
+                    UPDATES,
+                    cost(&mut plus_in::<f64>(), dt, UPDATES, next()),
+                );
+            }
+        }
+    }
+    if cfg!(feature = "ekf") {
+        if cfg!(feature = "f32") {
+            report(
+                "ekf",
+                "f32",
+                0.01,
+                EKF_UPDATES,
+                cost(&mut ekf_in::<f32>(), 0.01, EKF_UPDATES, next()),
+            );
+        }
+        if cfg!(feature = "f64") {
+            report(
+                "ekf",
+                "f64",
+                0.01,
+                EKF_UPDATES,
+                cost(&mut ekf_in::<f64>(), 0.01, EKF_UPDATES, next()),
             );
         }
     }
     let _ = writeln!(c, "{}", if ok { "PASS" } else { "FAIL" });
     c.flush();
     exit(ok)
+}
+
+/// Prints a golden check; true if it passed.
+fn golden(c: &mut Console, tag: &str, worst: f64, tol: f64) -> bool {
+    let _ = writeln!(
+        c,
+        "afcf/{tag}: golden worst component difference {worst:e} (limit {tol:e})"
+    );
+    worst <= tol
+}
+
+/// AFCF as the paper runs it (per-sample gains 0.01), in `R`.
+fn afcf_in<R: Real>() -> Afcf<R> {
+    let p = afcf::Params {
+        scale_with_dt: false,
+        ..afcf::Params::spec()
+    };
+    Afcf::in_precision(p).unwrap_or_else(|_| exit(false))
+}
+
+/// afcf-plus with its defaults, in `R`.
+fn plus_in<R: Real>() -> AfcfPlus<R> {
+    AfcfPlus::in_precision(plus::Params::default()).unwrap_or_else(|_| exit(false))
+}
+
+/// The comparison EKF with its defaults, in `R`.
+fn ekf_in<R: Real>() -> Ekf<R> {
+    Ekf::in_precision(ekf::Params::default()).unwrap_or_else(|_| exit(false))
 }

@@ -141,6 +141,14 @@ enum Cmd {
         #[arg(long, default_value_t = 100_000)]
         updates: usize,
     },
+    /// The filters in f32 beside themselves in f64 over a long run of the simulator at 2 kHz
+    /// (30 minutes: does rounding accumulate?); exits 1 if an error grew.
+    Drift {
+        #[arg(long, default_value_t = 30)]
+        minutes: usize,
+        #[arg(long, default_value = "target/bench-drift")]
+        out: PathBuf,
+    },
     #[command(hide = true)]
     Floor {
         #[arg(long)]
@@ -337,6 +345,20 @@ fn main() -> ExitCode {
             Err(e) => Err(e),
         },
         Cmd::Loop { filter, updates } => margbus_bench::accuracy::run_loop(&filter, updates),
+        Cmd::Drift { minutes, out } => {
+            let rows = margbus_bench::single::drift(minutes);
+            let (md, ok) = margbus_bench::single::drift_markdown(&rows);
+            println!("{md}");
+            let json = serde_json::to_string_pretty(&rows).expect("json");
+            let written = std::fs::create_dir_all(&out)
+                .and_then(|_| std::fs::write(out.join("drift.json"), json))
+                .and_then(|_| std::fs::write(out.join("drift.md"), &md));
+            match (written, ok) {
+                (Err(e), _) => Err(format!("{}: {e}", out.display())),
+                (Ok(()), false) => Err("an error grew over the run (see the table)".into()),
+                (Ok(()), true) => Ok(()),
+            }
+        }
         Cmd::Floor {
             seconds,
             rate_hz,

@@ -3,7 +3,7 @@
 
 use crate::flags::Flags;
 use crate::markley::{markley_dynamic_ref, Branch};
-use crate::math;
+use crate::math::{self, Real};
 use crate::quat::{vec_is_finite, Quat, Vec3};
 use crate::{AttitudeFilter, Estimate, ParamError};
 use serde::{Deserialize, Serialize};
@@ -191,57 +191,86 @@ impl Params {
     }
 }
 
-/// Quantities derived once from [`Params`].
+/// Quantities derived once from [`Params`], in the filter's precision: the parameters the
+/// update reads, and what is worked out from them.
 #[derive(Clone, Copy, Debug)]
-struct Coefficients {
+struct Coefficients<R> {
     /// `ln(1 − mu0) / dt_ref` per channel: `gain(dt) = −expm1(dt · k)`.
-    k_a: f64,
-    k_m: f64,
-    inv_ramp_span: f64,
-    eps_f: f64,
-    inv_g_ref: f64,
+    k_a: R,
+    k_m: R,
+    inv_ramp_span: R,
+    eps_f: R,
+    inv_g_ref: R,
+    mu_a0: R,
+    mu_m0: R,
+    e1: R,
+    e2: R,
+    g_ref: R,
+    w1: R,
+    w2: R,
+    dt_max: R,
+    eps_h_rel: R,
+    eps_par: R,
 }
 
-impl Coefficients {
+impl<R: Real> Coefficients<R> {
     fn new(p: &Params) -> Self {
         Coefficients {
-            k_a: math::ln(1.0 - p.mu_a0) / p.dt_ref_s,
-            k_m: math::ln(1.0 - p.mu_m0) / p.dt_ref_s,
-            inv_ramp_span: 1.0 / (p.e2 - p.e1),
-            eps_f: p.eps_f_rel * p.g_ref,
-            inv_g_ref: 1.0 / p.g_ref,
+            k_a: R::c(math::ln(1.0 - p.mu_a0) / p.dt_ref_s),
+            k_m: R::c(math::ln(1.0 - p.mu_m0) / p.dt_ref_s),
+            inv_ramp_span: R::c(1.0 / (p.e2 - p.e1)),
+            eps_f: R::c(p.eps_f_rel * p.g_ref),
+            inv_g_ref: R::c(1.0 / p.g_ref),
+            mu_a0: R::c(p.mu_a0),
+            mu_m0: R::c(p.mu_m0),
+            e1: R::c(p.e1),
+            e2: R::c(p.e2),
+            g_ref: R::c(p.g_ref),
+            w1: R::c(p.w1),
+            w2: R::c(p.w2),
+            dt_max: R::c(p.dt_max_s),
+            eps_h_rel: R::c(p.eps_h_rel),
+            eps_par: R::c(p.eps_par),
         }
     }
 }
 
 /// The filter state: `Copy`, so a caller can snapshot and restore it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct State {
+#[serde(bound = "")]
+pub struct State<R: Real = f64> {
     /// Attitude, body (FRD) → nav (NED), unit.
-    pub q: Quat,
+    pub q: Quat<R>,
     /// The accelerometer has been used since (re)start: the tilt is valid.
     pub acc_init: bool,
     /// The magnetometer stage has run since (re)start: the heading is valid.
     pub mag_init: bool,
     /// Reference field magnitude in use (from `Params::m0` or the first sample).
-    pub m0: Option<f64>,
+    pub m0: Option<R>,
 }
 
-/// AFCF (or FCF, by its params).
+/// AFCF (or FCF, by its params), in f64 unless said (`Afcf::<f32>::in_precision`).
 #[derive(Clone, Debug)]
-pub struct Afcf {
+pub struct Afcf<R: Real = f64> {
     params: Params,
-    coef: Coefficients,
-    state: State,
+    coef: Coefficients<R>,
+    state: State<R>,
     /// Gains for the last `dt` seen (its bits), so `expm1` runs only when `dt` changes.
     gain_dt_bits: u64,
-    gain_a: f64,
-    gain_m: f64,
+    gain_a: R,
+    gain_m: R,
 }
 
 impl Afcf {
-    /// A filter with validated params, at identity, not initialised.
+    /// A filter in f64 with validated params, at identity, not initialised.
     pub fn new(params: Params) -> Result<Self, ParamError> {
+        Self::in_precision(params)
+    }
+}
+
+impl<R: Real> Afcf<R> {
+    /// [`Afcf::new`] in the precision `R` (`Afcf::<f32>::in_precision(p)`).
+    pub fn in_precision(params: Params) -> Result<Self, ParamError> {
         params.validate()?;
         let mut f = Afcf {
             params,
@@ -250,13 +279,13 @@ impl Afcf {
                 q: Quat::IDENTITY,
                 acc_init: !params.switching,
                 mag_init: !params.switching,
-                m0: params.m0,
+                m0: params.m0.map(R::c),
             },
             gain_dt_bits: 0,
-            gain_a: 0.0,
-            gain_m: 0.0,
+            gain_a: R::ZERO,
+            gain_m: R::ZERO,
         };
-        f.set_gains(f64::NAN);
+        f.set_gains(R::NAN);
         Ok(f)
     }
 
@@ -266,17 +295,17 @@ impl Afcf {
     }
 
     /// The state (attitude, gains, the last `e_a`, `e_m`).
-    pub fn state(&self) -> &State {
+    pub fn state(&self) -> &State<R> {
         &self.state
     }
 
     /// Replaces the state (a warm start, or a test that needs a given one).
-    pub fn set_state(&mut self, s: State) {
+    pub fn set_state(&mut self, s: State<R>) {
         self.state = s;
     }
 
     /// Restart from `q_init`; the AFCF re-arms its switching (the FCF does not). `m0` is kept.
-    pub fn reset_to(&mut self, q_init: Quat) {
+    pub fn reset_to(&mut self, q_init: Quat<R>) {
         self.state.q = q_init;
         if self.params.switching {
             self.state.acc_init = false;
@@ -285,28 +314,28 @@ impl Afcf {
     }
 
     #[inline(always)]
-    fn set_gains(&mut self, dt: f64) {
-        self.gain_dt_bits = dt.to_bits();
+    fn set_gains(&mut self, dt: R) {
+        self.gain_dt_bits = dt.bits();
         if self.params.scale_with_dt {
             self.gain_a = -math::exp_m1(dt * self.coef.k_a);
             self.gain_m = -math::exp_m1(dt * self.coef.k_m);
         } else {
-            self.gain_a = self.params.mu_a0;
-            self.gain_m = self.params.mu_m0;
+            self.gain_a = self.coef.mu_a0;
+            self.gain_m = self.coef.mu_m0;
         }
     }
 
     /// `f(e)` of SPEC §4.6 (1 with `Adapt::None`); 0 for a non-finite `e`.
     #[inline(always)]
-    fn weight(&self, e: f64) -> f64 {
+    fn weight(&self, e: R) -> R {
         match self.params.adapt {
-            Adapt::None => 1.0,
-            Adapt::Ramp => ramp(e, self.params.e1, self.params.e2, self.coef.inv_ramp_span),
+            Adapt::None => R::ONE,
+            Adapt::Ramp => ramp(e, self.coef.e1, self.coef.e2, self.coef.inv_ramp_span),
         }
     }
 
     #[inline(always)]
-    fn output(&self, flags: Flags, mu_a: f64, mu_m: f64, e_a: f64, e_m: f64) -> Estimate {
+    fn output(&self, flags: Flags, mu_a: R, mu_m: R, e_a: R, e_m: R) -> Estimate<R> {
         let mut flags = flags;
         flags.set(Flags::ATTITUDE_VALID, self.state.acc_init);
         flags.set(Flags::HEADING_VALID, self.state.mag_init);
@@ -323,20 +352,22 @@ impl Afcf {
     /// One step of SPEC §6.3: gyro `w` (rad/s), specific force `f`, field `h`, interval `dt` (s).
     /// Never panics; the returned quaternion is always finite and unit.
     #[inline]
-    pub fn step(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
+    pub fn step(&mut self, w: &Vec3<R>, f: &Vec3<R>, h: &Vec3<R>, dt: R) -> Estimate<R> {
+        let (zero, one) = (R::ZERO, R::ONE);
         let mut fl = Flags::EMPTY;
-        let (mut e_a, mut e_m) = (f64::NAN, f64::NAN);
+        let (mut e_a, mut e_m) = (R::NAN, R::NAN);
         // 1. reject dt
-        if !(dt.is_finite() && dt > 0.0) {
-            return self.output(Flags::REJECTED_DT, 0.0, 0.0, e_a, e_m);
+        if !(dt.is_finite() && dt > zero) {
+            return self.output(Flags::REJECTED_DT, zero, zero, e_a, e_m);
         }
-        if dt.to_bits() != self.gain_dt_bits {
+        if dt.bits() != self.gain_dt_bits {
             self.set_gains(dt);
         }
         let p = &self.params;
+        let k = &self.coef;
         let mut st = self.state;
         // 2. long gap: power-on semantics
-        if p.switching && dt > p.dt_max_s {
+        if p.switching && dt > k.dt_max {
             st.acc_init = false;
             st.mag_init = false;
             fl.insert(Flags::REINIT);
@@ -350,10 +381,10 @@ impl Afcf {
         };
         // 4. accelerometer
         let nf = f.norm();
-        let acc_ok = vec_is_finite(f) && nf.is_finite() && nf > self.coef.eps_f;
+        let acc_ok = vec_is_finite(f) && nf.is_finite() && nf > k.eps_f;
         let a = if acc_ok {
-            e_a = (nf - p.g_ref).abs() * self.coef.inv_g_ref;
-            f * (-1.0 / nf)
+            e_a = (nf - k.g_ref).abs() * k.inv_g_ref;
+            f * (-one / nf)
         } else {
             fl.insert(Flags::ACC_INVALID);
             Vec3::zeros()
@@ -362,66 +393,66 @@ impl Afcf {
         let q_g = propagate(&st.q, &w, dt, p.gyro_mode);
         // 6. accelerometer gain
         let mu_a = if !acc_ok {
-            0.0
+            zero
         } else if !st.acc_init {
             fl.insert(Flags::ACC_INIT);
-            1.0
+            one
         } else {
             let fe = self.weight(e_a);
-            fl.set(Flags::ACC_REJECTED, fe == 0.0);
-            fl.set(Flags::ACC_DOWNWEIGHTED, fe > 0.0 && fe < 1.0);
+            fl.set(Flags::ACC_REJECTED, fe == zero);
+            fl.set(Flags::ACC_DOWNWEIGHTED, fe > zero && fe < one);
             self.gain_a * fe
         };
         // 7. accelerometer correction (P-11). `q_raw` is normalised below; the magnetometer
         // stage takes a_hat = g_b(q_raw) / |q_raw|^2 (g_b is quadratic), so it need not wait
         // for the square root.
-        let q_raw = if mu_a > 0.0 {
+        let q_raw = if mu_a > zero {
             let base = match p.acc_on {
                 AccOn::Prev => st.q,
                 AccOn::Pred => q_g,
             };
             let mut q_acc = project(&a, &base);
-            if mu_a == 1.0 && q_acc.norm_squared() < 0.01 {
+            if mu_a == one && q_acc.norm_squared() < R::c(0.01) {
                 q_acc = project(&a, &seed(&a));
                 fl.insert(Flags::SEED_GUARD);
             }
-            q_g.blend(1.0 - mu_a, &q_acc, mu_a)
+            q_g.blend(one - mu_a, &q_acc, mu_a)
         } else {
             q_g
         };
-        let inv_n2 = 1.0 / q_raw.norm_squared();
+        let inv_n2 = one / q_raw.norm_squared();
         let q_awc = q_raw.scale(math::sqrt(inv_n2));
         if acc_ok {
             st.acc_init = true;
         }
         // 8. magnetometer stage (P-12..P-15)
         let mut q_out = q_awc;
-        let mut mu_m = 0.0;
+        let mut mu_m = zero;
         if st.acc_init {
             let nh = h.norm();
             let eps_h = match st.m0 {
-                Some(m0) => p.eps_h_rel * m0,
-                None => 1e-9,
+                Some(m0) => k.eps_h_rel * m0,
+                None => R::c(1e-9),
             };
             if vec_is_finite(h) && nh.is_finite() && nh > eps_h {
                 let m0 = *st.m0.get_or_insert(nh);
-                let m = h * (1.0 / nh);
+                let m = h * (one / nh);
                 e_m = (nh - m0).abs() / m0;
                 let mu = if !st.mag_init {
                     fl.insert(Flags::MAG_INIT);
-                    1.0
+                    one
                 } else {
                     let fe = self.weight(e_m);
-                    fl.set(Flags::MAG_REJECTED, fe == 0.0);
-                    fl.set(Flags::MAG_DOWNWEIGHTED, fe > 0.0 && fe < 1.0);
+                    fl.set(Flags::MAG_REJECTED, fe == zero);
+                    fl.set(Flags::MAG_DOWNWEIGHTED, fe > zero && fe < one);
                     self.gain_m * fe
                 };
-                if mu > 0.0 {
+                if mu > zero {
                     let a_hat = q_raw.gravity_body() * inv_n2;
                     let m_d = a_hat.dot(&m);
-                    let s2 = 1.0 - m_d * m_d;
-                    if s2 > p.eps_par {
-                        match markley_dynamic_ref(&a_hat, &m, math::sqrt(s2), m_d, p.w1, p.w2) {
+                    let s2 = one - m_d * m_d;
+                    if s2 > k.eps_par {
+                        match markley_dynamic_ref(&a_hat, &m, math::sqrt(s2), m_d, k.w1, k.w2) {
                             Some(sol) => {
                                 let mut q_am = sol.q;
                                 fl.set(Flags::MARKLEY_ROTATED, sol.rotated);
@@ -429,11 +460,11 @@ impl Afcf {
                                     Flags::MARKLEY_ALPHA_NEGATIVE,
                                     sol.branch == Branch::AlphaNegative,
                                 );
-                                if q_am.dot(&q_awc) < 0.0 {
+                                if q_am.dot(&q_awc) < zero {
                                     q_am = q_am.neg();
                                     fl.insert(Flags::SIGN_FLIPPED);
                                 }
-                                q_out = q_awc.blend(1.0 - mu, &q_am, mu).normalize();
+                                q_out = q_awc.blend(one - mu, &q_am, mu).normalize();
                                 st.mag_init = true;
                                 mu_m = mu;
                             }
@@ -448,20 +479,20 @@ impl Afcf {
             }
         }
         // 9. commit, unless arithmetic overflowed on absurd inputs
-        if q_out.is_finite() && (q_out.norm_squared() - 1.0).abs() < 1e-9 {
+        if q_out.is_finite() && (q_out.norm_squared() - one).abs() < R::UNIT_TOL {
             st.q = q_out;
             self.state = st;
         } else {
             fl.insert(Flags::NUMERIC_GUARD);
-            return self.output(fl, 0.0, 0.0, e_a, e_m);
+            return self.output(fl, zero, zero, e_a, e_m);
         }
         self.output(fl, mu_a, mu_m, e_a, e_m)
     }
 }
 
-impl AttitudeFilter for Afcf {
+impl<R: Real> AttitudeFilter<R> for Afcf<R> {
     #[inline]
-    fn update(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
+    fn update(&mut self, w: &Vec3<R>, f: &Vec3<R>, h: &Vec3<R>, dt: R) -> Estimate<R> {
         self.step(w, f, h, dt)
     }
 
@@ -469,42 +500,43 @@ impl AttitudeFilter for Afcf {
         self.reset_to(Quat::IDENTITY);
     }
 
-    fn attitude(&self) -> Quat {
+    fn attitude(&self) -> Quat<R> {
         self.state.q
     }
 }
 
 /// `P(a) q = (W_a(a) + I) q / 2` (SPEC §4.2), not normalised.
 #[inline(always)]
-pub fn project(a: &Vec3, q: &Quat) -> Quat {
+pub fn project<R: Real>(a: &Vec3<R>, q: &Quat<R>) -> Quat<R> {
     let (ax, ay, az) = (a.x, a.y, a.z);
     let (q0, q1, q2, q3) = (q.w, q.x, q.y, q.z);
+    let half = R::c(0.5);
     Quat::new(
-        0.5 * (q0 + az * q0 + ay * q1 - ax * q2),
-        0.5 * (q1 + ay * q0 - az * q1 + ax * q3),
-        0.5 * (q2 - ax * q0 - az * q2 + ay * q3),
-        0.5 * (q3 + ax * q1 + ay * q2 + az * q3),
+        half * (q0 + az * q0 + ay * q1 - ax * q2),
+        half * (q1 + ay * q0 - az * q1 + ax * q3),
+        half * (q2 - ax * q0 - az * q2 + ay * q3),
+        half * (q3 + ax * q1 + ay * q2 + az * q3),
     )
 }
 
 /// Seed of the SPEC §4.2 guard: `|P(a) seed| ≥ 1/√2` for every unit `a`.
 #[inline(always)]
-pub fn seed(a: &Vec3) -> Quat {
-    if a.z >= 0.0 {
+pub fn seed<R: Real>(a: &Vec3<R>) -> Quat<R> {
+    if a.z >= R::ZERO {
         Quat::IDENTITY
     } else {
-        Quat::new(0.0, 1.0, 0.0, 0.0)
+        Quat::new(R::ZERO, R::ONE, R::ZERO, R::ZERO)
     }
 }
 
 /// The adaptive weight `f(e)` of SPEC §4.6 with thresholds `e1 < e2`.
 #[inline(always)]
-pub fn ramp(e: f64, e1: f64, e2: f64, inv_span: f64) -> f64 {
+pub fn ramp<R: Real>(e: R, e1: R, e2: R, inv_span: R) -> R {
     if e <= e1 {
-        1.0
+        R::ONE
     } else if e < e2 {
         (e2 - e) * inv_span
     } else {
-        0.0
+        R::ZERO
     }
 }

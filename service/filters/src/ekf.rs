@@ -4,13 +4,13 @@
 use crate::afcf::ramp;
 use crate::flags::Flags;
 use crate::markley::markley;
-use crate::math::{self, DEG};
+use crate::math::{self, Real, DEG};
 use crate::quat::{skew, vec_is_finite, Quat, Vec3};
 use crate::{AttitudeFilter, Estimate, ParamError};
 use nalgebra::{Matrix3, Matrix4, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-type Mat7 = SMatrix<f64, 7, 7>;
+type Mat7<R> = SMatrix<R, 7, 7>;
 
 /// How the EKF starts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -114,36 +114,70 @@ impl Params {
 
 /// EKF state: `x = [q; b_g]` and its covariance.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct State {
+pub struct State<R: Real = f64> {
     /// Attitude, body → NED.
-    pub q: Quat,
+    pub q: Quat<R>,
     /// Gyro bias estimate, rad/s.
-    pub bias: Vec3,
+    pub bias: Vec3<R>,
     /// Error covariance of `[q; b_g]`.
-    pub p: Mat7,
+    pub p: Mat7<R>,
     /// The first sample has been taken.
     pub initialized: bool,
     /// The heading has been initialised from the field.
     pub heading_valid: bool,
     /// Reference field direction in NED (from the dip, or the first sample).
-    pub m_ref: Option<Vec3>,
+    pub m_ref: Option<Vec3<R>>,
     /// Reference field magnitude for gating (the first sample's unless given).
-    pub m0: Option<f64>,
+    pub m0: Option<R>,
 }
 
 /// The comparison EKF (SPEC §9): 7 states, quaternion and gyro bias.
 #[derive(Clone, Debug)]
-pub struct Ekf {
+pub struct Ekf<R: Real = f64> {
     params: Params,
-    state: State,
+    k: Coefficients<R>,
+    state: State<R>,
+}
+
+/// The parameters the update reads, in the filter's precision.
+#[derive(Clone, Copy, Debug)]
+struct Coefficients<R> {
+    g_ref: R,
+    e1: R,
+    e2: R,
+    sigma_acc: R,
+    sigma_mag: R,
+    gyro_noise_density: R,
+    gyro_bias_walk: R,
+    bias_var0: R,
+    dt_max_s: R,
 }
 
 impl Ekf {
-    /// A filter before its first sample; refuses parameters out of range.
+    /// A filter in f64 before its first sample; refuses parameters out of range.
     pub fn new(params: Params) -> Result<Self, ParamError> {
+        Self::in_precision(params)
+    }
+}
+
+impl<R: Real> Ekf<R> {
+    /// [`Ekf::new`] in the precision `R` (`Ekf::<f32>::in_precision(p)`).
+    pub fn in_precision(params: Params) -> Result<Self, ParamError> {
         params.validate()?;
+        let k = Coefficients {
+            g_ref: R::c(params.g_ref),
+            e1: R::c(params.e1),
+            e2: R::c(params.e2),
+            sigma_acc: R::c(params.sigma_acc),
+            sigma_mag: R::c(params.sigma_mag),
+            gyro_noise_density: R::c(params.gyro_noise_density),
+            gyro_bias_walk: R::c(params.gyro_bias_walk),
+            bias_var0: R::c(params.gyro_bias_sigma0 * params.gyro_bias_sigma0),
+            dt_max_s: R::c(params.dt_max_s),
+        };
         Ok(Ekf {
             params,
+            k,
             state: State {
                 q: Quat::IDENTITY,
                 bias: Vec3::zeros(),
@@ -152,8 +186,8 @@ impl Ekf {
                 heading_valid: false,
                 m_ref: params
                     .mag_dip_rad
-                    .map(|d| Vec3::new(math::cos(d), 0.0, math::sin(d))),
-                m0: params.m0,
+                    .map(|d| Vec3::new(R::c(math::cos(d)), R::ZERO, R::c(math::sin(d)))),
+                m0: params.m0.map(R::c),
             },
         })
     }
@@ -164,23 +198,23 @@ impl Ekf {
     }
 
     /// The state.
-    pub fn state(&self) -> &State {
+    pub fn state(&self) -> &State<R> {
         &self.state
     }
 
     /// Estimated gyro bias, rad/s.
-    pub fn bias(&self) -> Vec3 {
+    pub fn bias(&self) -> Vec3<R> {
         self.state.bias
     }
 
-    fn p0(&self, q_var: f64) -> Mat7 {
-        let b = self.params.gyro_bias_sigma0 * self.params.gyro_bias_sigma0;
-        Mat7::from_diagonal(&SVector::<f64, 7>::from([
+    fn p0(&self, q_var: R) -> Mat7<R> {
+        let b = self.k.bias_var0;
+        Mat7::from_diagonal(&SVector::<R, 7>::from([
             q_var, q_var, q_var, q_var, b, b, b,
         ]))
     }
 
-    fn output(&self, flags: Flags, mu_a: f64, mu_m: f64, e_a: f64, e_m: f64) -> Estimate {
+    fn output(&self, flags: Flags, mu_a: R, mu_m: R, e_a: R, e_m: R) -> Estimate<R> {
         let mut flags = flags;
         flags.set(Flags::ATTITUDE_VALID, self.state.initialized);
         flags.set(
@@ -198,11 +232,11 @@ impl Ekf {
     }
 
     /// Initialise from this sample; false when it cannot be used.
-    fn initialize(&mut self, a: Option<Vec3>, m: Option<Vec3>, fl: &mut Flags) -> bool {
+    fn initialize(&mut self, a: Option<Vec3<R>>, m: Option<Vec3<R>>, fl: &mut Flags) -> bool {
         match self.params.init {
             Init::Cold => {
                 self.state.q = Quat::IDENTITY;
-                self.state.p = self.p0(1.0);
+                self.state.p = self.p0(R::ONE);
             }
             Init::TwoVector => {
                 let (Some(a), Some(m)) = (a, m) else {
@@ -211,17 +245,18 @@ impl Ekf {
                 let m_ref = match self.state.m_ref {
                     Some(r) => r,
                     None => {
-                        let m_d = a.dot(&m).clamp(-1.0, 1.0);
-                        Vec3::new(math::sqrt(1.0 - m_d * m_d), 0.0, m_d)
+                        let m_d = a.dot(&m).clamp(-R::ONE, R::ONE);
+                        Vec3::new(math::sqrt(R::ONE - m_d * m_d), R::ZERO, m_d)
                     }
                 };
-                let Some(sol) = markley(&a, &m, &Vec3::z(), &m_ref, 0.5, 0.5) else {
+                let Some(sol) = markley(&a, &m, &Vec3::<R>::z(), &m_ref, R::c(0.5), R::c(0.5))
+                else {
                     fl.insert(Flags::MARKLEY_FAILED);
                     return false;
                 };
                 self.state.m_ref = Some(m_ref);
                 self.state.q = sol.q;
-                self.state.p = self.p0(1e-3);
+                self.state.p = self.p0(R::c(1e-3));
                 fl.insert(Flags::ACC_INIT | Flags::MAG_INIT);
             }
         }
@@ -232,32 +267,28 @@ impl Ekf {
     }
 
     /// Weight of a block: `None` to skip it, else the factor dividing its R.
-    fn gate(&self, e: f64) -> Option<f64> {
+    fn gate(&self, e: R) -> Option<R> {
         if !self.params.gated {
-            return Some(1.0);
+            return Some(R::ONE);
         }
-        let fe = ramp(
-            e,
-            self.params.e1,
-            self.params.e2,
-            1.0 / (self.params.e2 - self.params.e1),
-        );
-        if fe > 0.0 {
-            Some(fe.max(0.01))
+        let fe = ramp(e, self.k.e1, self.k.e2, R::ONE / (self.k.e2 - self.k.e1));
+        if fe > R::ZERO {
+            Some(fe.max(R::c(0.01)))
         } else {
             None
         }
     }
 
     /// One filter step (predict, then update with the blocks that pass).
-    pub fn step(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
+    pub fn step(&mut self, w: &Vec3<R>, f: &Vec3<R>, h: &Vec3<R>, dt: R) -> Estimate<R> {
         let mut fl = Flags::EMPTY;
-        let (mut e_a, mut e_m) = (f64::NAN, f64::NAN);
-        if !(dt.is_finite() && dt > 0.0) {
-            return self.output(Flags::REJECTED_DT, 0.0, 0.0, e_a, e_m);
+        let (mut e_a, mut e_m) = (R::NAN, R::NAN);
+        let zero = R::ZERO;
+        if !(dt.is_finite() && dt > zero) {
+            return self.output(Flags::REJECTED_DT, zero, zero, e_a, e_m);
         }
         let saved = self.state;
-        if self.state.initialized && dt > self.params.dt_max_s {
+        if self.state.initialized && dt > self.k.dt_max_s {
             self.state.initialized = false;
             fl.insert(Flags::REINIT);
         }
@@ -268,15 +299,15 @@ impl Ekf {
             Vec3::zeros()
         };
         let nf = f.norm();
-        let a = if vec_is_finite(f) && nf.is_finite() && nf > 1e-6 * self.params.g_ref {
-            e_a = (nf - self.params.g_ref).abs() / self.params.g_ref;
+        let a = if vec_is_finite(f) && nf.is_finite() && nf > R::c(1e-6) * self.k.g_ref {
+            e_a = (nf - self.k.g_ref).abs() / self.k.g_ref;
             Some(-f / nf)
         } else {
             fl.insert(Flags::ACC_INVALID);
             None
         };
         let nh = h.norm();
-        let eps_h = self.state.m0.map_or(1e-9, |m0| 1e-6 * m0);
+        let eps_h = self.state.m0.map_or(R::c(1e-9), |m0| R::c(1e-6) * m0);
         let m = if vec_is_finite(h) && nh.is_finite() && nh > eps_h {
             Some(h / nh)
         } else {
@@ -284,7 +315,7 @@ impl Ekf {
             None
         };
         if !self.state.initialized && !self.initialize(a, m, &mut fl) {
-            return self.output(fl, 0.0, 0.0, e_a, e_m);
+            return self.output(fl, zero, zero, e_a, e_m);
         }
         if m.is_some() {
             let m0 = *self.state.m0.get_or_insert(nh);
@@ -303,31 +334,31 @@ impl Ekf {
             Flags::MAG_REJECTED,
             m.is_some() && self.state.m_ref.is_some() && wm.is_none(),
         );
-        let ra = wa.map(|k| self.params.sigma_acc * self.params.sigma_acc / k);
-        let rm = wm.map(|k| self.params.sigma_mag * self.params.sigma_mag / k);
+        let ra = wa.map(|k| self.k.sigma_acc * self.k.sigma_acc / k);
+        let rm = wm.map(|k| self.k.sigma_mag * self.k.sigma_mag / k);
         match (a, ra, m, rm, self.state.m_ref) {
             (Some(a), Some(ra), Some(m), Some(rm), Some(mr)) => {
-                let (ha, ja) = measure(&self.state.q, &Vec3::z());
+                let (ha, ja) = measure(&self.state.q, &Vec3::<R>::z());
                 let (hm, jm) = measure(&self.state.q, &mr);
-                let mut z = SVector::<f64, 6>::zeros();
-                let mut hx = SVector::<f64, 6>::zeros();
-                let mut jac = SMatrix::<f64, 6, 4>::zeros();
+                let mut z = SVector::<R, 6>::zeros();
+                let mut hx = SVector::<R, 6>::zeros();
+                let mut jac = SMatrix::<R, 6, 4>::zeros();
                 z.fixed_rows_mut::<3>(0).copy_from(&a);
                 z.fixed_rows_mut::<3>(3).copy_from(&m);
                 hx.fixed_rows_mut::<3>(0).copy_from(&ha);
                 hx.fixed_rows_mut::<3>(3).copy_from(&hm);
                 jac.fixed_rows_mut::<3>(0).copy_from(&ja);
                 jac.fixed_rows_mut::<3>(3).copy_from(&jm);
-                let r = SVector::<f64, 6>::from([ra, ra, ra, rm, rm, rm]);
+                let r = SVector::<R, 6>::from([ra, ra, ra, rm, rm, rm]);
                 self.correct(&z, &hx, &jac, &r);
             }
             (Some(a), Some(ra), _, _, _) => {
-                let (ha, ja) = measure(&self.state.q, &Vec3::z());
-                self.correct(&a, &ha, &ja, &Vec3::repeat(ra));
+                let (ha, ja) = measure(&self.state.q, &Vec3::<R>::z());
+                self.correct(&a, &ha, &ja, &Vec3::<R>::repeat(ra));
             }
             (_, _, Some(m), Some(rm), Some(mr)) => {
                 let (hm, jm) = measure(&self.state.q, &mr);
-                self.correct(&m, &hm, &jm, &Vec3::repeat(rm));
+                self.correct(&m, &hm, &jm, &Vec3::<R>::repeat(rm));
             }
             _ => {}
         }
@@ -336,34 +367,34 @@ impl Ekf {
         }
         let s = &self.state;
         if !(s.q.is_finite()
-            && (s.q.norm_squared() - 1.0).abs() < 1e-9
+            && (s.q.norm_squared() - R::ONE).abs() < R::UNIT_TOL
             && vec_is_finite(&s.bias)
             && s.p.iter().all(|v| v.is_finite()))
         {
             self.state = saved;
             fl.insert(Flags::NUMERIC_GUARD);
-            return self.output(fl, 0.0, 0.0, e_a, e_m);
+            return self.output(fl, zero, zero, e_a, e_m);
         }
-        self.output(fl, wa.unwrap_or(0.0), wm.unwrap_or(0.0), e_a, e_m)
+        self.output(fl, wa.unwrap_or(zero), wm.unwrap_or(zero), e_a, e_m)
     }
 
-    fn predict(&mut self, w: &Vec3, dt: f64) {
+    fn predict(&mut self, w: &Vec3<R>, dt: R) {
         let s = &mut self.state;
         let wc = w - s.bias;
         let q = s.q;
-        let hdt = 0.5 * dt;
+        let hdt = R::c(0.5) * dt;
         s.q = q.add(&q.omega_mul(&wc).scale(hdt)).normalize();
         let xi = q.xi();
         let mut f = Mat7::identity();
         let om = omega_matrix(&wc) * hdt;
         f.fixed_view_mut::<4, 4>(0, 0)
             .copy_from(&(Matrix4::identity() + om));
-        f.fixed_view_mut::<4, 3>(0, 4).copy_from(&(-hdt * xi));
-        let sw2 = self.params.gyro_noise_density * self.params.gyro_noise_density / dt;
+        f.fixed_view_mut::<4, 3>(0, 4).copy_from(&(xi * -hdt));
+        let sw2 = self.k.gyro_noise_density * self.k.gyro_noise_density / dt;
         let mut qn = Mat7::zeros();
         qn.fixed_view_mut::<4, 4>(0, 0)
             .copy_from(&(xi * xi.transpose() * (hdt * hdt * sw2)));
-        let bw = self.params.gyro_bias_walk * self.params.gyro_bias_walk * dt;
+        let bw = self.k.gyro_bias_walk * self.k.gyro_bias_walk * dt;
         for i in 4..7 {
             qn[(i, i)] = bw;
         }
@@ -373,13 +404,13 @@ impl Ekf {
     /// Kalman update with an `N`-row block (`jac` is d h / d q; bias columns are zero).
     fn correct<const N: usize>(
         &mut self,
-        z: &SVector<f64, N>,
-        hx: &SVector<f64, N>,
-        jac: &SMatrix<f64, N, 4>,
-        r: &SVector<f64, N>,
+        z: &SVector<R, N>,
+        hx: &SVector<R, N>,
+        jac: &SMatrix<R, N, 4>,
+        r: &SVector<R, N>,
     ) {
         let s = &mut self.state;
-        let mut hm = SMatrix::<f64, N, 7>::zeros();
+        let mut hm = SMatrix::<R, N, 7>::zeros();
         hm.fixed_view_mut::<N, 4>(0, 0).copy_from(jac);
         let ph_t = s.p * hm.transpose();
         let mut sm = hm * ph_t;
@@ -398,12 +429,12 @@ impl Ekf {
             krk.column_mut(j).scale_mut(r[j]);
         }
         let p = ikh * s.p * ikh.transpose() + krk * k.transpose();
-        s.p = 0.5 * (p + p.transpose());
+        s.p = (p + p.transpose()) * R::c(0.5);
     }
 }
 
-impl AttitudeFilter for Ekf {
-    fn update(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
+impl<R: Real> AttitudeFilter<R> for Ekf<R> {
+    fn update(&mut self, w: &Vec3<R>, f: &Vec3<R>, h: &Vec3<R>, dt: R) -> Estimate<R> {
         self.step(w, f, h, dt)
     }
 
@@ -414,25 +445,26 @@ impl AttitudeFilter for Ekf {
         s.heading_valid = false;
     }
 
-    fn attitude(&self) -> Quat {
+    fn attitude(&self) -> Quat<R> {
         self.state.q
     }
 }
 
 /// `Omega(w)` as a 4x4 matrix (SPEC §2).
-pub fn omega_matrix(w: &Vec3) -> Matrix4<f64> {
-    let (x, y, z) = (w.x, w.y, w.z);
-    Matrix4::new(0.0, -x, -y, -z, x, 0.0, z, -y, y, -z, 0.0, x, z, y, -x, 0.0)
+pub fn omega_matrix<R: Real>(w: &Vec3<R>) -> Matrix4<R> {
+    let (x, y, z, o) = (w.x, w.y, w.z, R::ZERO);
+    Matrix4::new(o, -x, -y, -z, x, o, z, -y, y, -z, o, x, z, y, -x, o)
 }
 
 /// `C_g^b(q) v` and its Jacobian with respect to q (3x4, SPEC §9).
-pub fn measure(q: &Quat, v: &Vec3) -> (Vec3, SMatrix<f64, 3, 4>) {
+pub fn measure<R: Real>(q: &Quat<R>, v: &Vec3<R>) -> (Vec3<R>, SMatrix<R, 3, 4>) {
+    let two = R::c(2.0);
     let qv = q.vector();
-    let c0 = 2.0 * (q.w * v + v.cross(&qv));
-    let rest = 2.0
-        * (qv.dot(v) * Matrix3::identity() + qv * v.transpose() - v * qv.transpose()
-            + q.w * skew(v));
-    let mut j = SMatrix::<f64, 3, 4>::zeros();
+    let c0 = (v * q.w + v.cross(&qv)) * two;
+    let rest = (Matrix3::identity() * qv.dot(v) + qv * v.transpose() - v * qv.transpose()
+        + skew(v) * q.w)
+        * two;
+    let mut j = SMatrix::<R, 3, 4>::zeros();
     j.set_column(0, &c0);
     j.fixed_view_mut::<3, 3>(0, 1).copy_from(&rest);
     (q.c_gb() * v, j)

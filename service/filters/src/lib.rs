@@ -6,7 +6,8 @@
 //! Conventions (SPEC §2): navigation frame NED (x magnetic north), body frame FRD, quaternions
 //! scalar first (Hamilton), `q` rotates body → nav, accelerometer observation `a = −f/|f|`.
 //!
-//! `no_std`, no allocation; the update paths never panic and never return a non-finite or
+//! Generic over the float type ([`Real`]: f64 on Linux, f32 on a single-precision FPU), from
+//! one source; the parameters are f64 whatever the filter runs in. `no_std`, no allocation; the update paths never panic and never return a non-finite or
 //! non-unit quaternion, whatever they are fed (SPEC §8).
 //!
 //! Every filter has the same shape: `Params` (physical units, documented defaults, checked
@@ -55,35 +56,38 @@ pub mod quat;
 pub use afcf::{Afcf, Params as AfcfParams};
 pub use ekf::{Ekf, Params as EkfParams};
 pub use flags::Flags;
+pub use math::Real;
+pub use plus::AfcfPlus;
 pub use quat::{Quat, Vec3};
 
 /// What one update produced.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Estimate {
+pub struct Estimate<R: Real = f64> {
     /// Attitude, body (FRD) → nav (NED), scalar first, unit.
-    pub q: Quat,
+    pub q: Quat<R>,
     /// Why the update did what it did, plus `ATTITUDE_VALID` / `HEADING_VALID`.
     pub flags: Flags,
     /// Accelerometer weight used this step (0 when not used).
-    pub mu_a: f64,
+    pub mu_a: R,
     /// Magnetometer weight used this step (0 when not used).
-    pub mu_m: f64,
+    pub mu_m: R,
     /// Relative accelerometer norm error `|‖f‖ − g| / g`; NaN when not computed.
-    pub e_a: f64,
+    pub e_a: R,
     /// Relative magnetometer norm error `|‖h‖ − m0| / m0`; NaN when not computed.
-    pub e_m: f64,
+    pub e_m: R,
 }
 
-/// One interface for every estimator, so a process can hold any of them.
-pub trait AttitudeFilter {
+/// One interface for every estimator, so a process can hold any of them (in f64 unless
+/// said: `dyn AttitudeFilter` is `dyn AttitudeFilter<f64>`).
+pub trait AttitudeFilter<R: Real = f64> {
     /// One sample: gyro `w` (rad/s), specific force `f` (accelerometer units), magnetic field
     /// `h` (magnetometer units), all in body axes, and the interval `dt` (s) since the previous
     /// sample.
-    fn update(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate;
+    fn update(&mut self, w: &Vec3<R>, f: &Vec3<R>, h: &Vec3<R>, dt: R) -> Estimate<R>;
     /// Back to power-on: identity attitude, re-initialise from the next valid sample.
     fn reset(&mut self);
     /// The current attitude estimate.
-    fn attitude(&self) -> Quat;
+    fn attitude(&self) -> Quat<R>;
 }
 
 /// A parameter value out of its accepted range: `key` names it, `reason` says what is accepted.

@@ -2,7 +2,7 @@
 //!
 //! Finds `q` with `C_g^b(q) r_i ≈ b_i`, minimising Wahba's loss `Σ s_i |b_i − C r_i|²`.
 
-use crate::math;
+use crate::math::{self, Real};
 use crate::quat::{Quat, Vec3};
 
 /// Which closed-form branch produced the quaternion (the two give the same rotation, not the
@@ -17,65 +17,72 @@ pub enum Branch {
 
 /// A solution and how it was found.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Solution {
+pub struct Solution<R: Real = f64> {
     /// The attitude, body → nav.
-    pub q: Quat,
+    pub q: Quat<R>,
     /// Which branch produced it.
     pub branch: Branch,
     /// The C17 guard rotated the references by 180° about nav z.
     pub rotated: bool,
 }
 
-/// Markley `eps` for f64: cross-product norms and `gamma` below it fail (SPEC §7).
+/// Markley `eps` for R: cross-product norms and `gamma` below it fail (SPEC §7).
 pub const MARKLEY_EPS: f64 = 1e-12;
 
 /// Markley's solution with the C17 guard. The guard (`T = diag(-1,-1,1)`) is valid when
 /// `r3 = r1 × r2 / |r1 × r2|` is horizontal (`r3_z = 0`), as it is in every use here
 /// (`r1 = e3`). Returns `None` when a cross product or `gamma` is degenerate.
-pub fn markley(b1: &Vec3, b2: &Vec3, r1: &Vec3, r2: &Vec3, s1: f64, s2: f64) -> Option<Solution> {
+pub fn markley<R: Real>(
+    b1: &Vec3<R>,
+    b2: &Vec3<R>,
+    r1: &Vec3<R>,
+    r2: &Vec3<R>,
+    s1: R,
+    s2: R,
+) -> Option<Solution<R>> {
     solve(b1, b2, r1, r2, s1, s2, true)
 }
 
 /// The formula without the guard (test vectors only; singular at `b3 = -r3`).
-pub fn markley_unguarded(
-    b1: &Vec3,
-    b2: &Vec3,
-    r1: &Vec3,
-    r2: &Vec3,
-    s1: f64,
-    s2: f64,
-) -> Option<Solution> {
+pub fn markley_unguarded<R: Real>(
+    b1: &Vec3<R>,
+    b2: &Vec3<R>,
+    r1: &Vec3<R>,
+    r2: &Vec3<R>,
+    s1: R,
+    s2: R,
+) -> Option<Solution<R>> {
     solve(b1, b2, r1, r2, s1, s2, false)
 }
 
-fn solve(
-    b1: &Vec3,
-    b2: &Vec3,
-    r1: &Vec3,
-    r2: &Vec3,
-    s1: f64,
-    s2: f64,
+fn solve<R: Real>(
+    b1: &Vec3<R>,
+    b2: &Vec3<R>,
+    r1: &Vec3<R>,
+    r2: &Vec3<R>,
+    s1: R,
+    s2: R,
     guard: bool,
-) -> Option<Solution> {
+) -> Option<Solution<R>> {
     let bx = b1.cross(b2);
     let rx = r1.cross(r2);
     let (nb, nr) = (bx.norm(), rx.norm());
-    if !(nb >= MARKLEY_EPS && nr >= MARKLEY_EPS) {
+    if !(nb >= R::c(MARKLEY_EPS) && nr >= R::c(MARKLEY_EPS)) {
         return None;
     }
     let b3 = bx / nb;
     let (mut r1, mut r2, mut r3) = (*r1, *r2, rx / nr);
-    let rotated = guard && b3.dot(&r3) < 0.0;
+    let rotated = guard && b3.dot(&r3) < R::ZERO;
     if rotated {
-        let t = |v: &Vec3| Vec3::new(-v.x, -v.y, v.z);
+        let t = |v: &Vec3<R>| Vec3::new(-v.x, -v.y, v.z);
         r1 = t(&r1);
         r2 = t(&r2);
         r3 = t(&r3);
     }
     let c = b3.dot(&r3);
-    let s = s1 * b1.cross(&r1) + s2 * b2.cross(&r2);
+    let s = b1.cross(&r1) * s1 + b2.cross(&r2) * s2;
     let b3xr3 = b3.cross(&r3);
-    let alpha = (1.0 + c) * (s1 * b1.dot(&r1) + s2 * b2.dot(&r2)) + b3xr3.dot(&s);
+    let alpha = (R::ONE + c) * (s1 * b1.dot(&r1) + s2 * b2.dot(&r2)) + b3xr3.dot(&s);
     let b3pr3 = b3 + r3;
     let beta = b3pr3.dot(&s);
     finish(alpha, beta, c, &b3xr3, &b3pr3, rotated)
@@ -83,31 +90,31 @@ fn solve(
 
 /// The closed form from `alpha`, `beta`, `c = b3·r3`, `b3 × r3` and `b3 + r3`.
 #[inline(always)]
-fn finish(
-    alpha: f64,
-    beta: f64,
-    c: f64,
-    b3xr3: &Vec3,
-    b3pr3: &Vec3,
+fn finish<R: Real>(
+    alpha: R,
+    beta: R,
+    c: R,
+    b3xr3: &Vec3<R>,
+    b3pr3: &Vec3<R>,
     rotated: bool,
-) -> Option<Solution> {
+) -> Option<Solution<R>> {
     let gamma = math::sqrt(alpha * alpha + beta * beta);
-    if !(gamma >= MARKLEY_EPS) {
+    if !(gamma >= R::c(MARKLEY_EPS)) {
         return None;
     }
-    let opc = 1.0 + c;
-    let (q, branch) = if alpha >= 0.0 {
+    let opc = R::ONE + c;
+    let (q, branch) = if alpha >= R::ZERO {
         let ga = gamma + alpha;
-        let k = 1.0 / (2.0 * math::sqrt(gamma * ga * opc));
-        let v = (ga * b3xr3 + beta * b3pr3) * k;
+        let k = R::ONE / (R::c(2.0) * math::sqrt(gamma * ga * opc));
+        let v = (b3xr3 * ga + b3pr3 * beta) * k;
         (
             Quat::new(ga * opc * k, v.x, v.y, v.z),
             Branch::AlphaNonNegative,
         )
     } else {
         let gma = gamma - alpha;
-        let k = 1.0 / (2.0 * math::sqrt(gamma * gma * opc));
-        let v = (beta * b3xr3 + gma * b3pr3) * k;
+        let k = R::ONE / (R::c(2.0) * math::sqrt(gamma * gma * opc));
+        let v = (b3xr3 * beta + b3pr3 * gma) * k;
         (
             Quat::new(beta * opc * k, v.x, v.y, v.z),
             Branch::AlphaNegative,
@@ -129,21 +136,21 @@ fn finish(
 /// Then `r3 = e2`, so every product with a reference vector is a component pick. Same result
 /// as the general form to rounding (tested); about half the arithmetic.
 #[inline(always)]
-pub fn markley_dynamic_ref(
-    a_hat: &Vec3,
-    m: &Vec3,
-    m_n: f64,
-    m_d: f64,
-    s1: f64,
-    s2: f64,
-) -> Option<Solution> {
-    if !(m_n >= MARKLEY_EPS) {
+pub fn markley_dynamic_ref<R: Real>(
+    a_hat: &Vec3<R>,
+    m: &Vec3<R>,
+    m_n: R,
+    m_d: R,
+    s1: R,
+    s2: R,
+) -> Option<Solution<R>> {
+    if !(m_n >= R::c(MARKLEY_EPS)) {
         return None;
     }
-    let b3 = a_hat.cross(m) * (1.0 / m_n);
+    let b3 = a_hat.cross(m) * (R::ONE / m_n);
     // Guard: b3·r3 = b3_y < 0 → use T r2 = (−m_n, 0, m_d), T r3 = −e2.
-    let rotated = b3.y < 0.0;
-    let sg = if rotated { -1.0 } else { 1.0 };
+    let rotated = b3.y < R::ZERO;
+    let sg = if rotated { -R::ONE } else { R::ONE };
     let r2x = sg * m_n;
     let c = sg * b3.y;
     // s = s1 (b1 × e3) + s2 (b2 × r2)
@@ -153,7 +160,7 @@ pub fn markley_dynamic_ref(
         -s2 * (m.y * r2x),
     );
     // b3 × r3 with r3 = (0, sg, 0), and b3 + r3.
-    let b3xr3 = Vec3::new(-sg * b3.z, 0.0, sg * b3.x);
+    let b3xr3 = Vec3::new(-sg * b3.z, R::ZERO, sg * b3.x);
     let b3pr3 = Vec3::new(b3.x, b3.y + sg, b3.z);
     let alpha = opc_dot(c, s1 * a_hat.z + s2 * (m.x * r2x + m.z * m_d)) + b3xr3.dot(&s);
     let beta = b3pr3.dot(&s);
@@ -161,6 +168,6 @@ pub fn markley_dynamic_ref(
 }
 
 #[inline(always)]
-fn opc_dot(c: f64, d: f64) -> f64 {
-    (1.0 + c) * d
+fn opc_dot<R: Real>(c: R, d: R) -> R {
+    (R::ONE + c) * d
 }

@@ -64,7 +64,7 @@
 
 use crate::afcf::{self, Afcf};
 use crate::flags::Flags;
-use crate::math;
+use crate::math::{self, Real};
 use crate::quat::{Quat, Vec3};
 use crate::{AttitudeFilter, Estimate, ParamError};
 use serde::{Deserialize, Serialize};
@@ -192,72 +192,122 @@ impl Params {
     }
 }
 
+/// [`Params`] in the filter's precision (converted once, when it is built).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Knobs<R> {
+    tau_acc_s: R,
+    tau_mag_s: R,
+    tau_acc_rest_s: R,
+    rest_gyro_rad_s: R,
+    rest_acc_m_s2: R,
+    rest_s: R,
+    tau_bias_rest_s: R,
+    tau_bias_motion_s: R,
+    bias_max_rad_s: R,
+    mag_norm_tol: R,
+    mag_dip_tol_rad: R,
+    tau_mag_ref_s: R,
+    mag_recover_s: R,
+    dt_max_s: R,
+    tau_start_s: R,
+    tau_start_mag_s: R,
+    ramp_s: R,
+    ramp_mag_s: R,
+    slow_period_s: R,
+}
+
+impl<R: Real> Knobs<R> {
+    fn new(p: &Params) -> Self {
+        Knobs {
+            tau_acc_s: R::c(p.tau_acc_s),
+            tau_mag_s: R::c(p.tau_mag_s),
+            tau_acc_rest_s: R::c(p.tau_acc_rest_s),
+            rest_gyro_rad_s: R::c(p.rest_gyro_rad_s),
+            rest_acc_m_s2: R::c(p.rest_acc_m_s2),
+            rest_s: R::c(p.rest_s),
+            tau_bias_rest_s: R::c(p.tau_bias_rest_s),
+            tau_bias_motion_s: R::c(p.tau_bias_motion_s),
+            bias_max_rad_s: R::c(p.bias_max_rad_s),
+            mag_norm_tol: R::c(p.mag_norm_tol),
+            mag_dip_tol_rad: R::c(p.mag_dip_tol_rad),
+            tau_mag_ref_s: R::c(p.tau_mag_ref_s),
+            mag_recover_s: R::c(p.mag_recover_s),
+            dt_max_s: R::c(p.dt_max_s),
+            tau_start_s: R::c(p.tau_start_s),
+            tau_start_mag_s: R::c(p.tau_start_mag_s),
+            ramp_s: R::c(p.ramp_s),
+            ramp_mag_s: R::c(p.ramp_mag_s),
+            slow_period_s: R::c(p.slow_period_s),
+        }
+    }
+}
+
 /// The state: `Copy`, resettable.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct State {
+pub struct State<R: Real = f64> {
     /// Attitude, body → NED.
-    pub q: Quat,
+    pub q: Quat<R>,
     /// Gyro bias estimate, rad/s (at rest and in motion).
-    pub bias: Vec3,
+    pub bias: Vec3<R>,
     /// Magnitude of the low-passed navigation-frame specific force, m/s². After every
     /// step the filtered vector points straight up (the attitude was turned to make it so),
     /// so its magnitude is all that is left to carry.
-    pub acc_lp: f64,
+    pub acc_lp: R,
     /// `1 / acc_lp` (0 when it is below 1e-3 m/s²).
-    inv_acc_lp: f64,
+    inv_acc_lp: R,
     /// The first of the tilt's two low-pass stages (navigation frame, m/s²).
-    lp1: Vec3,
+    lp1: Vec3<R>,
     /// The navigation-frame specific force summed over the samples since the tilt stage last
     /// ran, each times its interval (m/s), and the sum of those intervals (s).
-    f_sum: Vec3,
-    f_t: f64,
+    f_sum: Vec3<R>,
+    f_t: R,
     /// The first sample has been taken: the attitude is valid.
     pub init: bool,
     /// The heading has been set from the field.
     pub heading_init: bool,
     /// Rest detection: low-passed gyro and specific force (body), time at rest.
-    rest_w: Vec3,
-    rest_f: Vec3,
-    rest_t: f64,
+    rest_w: Vec3<R>,
+    rest_f: Vec3<R>,
+    rest_t: R,
     /// Tracked field norm (µT) and sine of its dip: the reference.
-    mag_norm: f64,
-    mag_dip: f64,
+    mag_norm: R,
+    mag_dip: R,
     /// The present field's norm and sine of dip, low-passed over [`TAU_MAG_TEST_S`]: what is
     /// tested against the reference.
-    test_norm: f64,
-    test_dip: f64,
+    test_norm: R,
+    test_dip: R,
     /// How settled the tilt is, 0 (just started) to 1 (nominal gains).
-    pub settle_acc: f64,
+    pub settle_acc: R,
     /// How settled the heading is, 0 (just started) to 1.
-    pub settle_mag: f64,
+    pub settle_mag: R,
     /// Time the field has passed the reference's test without a break, s (it is trusted
     /// from [`MAG_MIN_UNDISTURBED_S`] on).
-    mag_ok_t: f64,
+    mag_ok_t: R,
     /// The candidate for a new field reference: norm, sine of dip, time consistent while
     /// turning.
-    cand_norm: f64,
-    cand_dip: f64,
-    cand_t: f64,
+    cand_norm: R,
+    cand_dip: R,
+    cand_t: R,
     /// Time since the slow stage (rest, settling, bias) last ran, s.
-    slow_t: f64,
+    slow_t: R,
     /// The tilt's last turn (navigation frame, rad), for the bias in motion.
-    tilt_turn: Vec3,
+    tilt_turn: Vec3<R>,
     /// The bias in motion: the first two rows of the attitude's rotation matrix (body →
     /// navigation) and the same rows times the bias estimate, low-passed by the tilt's two
     /// stages (`_lp1` the first, `_lp` the second).
-    r_lp: [f64; 6],
-    rb_lp: [f64; 2],
-    r_lp1: [f64; 6],
-    rb_lp1: [f64; 2],
+    r_lp: [R; 6],
+    rb_lp: [R; 2],
+    r_lp1: [R; 6],
+    rb_lp1: [R; 2],
     /// The settled flags' evidence: the tilt of the specific force against the attitude's
     /// vertical (navigation x and y, rad) and the heading's correction angle (rad), each
     /// averaged over [`TAU_SETTLED_TEST_S`]; how long each has been within its limit (s); the
     /// time since the field was last trusted (s); the flags.
-    tilt_err: [f64; 2],
-    heading_err: f64,
-    tilt_ok_t: f64,
-    heading_ok_t: f64,
-    mag_untrusted_t: f64,
+    tilt_err: [R; 2],
+    heading_err: R,
+    tilt_ok_t: R,
+    heading_ok_t: R,
+    mag_untrusted_t: R,
     tilt_settled: bool,
     heading_settled: bool,
     /// `ATTITUDE_VALID`, `HEADING_VALID` and the settled flags as the four booleans say,
@@ -267,60 +317,60 @@ pub struct State {
     /// stage runs on the first fresh field at least `slow_period_s` after the last one: at a
     /// full-rate field that is the slow stage's sample; at a magnetometer's own rate, each
     /// reading (a sample without a field leaves the heading alone).
-    mag_t: f64,
+    mag_t: R,
     mag_disturbed: bool,
 }
 
-impl State {
+impl<R: Real> State<R> {
     /// Before the first sample: identity, not initialised, no bias estimate.
-    pub const POWER_ON: State = State {
+    pub const POWER_ON: Self = State {
         q: Quat::IDENTITY,
-        bias: Vec3::new(0.0, 0.0, 0.0),
-        acc_lp: 0.0,
-        inv_acc_lp: 0.0,
-        lp1: Vec3::new(0.0, 0.0, 0.0),
-        f_sum: Vec3::new(0.0, 0.0, 0.0),
-        f_t: 0.0,
+        bias: Vec3::new(R::ZERO, R::ZERO, R::ZERO),
+        acc_lp: R::ZERO,
+        inv_acc_lp: R::ZERO,
+        lp1: Vec3::new(R::ZERO, R::ZERO, R::ZERO),
+        f_sum: Vec3::new(R::ZERO, R::ZERO, R::ZERO),
+        f_t: R::ZERO,
         init: false,
         heading_init: false,
-        rest_w: Vec3::new(0.0, 0.0, 0.0),
-        rest_f: Vec3::new(0.0, 0.0, 0.0),
-        rest_t: 0.0,
-        mag_norm: 0.0,
-        mag_dip: 0.0,
-        test_norm: 0.0,
-        test_dip: 0.0,
-        settle_acc: 0.0,
-        settle_mag: 0.0,
-        mag_ok_t: 0.0,
-        cand_norm: 0.0,
-        cand_dip: 0.0,
-        cand_t: 0.0,
-        slow_t: 0.0,
-        tilt_turn: Vec3::new(0.0, 0.0, 0.0),
-        r_lp: [0.0; 6],
-        rb_lp: [0.0; 2],
-        r_lp1: [0.0; 6],
-        rb_lp1: [0.0; 2],
-        tilt_err: [0.0; 2],
-        heading_err: 0.0,
-        tilt_ok_t: 0.0,
-        heading_ok_t: 0.0,
-        mag_untrusted_t: 0.0,
+        rest_w: Vec3::new(R::ZERO, R::ZERO, R::ZERO),
+        rest_f: Vec3::new(R::ZERO, R::ZERO, R::ZERO),
+        rest_t: R::ZERO,
+        mag_norm: R::ZERO,
+        mag_dip: R::ZERO,
+        test_norm: R::ZERO,
+        test_dip: R::ZERO,
+        settle_acc: R::ZERO,
+        settle_mag: R::ZERO,
+        mag_ok_t: R::ZERO,
+        cand_norm: R::ZERO,
+        cand_dip: R::ZERO,
+        cand_t: R::ZERO,
+        slow_t: R::ZERO,
+        tilt_turn: Vec3::new(R::ZERO, R::ZERO, R::ZERO),
+        r_lp: [R::ZERO; 6],
+        rb_lp: [R::ZERO; 2],
+        r_lp1: [R::ZERO; 6],
+        rb_lp1: [R::ZERO; 2],
+        tilt_err: [R::ZERO; 2],
+        heading_err: R::ZERO,
+        tilt_ok_t: R::ZERO,
+        heading_ok_t: R::ZERO,
+        mag_untrusted_t: R::ZERO,
         tilt_settled: false,
         heading_settled: false,
         status: Flags::EMPTY,
-        mag_t: 0.0,
+        mag_t: R::ZERO,
         mag_disturbed: false,
     };
 }
 
 /// Coefficients derived once from the parameters: inverse time constants, 1/s.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Coefficients {
+struct Coefficients<R> {
     /// (acc, mag, bias at rest, rest low-pass, field reference, tilt ramp, heading ramp)
-    inv_tau: [f64; 7],
-    inv_tau_bias_motion: f64,
+    inv_tau: [R; 7],
+    inv_tau_bias_motion: R,
 }
 
 /// A field that passes the reference's test is trusted only after it has passed for this
@@ -364,29 +414,29 @@ const TAU_REST_LP_S: f64 = 0.5;
 /// The slow stage's gains for an interval `dts` (worked out again only when the interval
 /// changes by more than rounding: at a fixed rate, once).
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct SlowGains {
-    dts: f64,
+struct SlowGains<R> {
+    dts: R,
     /// heading at its nominal time constant, field reference, bias at rest, rest low-pass,
     /// the tested field's low-pass
-    mag: f64,
-    field_ref: f64,
-    bias_rest: f64,
-    rest: f64,
-    test: f64,
+    mag: R,
+    field_ref: R,
+    bias_rest: R,
+    rest: R,
+    test: R,
 }
 
-impl SlowGains {
-    const NONE: SlowGains = SlowGains {
-        dts: f64::NAN,
-        mag: 0.0,
-        field_ref: 0.0,
-        bias_rest: 0.0,
-        rest: 0.0,
-        test: 0.0,
+impl<R: Real> SlowGains<R> {
+    const NONE: Self = SlowGains {
+        dts: R::NAN,
+        mag: R::ZERO,
+        field_ref: R::ZERO,
+        bias_rest: R::ZERO,
+        rest: R::ZERO,
+        test: R::ZERO,
     };
 
     #[cold]
-    fn new(dts: f64, c: &Coefficients) -> SlowGains {
+    fn new(dts: R, c: &Coefficients<R>) -> Self {
         let [_, im, ib, ir, iref, _, _] = c.inv_tau;
         SlowGains {
             dts,
@@ -394,7 +444,7 @@ impl SlowGains {
             field_ref: gain(dts * iref),
             bias_rest: gain(dts * ib),
             rest: gain(dts * ir),
-            test: gain(dts / TAU_MAG_TEST_S),
+            test: gain(dts / R::c(TAU_MAG_TEST_S)),
         }
     }
 }
@@ -403,25 +453,25 @@ impl SlowGains {
 /// worked out for the interval, the time constant and how far the tilt has settled (at a
 /// fixed rate, once settled: once, and once more for each change of the rest state).
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct TiltGains {
-    dts: f64,
-    tau: f64,
-    settle: f64,
-    k1: f64,
-    k2: f64,
-    kt: f64,
-    inv_dts: f64,
+struct TiltGains<R> {
+    dts: R,
+    tau: R,
+    settle: R,
+    k1: R,
+    k2: R,
+    kt: R,
+    inv_dts: R,
 }
 
-impl TiltGains {
-    const NONE: TiltGains = TiltGains {
-        dts: f64::NAN,
-        tau: f64::NAN,
-        settle: f64::NAN,
-        k1: 0.0,
-        k2: 0.0,
-        kt: 0.0,
-        inv_dts: 0.0,
+impl<R: Real> TiltGains<R> {
+    const NONE: Self = TiltGains {
+        dts: R::NAN,
+        tau: R::NAN,
+        settle: R::NAN,
+        k1: R::ZERO,
+        k2: R::ZERO,
+        kt: R::ZERO,
+        inv_dts: R::ZERO,
     };
 
     /// The stages split the time constant `tau` as `settle`·τ/2 and the rest: one stage at
@@ -429,16 +479,16 @@ impl TiltGains {
     /// equal ones once settled (the same mean delay, and at 0.5 Hz 3.9 times the rejection of
     /// one stage at τ 5 s).
     #[cold]
-    fn new(dts: f64, tau: f64, settle: f64) -> TiltGains {
-        let t1 = 0.5 * settle * tau;
+    fn new(dts: R, tau: R, settle: R) -> Self {
+        let t1 = R::c(0.5) * settle * tau;
         TiltGains {
             dts,
             tau,
             settle,
-            k1: if t1 > 0.0 { gain(dts / t1) } else { 1.0 },
+            k1: if t1 > R::ZERO { gain(dts / t1) } else { R::ONE },
             k2: gain(dts / (tau - t1)),
-            kt: gain(dts / TAU_SETTLED_TEST_S),
-            inv_dts: 1.0 / dts,
+            kt: gain(dts / R::c(TAU_SETTLED_TEST_S)),
+            inv_dts: R::ONE / dts,
         }
     }
 }
@@ -446,46 +496,46 @@ impl TiltGains {
 /// What one step turns the attitude by: the attitude so far (the gyro's, or after an exact
 /// tilt turn or the first heading), and the small navigation-frame rotation vector still to
 /// apply (tilt about x and y, heading about z).
-struct Turn {
-    q: Quat,
-    corr: Vec3,
+struct Turn<R: Real> {
+    q: Quat<R>,
+    corr: Vec3<R>,
     exact: bool,
 }
 
 /// The filter.
 #[derive(Clone, Debug)]
-pub struct AfcfPlus {
-    p: Params,
-    c: Coefficients,
-    s: State,
+pub struct AfcfPlus<R: Real = f64> {
+    p: Knobs<R>,
+    c: Coefficients<R>,
+    s: State<R>,
     /// AFCF with its defaults, for the switching step of the first sample (built once, so
     /// that a start neither allocates nor can fail).
-    first: Afcf,
-    tilt: TiltGains,
-    slow_gains: SlowGains,
+    first: Afcf<R>,
+    tilt: TiltGains<R>,
+    slow_gains: SlowGains<R>,
     /// The same gains for the heading stage's own interval (equal to `slow_gains` at a
     /// full-rate field, so then never worked out).
-    mag_gains: SlowGains,
+    mag_gains: SlowGains<R>,
 }
 
 /// The discrete gain `1 − exp(−x)` of a first-order low-pass, `x = dt/τ`. The hot path
 /// meets `x` ≪ 1 (0.5 ms against seconds), where five terms of the series are exact to
 /// 3e-10 relative at the 0.05 limit and need no transcendental call.
 #[inline(always)]
-fn gain(x: f64) -> f64 {
+fn gain<R: Real>(x: R) -> R {
     const C3: f64 = 1.0 / 6.0;
     const C4: f64 = 1.0 / 24.0;
     const C5: f64 = 1.0 / 120.0;
     // for larger x, halve it until it is small: 1 − e^(−x) = 2g − g², g = 1 − e^(−x/2)
     let mut x = x;
     let mut n = 0;
-    while x >= 0.05 && n < 64 {
-        x *= 0.5;
+    while x >= R::c(0.05) && n < 64 {
+        x *= R::c(0.5);
         n += 1;
     }
-    let mut g = x * (1.0 - x * (0.5 - x * (C3 - x * (C4 - x * C5))));
+    let mut g = x * (R::ONE - x * (R::c(0.5) - x * (R::c(C3) - x * (R::c(C4) - x * R::c(C5)))));
     for _ in 0..n {
-        g = g * (2.0 - g);
+        g = g * (R::c(2.0) - g);
     }
     g
 }
@@ -494,7 +544,7 @@ fn gain(x: f64) -> f64 {
 /// series to the sixth power, exact to 1e-15 (|ω| dt is 0.01 at 20 rad/s and 2 kHz); beyond,
 /// the angle is halved until it is below and the result doubled back.
 #[inline(always)]
-fn half_angle(a2: f64) -> (f64, f64) {
+fn half_angle<R: Real>(a2: R) -> (R, R) {
     const C2: f64 = 1.0 / 8.0;
     const C4: f64 = 1.0 / 384.0;
     const C6: f64 = 1.0 / 46080.0;
@@ -505,22 +555,22 @@ fn half_angle(a2: f64) -> (f64, f64) {
     // cos(a/2) = 2 cos²(a/4) − 1 and sin(a/2)/a = (sin(a/4)/(a/2)) cos(a/4)
     let mut a2 = a2;
     let mut n = 0;
-    while a2 > 0.01 && n < 1100 {
-        a2 *= 0.25;
+    while a2 > R::c(0.01) && n < 1100 {
+        a2 *= R::c(0.25);
         n += 1;
     }
-    let mut c = 1.0 - a2 * (C2 - a2 * (C4 - a2 * C6));
-    let mut s = 0.5 - a2 * (S2 - a2 * (S4 - a2 * S6));
+    let mut c = R::ONE - a2 * (R::c(C2) - a2 * (R::c(C4) - a2 * R::c(C6)));
+    let mut s = R::c(0.5) - a2 * (R::c(S2) - a2 * (R::c(S4) - a2 * R::c(S6)));
     for _ in 0..n {
         s *= c;
-        c = 2.0 * c * c - 1.0;
+        c = R::c(2.0) * c * c - R::ONE;
     }
     (c, s)
 }
 
 /// The unit quaternion `exp(t/2)` of the rotation vector `t` (rad), from [`half_angle`].
 #[inline(always)]
-fn exp_half(t: &Vec3) -> Quat {
+fn exp_half<R: Real>(t: &Vec3<R>) -> Quat<R> {
     let (c, s) = half_angle(t.norm_squared());
     Quat::new(c, s * t.x, s * t.y, s * t.z)
 }
@@ -528,13 +578,13 @@ fn exp_half(t: &Vec3) -> Quat {
 /// Every component of `a − b` is within `tol` (false if any is NaN). Written with `&` and
 /// comparisons: `f64::max` compiles to five instructions on baseline x86-64, for its NaN rule.
 #[inline(always)]
-fn within(a: &Vec3, b: &Vec3, tol: f64) -> bool {
+fn within<R: Real>(a: &Vec3<R>, b: &Vec3<R>, tol: R) -> bool {
     ((a.x - b.x).abs() < tol) & ((a.y - b.y).abs() < tol) & ((a.z - b.z).abs() < tol)
 }
 
 /// `v` limited to `[-m, m]` (NaN passes through; the callers' inputs are finite).
 #[inline(always)]
-fn limit(v: f64, m: f64) -> f64 {
+fn limit<R: Real>(v: R, m: R) -> R {
     if v > m {
         m
     } else if v < -m {
@@ -545,26 +595,33 @@ fn limit(v: f64, m: f64) -> f64 {
 }
 
 impl AfcfPlus {
-    /// A filter before its first sample; refuses parameters out of range.
+    /// A filter in f64 before its first sample; refuses parameters out of range.
     pub fn new(p: Params) -> Result<Self, ParamError> {
+        Self::in_precision(p)
+    }
+}
+
+impl<R: Real> AfcfPlus<R> {
+    /// [`AfcfPlus::new`] in the precision `R` (`AfcfPlus::<f32>::in_precision(p)`).
+    pub fn in_precision(p: Params) -> Result<Self, ParamError> {
         p.validate()?;
         let c = Coefficients {
             inv_tau: [
-                1.0 / p.tau_acc_s,
-                1.0 / p.tau_mag_s,
-                1.0 / p.tau_bias_rest_s,
-                1.0 / TAU_REST_LP_S,
-                1.0 / p.tau_mag_ref_s,
-                1.0 / p.ramp_s,
-                1.0 / p.ramp_mag_s,
+                R::c(1.0 / p.tau_acc_s),
+                R::c(1.0 / p.tau_mag_s),
+                R::c(1.0 / p.tau_bias_rest_s),
+                R::c(1.0 / TAU_REST_LP_S),
+                R::c(1.0 / p.tau_mag_ref_s),
+                R::c(1.0 / p.ramp_s),
+                R::c(1.0 / p.ramp_mag_s),
             ],
-            inv_tau_bias_motion: 1.0 / p.tau_bias_motion_s,
+            inv_tau_bias_motion: R::c(1.0 / p.tau_bias_motion_s),
         };
         Ok(AfcfPlus {
-            p,
+            p: Knobs::new(&p),
             c,
             s: State::POWER_ON,
-            first: Afcf::new(afcf::Params::default())?,
+            first: Afcf::in_precision(afcf::Params::default())?,
             tilt: TiltGains::NONE,
             slow_gains: SlowGains::NONE,
             mag_gains: SlowGains::NONE,
@@ -573,37 +630,44 @@ impl AfcfPlus {
 
     /// The time constant `tau` as far as `settle` has come from `tau_start_s`.
     #[inline(always)]
-    fn tau_now(tau: f64, tau_start: f64, settle: f64) -> f64 {
+    fn tau_now(tau: R, tau_start: R, settle: R) -> R {
         let t0 = if tau_start < tau { tau_start } else { tau };
         t0 + (tau - t0) * settle
     }
 
     /// The state.
-    pub fn state(&self) -> &State {
+    pub fn state(&self) -> &State<R> {
         &self.s
     }
 
-    fn estimate(&self, flags: Flags) -> Estimate {
+    fn estimate(&self, flags: Flags) -> Estimate<R> {
         Estimate {
             q: self.s.q,
             flags: flags | self.s.status,
-            mu_a: f64::NAN,
-            mu_m: f64::NAN,
-            e_a: f64::NAN,
-            e_m: f64::NAN,
+            mu_a: R::NAN,
+            mu_m: R::NAN,
+            e_a: R::NAN,
+            e_m: R::NAN,
         }
     }
 
     /// The first sample with a valid accelerometer: AFCF's switching step.
     #[cold]
-    fn start(a: &mut Afcf, s: &mut State, w: Option<&Vec3>, f: &Vec3, h: &Vec3, dt: f64) {
+    fn start(
+        a: &mut Afcf<R>,
+        s: &mut State<R>,
+        w: Option<&Vec3<R>>,
+        f: &Vec3<R>,
+        h: &Vec3<R>,
+        dt: R,
+    ) {
         a.reset();
-        let e = a.step(&Vec3::zeros(), f, h, dt);
+        let e = a.step(&Vec3::<R>::zeros(), f, h, dt);
         s.q = e.q;
         s.init = true;
         s.heading_init = e.flags.contains(Flags::HEADING_VALID);
         s.acc_lp = f.norm();
-        s.inv_acc_lp = 1.0 / s.acc_lp;
+        s.inv_acc_lp = R::ONE / s.acc_lp;
         s.lp1 = s.q.rotate(f);
         s.rest_w = w.copied().unwrap_or_else(Vec3::zeros);
         s.rest_f = *f;
@@ -613,7 +677,7 @@ impl AfcfPlus {
             s.mag_dip = h_n.z / s.mag_norm;
             s.test_norm = s.mag_norm;
             s.test_dip = s.mag_dip;
-            s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
+            s.mag_ok_t = R::c(MAG_MIN_UNDISTURBED_S);
         }
         Self::refresh_status(s);
     }
@@ -622,21 +686,21 @@ impl AfcfPlus {
     /// vector far from up): the exact rotation taking `lp` to up. Returns the new attitude
     /// and the filtered magnitude.
     #[cold]
-    fn tilt_exact(q: &Quat, lp: &Vec3) -> (Quat, f64) {
+    fn tilt_exact(q: &Quat<R>, lp: &Vec3<R>) -> (Quat<R>, R) {
         let n = lp.norm();
-        if !(n > 1e-6) {
+        if !(n > R::c(1e-6)) {
             return (*q, n);
         }
         let u = lp / n;
         // specific force at rest points up: −z in NED; d is the half-angle quaternion of
         // the rotation taking u to up, from the two unit vectors
-        let axis = Vec3::new(-u.y, u.x, 0.0); // u × up, |axis| = sin(angle)
-        let d = Quat::new(1.0 - u.z, axis.x, axis.y, 0.0);
+        let axis = Vec3::new(-u.y, u.x, R::ZERO); // u × up, |axis| = sin(angle)
+        let d = Quat::new(R::ONE - u.z, axis.x, axis.y, R::ZERO);
         let dn = d.norm();
-        if !(dn > 1e-9) {
+        if !(dn > R::c(1e-9)) {
             return (*q, n);
         }
-        (d.scale(1.0 / dn).mul(q).normalize(), n)
+        (d.scale(R::ONE / dn).mul(q).normalize(), n)
     }
 
     /// One step: gyro `w` (rad/s), specific force `f`, field `h`, interval `dt` (s). No
@@ -647,9 +711,9 @@ impl AfcfPlus {
     /// the navigation-frame specific force on every sample, `acc_step`, `rest_step`
     /// and `motion_bias_step` on the slow clock, `mag_step` on the heading's; the tilt and
     /// heading turns are applied together.
-    pub fn step(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
+    pub fn step(&mut self, w: &Vec3<R>, f: &Vec3<R>, h: &Vec3<R>, dt: R) -> Estimate<R> {
         let mut fl = Flags::EMPTY;
-        if !(dt.is_finite() && dt > 0.0) {
+        if !(dt.is_finite() && dt > R::ZERO) {
             return self.estimate(Flags::REJECTED_DT);
         }
         let p = &self.p;
@@ -665,9 +729,9 @@ impl AfcfPlus {
         }
         let w_ok = w.x.is_finite() && w.y.is_finite() && w.z.is_finite();
         let nf2 = f.x * f.x + f.y * f.y + f.z * f.z;
-        let acc_ok = nf2 > 1e-6 && nf2 < f64::INFINITY;
+        let acc_ok = nf2 > R::c(1e-6) && nf2 < R::INFINITY;
         let nh2 = h.x * h.x + h.y * h.y + h.z * h.z;
-        let mag_ok = nh2 > 1e-12 && nh2 < f64::INFINITY;
+        let mag_ok = nh2 > R::c(1e-12) && nh2 < R::INFINITY;
         if !(w_ok && acc_ok && mag_ok) {
             fl.insert(Self::invalid_flags(w_ok, acc_ok, mag_ok));
         }
@@ -684,11 +748,11 @@ impl AfcfPlus {
         // sum of the 40 intervals rounds, so a replay of logged timestamps takes the same
         // samples)
         s.slow_t += dt;
-        let slow = s.slow_t + 0.25 * dt >= p.slow_period_s;
+        let slow = s.slow_t + R::c(0.25) * dt >= p.slow_period_s;
         let dts = s.slow_t;
         if slow {
-            s.slow_t = 0.0;
-            if !((dts - self.slow_gains.dts).abs() <= 1e-9 * dts) {
+            s.slow_t = R::ZERO;
+            if !((dts - self.slow_gains.dts).abs() <= R::SAME_REL * dts) {
                 self.slow_gains = SlowGains::new(dts, c);
             }
         }
@@ -697,7 +761,7 @@ impl AfcfPlus {
         // after the last (a magnetometer at its own rate, or one sample without a field,
         // moves it to the next sample that has one)
         s.mag_t += dt;
-        let heading_now = mag_ok && s.mag_t + 0.25 * dt >= p.slow_period_s;
+        let heading_now = mag_ok && s.mag_t + R::c(0.25) * dt >= p.slow_period_s;
         let q1 = Self::gyro_step(s, w, w_ok, dt);
         // the small corrections of this step, as one navigation-frame rotation vector applied
         // to q at the end (tilt about x and y, heading about z; the two are ~1e-4 rad, so
@@ -714,7 +778,7 @@ impl AfcfPlus {
             s.f_sum.z += f_n.z * dt;
             s.f_t += dt;
         }
-        if slow && s.f_t > 0.0 {
+        if slow && s.f_t > R::ZERO {
             // the tilt's time constant now: settling from the start, shorter at rest
             let tau = Self::tau_now(p.tau_acc_s, p.tau_start_s, s.settle_acc);
             let tau = if s.rest_t >= p.rest_s && p.tau_acc_rest_s < tau {
@@ -730,20 +794,20 @@ impl AfcfPlus {
         }
         if slow {
             let v = s.settle_acc + dts * c.inv_tau[5];
-            s.settle_acc = if v < 1.0 { v } else { 1.0 };
+            s.settle_acc = if v < R::ONE { v } else { R::ONE };
         }
         if mag_ok && !heading_now && s.mag_disturbed {
             fl.insert(Flags::MAG_REJECTED);
         }
         if heading_now {
             let dtm = s.mag_t;
-            s.mag_t = 0.0;
+            s.mag_t = R::ZERO;
             // its gains: the slow stage's when it runs on the same sample over the same
             // interval (a full-rate field), else worked out for this interval once
             let mg = if slow && dtm == dts {
                 sg
             } else {
-                if !((dtm - self.mag_gains.dts).abs() <= 1e-9 * dtm) {
+                if !((dtm - self.mag_gains.dts).abs() <= R::SAME_REL * dtm) {
                     self.mag_gains = SlowGains::new(dtm, c);
                 }
                 &self.mag_gains
@@ -765,7 +829,7 @@ impl AfcfPlus {
             Self::refresh_status(s);
         }
         let n2 = q.norm_squared();
-        if (n2 - 1.0).abs() < 1e-12 {
+        if (n2 - R::ONE).abs() < R::RENORM_TOL {
             s.q = q;
             return self.estimate(fl);
         }
@@ -775,7 +839,7 @@ impl AfcfPlus {
     /// Gyro stage: the exact rotation of the bias-corrected rate over `dt`,
     /// `q ⊗ exp(θ/2)` (no rotation for an invalid reading).
     #[inline(always)]
-    fn gyro_step(s: &State, w: &Vec3, w_ok: bool, dt: f64) -> Quat {
+    fn gyro_step(s: &State<R>, w: &Vec3<R>, w_ok: bool, dt: R) -> Quat<R> {
         let th = if w_ok {
             Vec3::new(
                 (w.x - s.bias.x) * dt,
@@ -793,28 +857,28 @@ impl AfcfPlus {
     /// second points up (−z, NED); a small turn goes into `t.corr`, a large one is applied to
     /// `t.q` exactly. The first stage turns with it. Then the tilt's settled evidence.
     #[inline(always)]
-    fn acc_step(s: &mut State, p: &Params, g: &TiltGains, q1: &Quat, t: &mut Turn) {
+    fn acc_step(s: &mut State<R>, p: &Knobs<R>, g: &TiltGains<R>, q1: &Quat<R>, t: &mut Turn<R>) {
         let u = s.f_sum * g.inv_dts;
         s.f_sum = Vec3::zeros();
-        s.f_t = 0.0;
+        s.f_t = R::ZERO;
         let ia = s.inv_acc_lp;
         s.tilt_err[0] += (u.x * ia - s.tilt_err[0]) * g.kt;
         s.tilt_err[1] += (u.y * ia - s.tilt_err[1]) * g.kt;
         Self::tilt_evidence(s, p, g.dts, g.tau);
         let v = &mut s.lp1;
-        v.x += (u.x - v.x) * g.k1;
-        v.y += (u.y - v.y) * g.k1;
-        v.z += (u.z - v.z) * g.k1;
+        v.x = v.x + (u.x - v.x) * g.k1;
+        v.y = v.y + (u.y - v.y) * g.k1;
+        v.z = v.z + (u.z - v.z) * g.k1;
         // the second stage pointed up, (0, 0, −acc_lp), after the last step
         let k = g.k2;
         let lx = k * s.lp1.x;
         let ly = k * s.lp1.y;
-        let nz = (1.0 - k) * s.acc_lp - k * s.lp1.z;
+        let nz = (R::ONE - k) * s.acc_lp - k * s.lp1.z;
         let xy2 = lx * lx + ly * ly;
-        if nz > 1e-3 && xy2 < 1e-4 * nz * nz {
+        if nz > R::c(1e-3) && xy2 < R::c(1e-4) * nz * nz {
             // small angle (< 0.01 rad): the rotation vector taking the vector up
-            let inv = 1.0 / nz;
-            let c = Vec3::new(-ly * inv, lx * inv, 0.0);
+            let inv = R::ONE / nz;
+            let c = Vec3::new(-ly * inv, lx * inv, R::ZERO);
             t.corr = c;
             s.tilt_turn = c;
             // the first stage turns with the frame: v + c × v
@@ -826,16 +890,20 @@ impl AfcfPlus {
             );
             // |(lx, ly, −nz)| = nz √(1 + (xy/nz)²)
             let r2 = xy2 * inv * inv;
-            s.acc_lp = nz * (1.0 + r2 * (0.5 - r2 * 0.125));
+            s.acc_lp = nz * (R::ONE + r2 * (R::c(0.5) - r2 * R::c(0.125)));
         } else {
-            let (qe, n) = Self::tilt_exact(q1, &Vec3::new(lx, ly, -nz));
+            let (qe, n) = Self::tilt_exact(q1, &Vec3::<R>::new(lx, ly, -nz));
             s.lp1 = qe.mul(&q1.conj()).rotate(&s.lp1);
             s.tilt_turn = Vec3::zeros();
             t.q = qe;
             s.acc_lp = n;
             t.exact = true;
         }
-        s.inv_acc_lp = if s.acc_lp > 1e-3 { 1.0 / s.acc_lp } else { 0.0 };
+        s.inv_acc_lp = if s.acc_lp > R::c(1e-3) {
+            R::ONE / s.acc_lp
+        } else {
+            R::ZERO
+        };
     }
 
     /// Magnetometer stage, on the heading's own clock (interval `dtm`): the field's verdict
@@ -845,17 +913,17 @@ impl AfcfPlus {
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn mag_step(
-        s: &mut State,
-        p: &Params,
-        c: &Coefficients,
-        mg: &SlowGains,
-        q1: &Quat,
-        h: &Vec3,
-        nh2: f64,
-        dtm: f64,
-        t: &mut Turn,
+        s: &mut State<R>,
+        p: &Knobs<R>,
+        c: &Coefficients<R>,
+        mg: &SlowGains<R>,
+        q1: &Quat<R>,
+        h: &Vec3<R>,
+        nh2: R,
+        dtm: R,
+        t: &mut Turn<R>,
     ) -> bool {
-        let k_mag = if s.settle_mag >= 1.0 {
+        let k_mag = if s.settle_mag >= R::ONE {
             mg.mag
         } else {
             gain(dtm / Self::tau_now(p.tau_mag_s, p.tau_start_mag_s, s.settle_mag))
@@ -880,70 +948,70 @@ impl AfcfPlus {
             s.mag_dip = dip;
             s.test_norm = n;
             s.test_dip = dip;
-            s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
+            s.mag_ok_t = R::c(MAG_MIN_UNDISTURBED_S);
         }
         s.test_norm += (n - s.test_norm) * mg.test;
         s.test_dip += (dip - s.test_dip) * mg.test;
         // how far the norm is off the reference, in units of the limit
         let dn = (s.test_norm - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
-        let pass = dn <= 1.0 && (s.test_dip - s.mag_dip).abs() <= p.mag_dip_tol_rad;
-        s.mag_ok_t = if pass { s.mag_ok_t + dtm } else { 0.0 };
+        let pass = dn <= R::ONE && (s.test_dip - s.mag_dip).abs() <= p.mag_dip_tol_rad;
+        s.mag_ok_t = if pass { s.mag_ok_t + dtm } else { R::ZERO };
         // while the tilt settles every field is used and the reference follows it (a start
         // can be in a disturbance or with a wrong tilt, and so a wrong dip); tested from then
         // on
-        let starting = s.settle_acc < 1.0;
-        let disturbed = !starting && s.mag_ok_t < MAG_MIN_UNDISTURBED_S;
+        let starting = s.settle_acc < R::ONE;
+        let disturbed = !starting && s.mag_ok_t < R::c(MAG_MIN_UNDISTURBED_S);
         s.mag_disturbed = disturbed;
         // the heading settles with the time since the start
         let v = s.settle_mag + dtm * c.inv_tau[6];
-        s.settle_mag = if v < 1.0 { v } else { 1.0 };
+        s.settle_mag = if v < R::ONE { v } else { R::ONE };
         if disturbed {
             s.mag_untrusted_t += dtm;
-            if s.mag_untrusted_t >= HEADING_UNTRUSTED_MAX_S {
+            if s.mag_untrusted_t >= R::c(HEADING_UNTRUSTED_MAX_S) {
                 s.heading_settled = false;
             }
             Self::field_candidate(s, p, n, dip, dtm, mg.field_ref);
             return true;
         }
-        s.mag_untrusted_t = 0.0;
+        s.mag_untrusted_t = R::ZERO;
         if s.heading_init {
             // heading error: the field's horizontal part should point north (+x).
             // e = sin(error) = h_n.y / |h_xy|, saturated beyond 90°. 1/|h_xy| starts from the
             // field's norm and the tracked dip (worked out beside the attitude's chain; the
             // two dips differ by the 0.15 limit at most), then one Newton step toward the
             // measured |h_xy|.
-            let c2 = 1.0 - s.mag_dip * s.mag_dip;
-            let y0 = 1.0 / (n * math::sqrt(if c2 > 1e-6 { c2 } else { 1e-6 }));
+            let c2 = R::ONE - s.mag_dip * s.mag_dip;
+            let y0 = R::ONE / (n * math::sqrt(if c2 > R::c(1e-6) { c2 } else { R::c(1e-6) }));
             let hxy2 = h_n.x * h_n.x + h_n.y * h_n.y;
-            let inv_xy = y0 * (1.5 - 0.5 * hxy2 * y0 * y0);
+            let inv_xy = y0 * (R::c(1.5) - R::c(0.5) * hxy2 * y0 * y0);
             // unsettled: the whole angle, so that a heading far off is turned at once rather
             // than at the saturated rate (50 Hz, off the hot path)
-            let e_turn = if s.settle_mag < 1.0 {
+            let e_turn = if s.settle_mag < R::ONE {
                 math::atan2(h_n.y, h_n.x)
-            } else if h_n.x > 0.0 {
-                limit(h_n.y * inv_xy, 1.0)
+            } else if h_n.x > R::ZERO {
+                limit(h_n.y * inv_xy, R::ONE)
             } else {
                 h_n.y.signum()
             };
             // trust falls off linearly from half the norm limit to the limit, so there is no
             // cliff at the limit (measured in the first version of this filter: a hard 10 %
             // gate 1.73° mean on BROAD, this ramp 1.70°)
-            let wgt = if starting || dn <= 0.5 {
-                1.0
+            let wgt = if starting || dn <= R::c(0.5) {
+                R::ONE
             } else {
-                2.0 * (1.0 - dn)
+                R::c(2.0) * (R::ONE - dn)
             };
             // a turn of −e k about the vertical
             t.corr.z = -e_turn * k_mag * wgt;
             Self::heading_evidence(s, e_turn, dtm);
-        } else if h_n.x * h_n.x + h_n.y * h_n.y > 1e-18 {
+        } else if h_n.x * h_n.x + h_n.y * h_n.y > R::c(1e-18) {
             let q = exp_half(&t.corr).mul(&t.q);
             t.corr = Vec3::zeros();
-            let half = -0.5 * math::atan2(h_n.y, h_n.x);
-            t.q = Quat::new(math::cos(half), 0.0, 0.0, math::sin(half)).mul(&q);
+            let half = -R::c(0.5) * math::atan2(h_n.y, h_n.x);
+            t.q = Quat::new(math::cos(half), R::ZERO, R::ZERO, math::sin(half)).mul(&q);
             s.heading_init = true;
         }
-        s.cand_t = 0.0;
+        s.cand_t = R::ZERO;
         let k_ref = if starting {
             gain(dtm / p.tau_start_s)
         } else {
@@ -957,22 +1025,29 @@ impl AfcfPlus {
     /// Rest stage, once per slow step (interval `dts`): the rest detector, and at rest the
     /// bias estimate following the mean gyro reading.
     #[inline(always)]
-    fn rest_step(s: &mut State, p: &Params, sg: &SlowGains, w: &Vec3, f: &Vec3, dts: f64) {
+    fn rest_step(
+        s: &mut State<R>,
+        p: &Knobs<R>,
+        sg: &SlowGains<R>,
+        w: &Vec3<R>,
+        f: &Vec3<R>,
+        dts: R,
+    ) {
         let (k_bias, k_rest) = (sg.bias_rest, sg.rest);
-        let lp = |m: &mut Vec3, v: &Vec3| {
-            m.x += (v.x - m.x) * k_rest;
-            m.y += (v.y - m.y) * k_rest;
-            m.z += (v.z - m.z) * k_rest;
+        let lp = |m: &mut Vec3<R>, v: &Vec3<R>| {
+            m.x = m.x + (v.x - m.x) * k_rest;
+            m.y = m.y + (v.y - m.y) * k_rest;
+            m.z = m.z + (v.z - m.z) * k_rest;
         };
         lp(&mut s.rest_w, w);
         lp(&mut s.rest_f, f);
         let still = within(w, &s.rest_w, p.rest_gyro_rad_s)
             & within(f, &s.rest_f, p.rest_acc_m_s2)
             & within(w, &s.bias, p.rest_gyro_rad_s);
-        s.rest_t = if still { s.rest_t + dts } else { 0.0 };
+        s.rest_t = if still { s.rest_t + dts } else { R::ZERO };
         if s.rest_t >= p.rest_s {
             let m = p.bias_max_rad_s;
-            let b = |b: f64, w: f64| limit(b + (w - b) * k_bias, m);
+            let b = |b: R, w: R| limit(b + (w - b) * k_bias, m);
             s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
         }
     }
@@ -986,18 +1061,24 @@ impl AfcfPlus {
     /// start's error, not the gyro's).
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // three arrays indexed alike
-    fn motion_bias_step(s: &mut State, p: &Params, c: &Coefficients, q: &Quat, g: &TiltGains) {
+    fn motion_bias_step(
+        s: &mut State<R>,
+        p: &Knobs<R>,
+        c: &Coefficients<R>,
+        q: &Quat<R>,
+        g: &TiltGains<R>,
+    ) {
         let (dts, k1, k2) = (g.dts, g.k1, g.k2);
         // this step's tilt turn (`acc_step` ran on this sample: the accelerometer is valid)
         let sum = s.tilt_turn;
         let (w, x, y, z) = (q.w, q.x, q.y, q.z);
         let r = [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
+            R::ONE - R::c(2.0) * (y * y + z * z),
+            R::c(2.0) * (x * y - w * z),
+            R::c(2.0) * (x * z + w * y),
+            R::c(2.0) * (x * y + w * z),
+            R::ONE - R::c(2.0) * (x * x + z * z),
+            R::c(2.0) * (y * z - w * x),
         ];
         let b = s.bias;
         let rb = [
@@ -1016,7 +1097,7 @@ impl AfcfPlus {
             b2[i] += (b1[i] - b2[i]) * k2;
         }
         let inv = g.inv_dts;
-        if s.rest_t >= p.rest_s || s.settle_acc < 1.0 {
+        if s.rest_t >= p.rest_s || s.settle_acc < R::ONE {
             return;
         }
         let m = &s.r_lp;
@@ -1038,17 +1119,17 @@ impl AfcfPlus {
     /// in motion, the filter follows the specific force too closely for its evidence to say
     /// anything); cleared beyond twice the limit or on a large (exact) turn.
     #[inline(always)]
-    fn tilt_evidence(s: &mut State, p: &Params, dts: f64, tau: f64) {
+    fn tilt_evidence(s: &mut State<R>, p: &Knobs<R>, dts: R, tau: R) {
         let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
-        let may = s.rest_t >= p.rest_s || tau >= 2.0 * TAU_SETTLED_TEST_S;
-        s.tilt_ok_t = if may && e2 <= TILT_SETTLED_RAD * TILT_SETTLED_RAD {
+        let may = s.rest_t >= p.rest_s || tau >= R::c(2.0) * R::c(TAU_SETTLED_TEST_S);
+        s.tilt_ok_t = if may && e2 <= R::c(TILT_SETTLED_RAD) * R::c(TILT_SETTLED_RAD) {
             s.tilt_ok_t + dts
         } else {
-            0.0
+            R::ZERO
         };
-        if s.tilt_ok_t >= SETTLED_HOLD_S {
+        if s.tilt_ok_t >= R::c(SETTLED_HOLD_S) {
             s.tilt_settled = true;
-        } else if e2 > 4.0 * TILT_SETTLED_RAD * TILT_SETTLED_RAD {
+        } else if e2 > R::c(4.0) * R::c(TILT_SETTLED_RAD) * R::c(TILT_SETTLED_RAD) {
             s.tilt_settled = false;
             s.heading_settled = false;
         }
@@ -1056,7 +1137,7 @@ impl AfcfPlus {
 
     /// The status flags from the state's booleans.
     #[inline(always)]
-    fn refresh_status(s: &mut State) {
+    fn refresh_status(s: &mut State<R>) {
         let mut f = Flags::EMPTY;
         f.set(Flags::ATTITUDE_VALID, s.init);
         f.set(Flags::HEADING_VALID, s.heading_init);
@@ -1067,11 +1148,11 @@ impl AfcfPlus {
 
     /// A large (exact) tilt turn: the tilt is not settled.
     #[cold]
-    fn unsettle_tilt(s: &mut State) {
+    fn unsettle_tilt(s: &mut State<R>) {
         s.tilt_settled = false;
         s.heading_settled = false;
-        s.tilt_ok_t = 0.0;
-        s.heading_ok_t = 0.0;
+        s.tilt_ok_t = R::ZERO;
+        s.heading_ok_t = R::ZERO;
         Self::refresh_status(s);
     }
 
@@ -1080,17 +1161,17 @@ impl AfcfPlus {
     /// with the tilt settled; cleared beyond twice the limit, when the tilt is not settled,
     /// or after [`HEADING_UNTRUSTED_MAX_S`] without a trusted field (in `mag_step`).
     #[inline(always)]
-    fn heading_evidence(s: &mut State, e: f64, dtm: f64) {
-        s.heading_err += (e - s.heading_err) * (dtm * (1.0 / TAU_SETTLED_TEST_S));
+    fn heading_evidence(s: &mut State<R>, e: R, dtm: R) {
+        s.heading_err += (e - s.heading_err) * (dtm * (R::ONE / R::c(TAU_SETTLED_TEST_S)));
         let a = s.heading_err.abs();
-        s.heading_ok_t = if s.tilt_settled && a <= HEADING_SETTLED_RAD {
+        s.heading_ok_t = if s.tilt_settled && a <= R::c(HEADING_SETTLED_RAD) {
             s.heading_ok_t + dtm
         } else {
-            0.0
+            R::ZERO
         };
-        if s.heading_ok_t >= SETTLED_HOLD_S {
+        if s.heading_ok_t >= R::c(SETTLED_HOLD_S) {
             s.heading_settled = true;
-        } else if !s.tilt_settled || a > 2.0 * HEADING_SETTLED_RAD {
+        } else if !s.tilt_settled || a > R::c(2.0) * R::c(HEADING_SETTLED_RAD) {
             s.heading_settled = false;
         }
     }
@@ -1098,9 +1179,9 @@ impl AfcfPlus {
     /// `|q|` drifted by more than 1e-12 (rounding over many steps, a large correction): one
     /// Newton step back to unit length, and the guard against non-finite arithmetic.
     #[cold]
-    fn finish_renormalised(&mut self, q: Quat, n2: f64, mut fl: Flags) -> Estimate {
-        let q = q.scale(1.5 - 0.5 * n2);
-        if q.is_finite() && (q.norm_squared() - 1.0).abs() < 1e-9 {
+    fn finish_renormalised(&mut self, q: Quat<R>, n2: R, mut fl: Flags) -> Estimate<R> {
+        let q = q.scale(R::c(1.5) - R::c(0.5) * n2);
+        if q.is_finite() && (q.norm_squared() - R::ONE).abs() < R::UNIT_TOL {
             self.s.q = q;
         } else {
             fl.insert(Flags::NUMERIC_GUARD);
@@ -1112,12 +1193,12 @@ impl AfcfPlus {
     /// and dip within the limits of the candidate) for `mag_recover_s` while the unit turns
     /// replaces the reference.
     #[cold]
-    fn field_candidate(s: &mut State, p: &Params, n: f64, dip: f64, dtm: f64, k_ref: f64) {
+    fn field_candidate(s: &mut State<R>, p: &Knobs<R>, n: R, dip: R, dtm: R, k_ref: R) {
         let consistent = (n - s.cand_norm).abs() <= p.mag_norm_tol * s.cand_norm
             && (dip - s.cand_dip).abs() <= p.mag_dip_tol_rad;
         if consistent {
-            let turning =
-                s.rest_w.norm_squared() >= MAG_NEW_MIN_RATE_RAD_S * MAG_NEW_MIN_RATE_RAD_S;
+            let turning = s.rest_w.norm_squared()
+                >= R::c(MAG_NEW_MIN_RATE_RAD_S) * R::c(MAG_NEW_MIN_RATE_RAD_S);
             if turning {
                 s.cand_t += dtm;
             }
@@ -1126,13 +1207,13 @@ impl AfcfPlus {
         } else {
             s.cand_norm = n;
             s.cand_dip = dip;
-            s.cand_t = 0.0;
+            s.cand_t = R::ZERO;
         }
         if s.cand_t >= p.mag_recover_s {
             s.mag_norm = s.cand_norm;
             s.mag_dip = s.cand_dip;
-            s.cand_t = 0.0;
-            s.mag_ok_t = MAG_MIN_UNDISTURBED_S;
+            s.cand_t = R::ZERO;
+            s.mag_ok_t = R::c(MAG_MIN_UNDISTURBED_S);
         }
     }
 
@@ -1146,8 +1227,8 @@ impl AfcfPlus {
     }
 }
 
-impl AttitudeFilter for AfcfPlus {
-    fn update(&mut self, w: &Vec3, f: &Vec3, h: &Vec3, dt: f64) -> Estimate {
+impl<R: Real> AttitudeFilter<R> for AfcfPlus<R> {
+    fn update(&mut self, w: &Vec3<R>, f: &Vec3<R>, h: &Vec3<R>, dt: R) -> Estimate<R> {
         self.step(w, f, h, dt)
     }
 
@@ -1155,7 +1236,7 @@ impl AttitudeFilter for AfcfPlus {
         self.s = State::POWER_ON;
     }
 
-    fn attitude(&self) -> Quat {
+    fn attitude(&self) -> Quat<R> {
         self.s.q
     }
 }
@@ -1166,7 +1247,7 @@ mod tests {
 
     #[test]
     fn gain_series_matches_exp_m1_at_every_step_size() {
-        for x in [1e-7, 1e-4, 3e-3, 0.049, 0.05, 0.2, 1.0, 7.0, 40.0] {
+        for x in [1e-7_f64, 1e-4, 3e-3, 0.049, 0.05, 0.2, 1.0, 7.0, 40.0] {
             let exact = -math::exp_m1(-x);
             assert!(
                 ((gain(x) - exact) / exact).abs() < 1e-9,
@@ -1179,7 +1260,7 @@ mod tests {
 
     #[test]
     fn half_angle_series_is_unit_and_exact_up_to_large_angles() {
-        for a in [0.0, 1e-6, 0.01, 0.1, 0.5, 1.0, 1.5, 3.0, 10.0, 100.0] {
+        for a in [0.0_f64, 1e-6, 0.01, 0.1, 0.5, 1.0, 1.5, 3.0, 10.0, 100.0] {
             let (c, s) = half_angle(a * a);
             // each doubling multiplies the error by about 4
             let tol = if a <= 3.0 { 1e-12 } else { 1e-9 };
@@ -1194,7 +1275,7 @@ mod tests {
     #[test]
     fn the_gyro_step_is_the_exact_rotation() {
         // a constant rate for one second in 2000 steps: the attitude is exp(w t / 2)
-        let mut q = Quat::IDENTITY;
+        let mut q: Quat = Quat::IDENTITY;
         let w = Vec3::new(0.3, -1.2, 2.0);
         let dt = 5e-4;
         for _ in 0..2000 {
