@@ -366,6 +366,24 @@ fn python_plugin(name: &str) -> Option<&'static str> {
     PYTHON_PLUGINS.iter().find(|p| p.0 == name).map(|p| p.1)
 }
 
+/// Every name is a registered filter or a Python plug-in, checked before anything starts:
+/// the error lists the names there are.
+fn check_filters(names: &[String]) -> Result<(), String> {
+    for f in names {
+        if python_plugin(f).is_none() && margbus_estimator::FilterKind::named(f).is_none() {
+            let known: Vec<&str> = margbus_estimator::FilterKind::all()
+                .map(|k| k.name())
+                .chain(PYTHON_PLUGINS.iter().map(|p| p.0))
+                .collect();
+            return Err(format!(
+                "--filters: no estimator `{f}`; the estimators are {}",
+                known.join(", ")
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// plugins/python: `MARGBUS_PLUGINS` or the source tree's.
 fn plugins_dir() -> PathBuf {
     std::env::var("MARGBUS_PLUGINS")
@@ -411,6 +429,7 @@ pub fn demo(d: Demo) -> Result<summary::Demo, String> {
     if d.filters.is_empty() {
         return Err("--filters: name at least one estimator".into());
     }
+    check_filters(&d.filters)?;
     let mut kills: Vec<(String, f64)> = d
         .kill
         .iter()

@@ -22,6 +22,34 @@ fn a_bad_duration_is_refused() {
 }
 
 #[test]
+fn an_unknown_filter_is_refused_before_any_process_starts() {
+    let out_dir = std::env::temp_dir().join(format!("margbus-cli-filter-{}", std::process::id()));
+    let domain = format!("clifilter{}", std::process::id());
+    let out = Command::new(BIN)
+        .args(["demo", "--seconds", "5", "--filters", "afcf-plus,vqf"])
+        .args(["--domain", &domain, "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("no estimator `vqf`"), "{err}");
+    // the list of what there is, registry and plug-ins
+    for name in ["afcf-plus", "afcf", "fcf", "ekf", "vqf-py"] {
+        assert!(err.contains(name), "{name} not in {err}");
+    }
+    // nothing ran: no output directory, nothing of the domain in /dev/shm
+    assert!(!out_dir.exists());
+    let shm: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(&domain))
+        .collect();
+    assert!(shm.is_empty(), "{shm:?}");
+    let _ = std::fs::remove_dir_all(&out_dir);
+}
+
+#[test]
 fn iio_list_shows_each_device_with_its_channels_scales_and_rate() {
     use margbus_publisher::iio::fake::{FakeTree, Family};
     let root = std::env::temp_dir().join(format!("margbus-iio-list-{}", std::process::id()));
