@@ -150,6 +150,43 @@ pub fn parse_board_to_body(s: &str) -> Result<device::Matrix, margbus_runtime::E
 /// What the capture counted, for the summary.
 pub use margbus_runtime::summary::IioCounts as Counts;
 
+/// Why the IIO source did not open: a command-line value it refused, or a device, trigger
+/// or attribute file (the error names it).
+#[derive(Debug)]
+pub enum OpenError {
+    Arg(margbus_runtime::Error),
+    Device(IioError),
+}
+
+impl std::fmt::Display for OpenError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            OpenError::Arg(e) => write!(f, "{e}"),
+            OpenError::Device(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for OpenError {}
+
+impl From<margbus_runtime::Error> for OpenError {
+    fn from(e: margbus_runtime::Error) -> Self {
+        OpenError::Arg(e)
+    }
+}
+
+impl From<IioError> for OpenError {
+    fn from(e: IioError) -> Self {
+        OpenError::Device(e)
+    }
+}
+
+impl From<OpenError> for String {
+    fn from(e: OpenError) -> String {
+        e.to_string()
+    }
+}
+
 struct Dev {
     cap: Capture,
     buf: Vec<u8>,
@@ -192,11 +229,13 @@ pub struct Iio {
 impl Iio {
     /// Creates the hrtimer triggers asked for and sets every device up; [`Iio::run`]
     /// enables them.
-    pub fn open(args: IioArgs) -> Result<Iio, String> {
+    pub fn open(args: IioArgs) -> Result<Iio, OpenError> {
         let body = parse_board_to_body(&args.board_to_body)?;
         if let Some(t) = args.pair_tolerance_us {
             if !(t.is_finite() && t > 0.0) {
-                return Err(format!("--pair-tolerance-us {t}: must be > 0"));
+                return Err(
+                    margbus_runtime::Error::value("--pair-tolerance-us", t, "must be > 0").into(),
+                );
             }
         }
         let mut timers = Vec::new();
@@ -205,11 +244,10 @@ impl Iio {
                 .split_once('@')
                 .and_then(|(n, hz)| Some((n, hz.parse::<f64>().ok()?)))
                 .filter(|(n, hz)| !n.is_empty() && *hz > 0.0)
-                .ok_or_else(|| format!("--hrtimer `{h}`: NAME@HZ, e.g. magn-50@50"))?;
-            timers.push(
-                HrTimer::create(&args.configfs, &args.sysfs, name, hz)
-                    .map_err(|e| e.to_string())?,
-            );
+                .ok_or_else(|| {
+                    margbus_runtime::Error::value("--hrtimer", h, "NAME@HZ, e.g. magn-50@50")
+                })?;
+            timers.push(HrTimer::create(&args.configfs, &args.sysfs, name, hz)?);
         }
         let mut me = Iio {
             body,
@@ -229,7 +267,7 @@ impl Iio {
             rates: Vec::new(),
             args,
         };
-        me.open_devices().map_err(|e| e.to_string())?;
+        me.open_devices()?;
         Ok(me)
     }
 
@@ -690,9 +728,9 @@ impl Iio {
 }
 
 /// `margbus iio list`: every IIO device of a tree with its channels, scales and rates.
-pub fn list(sysfs: &Path) -> Result<String, String> {
+pub fn list(sysfs: &Path) -> Result<String, IioError> {
     use std::fmt::Write;
-    let devs = device::list_devices(sysfs).map_err(|e| e.to_string())?;
+    let devs = device::list_devices(sysfs)?;
     let mut out = String::new();
     if devs.is_empty() {
         let _ = writeln!(out, "no IIO devices in {}", sysfs.display());
