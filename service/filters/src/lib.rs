@@ -36,6 +36,25 @@
 //! // body → NED, scalar first: still level and north after 10 s of a biased gyro
 //! assert!(e.q.angle_to(&margbus_filters::Quat::IDENTITY) < 0.5_f64.to_radians());
 //! ```
+//!
+//! # The same filter in f32
+//!
+//! For an FPU with single precision only (a Cortex-M4F): the parameters stay f64, the
+//! samples and the estimate are f32.
+//!
+//! ```
+//! use margbus_filters::plus::{AfcfPlus, Params};
+//! use margbus_filters::{AttitudeFilter, Flags, Quat, Vec3};
+//!
+//! let mut filter = AfcfPlus::<f32>::in_precision(Params::default()).expect("valid");
+//! let (w, f, h) = (Vec3::new(0.002f32, 0.0, 0.0), Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
+//! let mut e = filter.update(&w, &f, &h, 0.0005);
+//! assert!(e.flags.contains(Flags::ATTITUDE_VALID | Flags::HEADING_VALID));
+//! for _ in 0..20_000 {
+//!     e = filter.update(&w, &f, &h, 0.0005);
+//! }
+//! assert!(e.q.angle_to(&Quat::IDENTITY) < 0.5_f32.to_radians());
+//! ```
 #![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
