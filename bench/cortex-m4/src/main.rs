@@ -333,7 +333,7 @@ fn main() -> ! {
             );
         }
     }
-    // the cost of each, in each precision
+    // the cost of each, in each precision (the loops in the order of the trace's phases)
     let mut report = |name: &str, tag: &str, dt: f64, n: usize, t: u32| {
         let _ = writeln!(
             c,
@@ -342,69 +342,60 @@ fn main() -> ! {
     };
     for dt in [0.01, 0.0005] {
         if cfg!(feature = "afcf") {
-            if cfg!(feature = "f32") {
-                report(
-                    "afcf",
-                    "f32",
-                    dt,
-                    UPDATES,
-                    cost(&mut afcf_in::<f32>(), dt, UPDATES, next()),
-                );
-            }
-            if cfg!(feature = "f64") {
-                report(
-                    "afcf",
-                    "f64",
-                    dt,
-                    UPDATES,
-                    cost(&mut afcf_in::<f64>(), dt, UPDATES, next()),
-                );
-            }
+            both(
+                "afcf",
+                dt,
+                UPDATES,
+                &mut report,
+                &mut next,
+                afcf_in,
+                afcf_in,
+            );
         }
         if cfg!(feature = "plus") {
-            if cfg!(feature = "f32") {
-                report(
-                    "afcf-plus",
-                    "f32",
-                    dt,
-                    UPDATES,
-                    cost(&mut plus_in::<f32>(), dt, UPDATES, next()),
-                );
-            }
-            if cfg!(feature = "f64") {
-                report(
-                    "afcf-plus",
-                    "f64",
-                    dt,
-                    UPDATES,
-                    cost(&mut plus_in::<f64>(), dt, UPDATES, next()),
-                );
-            }
+            both(
+                "afcf-plus",
+                dt,
+                UPDATES,
+                &mut report,
+                &mut next,
+                plus_in,
+                plus_in,
+            );
         }
     }
     if cfg!(feature = "ekf") {
-        if cfg!(feature = "f32") {
-            report(
-                "ekf",
-                "f32",
-                0.01,
-                EKF_UPDATES,
-                cost(&mut ekf_in::<f32>(), 0.01, EKF_UPDATES, next()),
-            );
-        }
-        if cfg!(feature = "f64") {
-            report(
-                "ekf",
-                "f64",
-                0.01,
-                EKF_UPDATES,
-                cost(&mut ekf_in::<f64>(), 0.01, EKF_UPDATES, next()),
-            );
-        }
+        both(
+            "ekf",
+            0.01,
+            EKF_UPDATES,
+            &mut report,
+            &mut next,
+            ekf_in,
+            ekf_in,
+        );
     }
     let _ = writeln!(c, "{}", if ok { "PASS" } else { "FAIL" });
     c.flush();
     exit(ok)
+}
+
+/// [`cost`] of one filter in f32 then in f64 (each if its feature is on), reported.
+fn both<A: AttitudeFilter<f32>, B: AttitudeFilter<f64>>(
+    name: &str,
+    dt: f64,
+    n: usize,
+    report: &mut dyn FnMut(&str, &str, f64, usize, u32),
+    next: &mut dyn FnMut() -> u32,
+    in_f32: fn() -> A,
+    in_f64: fn() -> B,
+) {
+    if cfg!(feature = "f32") {
+        report(name, "f32", dt, n, cost(&mut in_f32(), dt, n, next()));
+    }
+    if cfg!(feature = "f64") {
+        report(name, "f64", dt, n, cost(&mut in_f64(), dt, n, next()));
+    }
 }
 
 /// Prints a golden check; true if it passed.
