@@ -126,9 +126,19 @@ impl Child {
             match rx.recv_timeout(Duration::from_millis(20)) {
                 Ok(()) => return Ok(c),
                 Err(mpsc::RecvTimeoutError::Timeout) if t.elapsed() < limit && !cancel() => {}
-                Err(_) => {
-                    // exited by itself (its stdout closed), or still silent at the limit
-                    let status = c.child.try_wait().ok().flatten();
+                Err(e) => {
+                    // exited by itself (its stdout closed), or still silent at the limit. A
+                    // process's files close before its exit status can be waited for, so
+                    // after the close the status is waited for a moment rather than missed.
+                    let mut status = c.child.try_wait().ok().flatten();
+                    let closed = Instant::now();
+                    while status.is_none()
+                        && e == mpsc::RecvTimeoutError::Disconnected
+                        && closed.elapsed() < Duration::from_secs(2)
+                    {
+                        std::thread::sleep(Duration::from_millis(5));
+                        status = c.child.try_wait().ok().flatten();
+                    }
                     c.kill();
                     return Err(if cancel() {
                         ChildError::Cancelled {
