@@ -218,15 +218,7 @@ fn cost<R: Real>(f: &mut dyn AttitudeFilter<R>, dt: f64, n: usize, phase: u32) -
 
 /// The largest component difference from the golden AFCF quaternions, over all 301 rows.
 fn golden_afcf<R: Real>(n: usize) -> f64 {
-    let p = afcf::Params {
-        mu_a0: 0.01,
-        mu_m0: 0.01,
-        scale_with_dt: false,
-        ..afcf::Params::spec()
-    };
-    let Ok(mut f) = Afcf::<R>::in_precision(p) else {
-        exit(false)
-    };
+    let mut f = afcf_in::<R>();
     let mut worst = 0.0f64;
     for k in 0..n {
         let r = row(k);
@@ -407,7 +399,8 @@ fn golden(c: &mut Console, tag: &str, worst: f64, tol: f64) -> bool {
     worst <= tol
 }
 
-/// AFCF as the paper runs it (per-sample gains 0.01), in `R`.
+/// AFCF as the paper runs it and the golden file was made (per-sample gains 0.01, the
+/// spec's defaults), in `R`.
 fn afcf_in<R: Real>() -> Afcf<R> {
     let p = afcf::Params {
         scale_with_dt: false,

@@ -26,7 +26,7 @@ pub struct Solution<R: Real = f64> {
     pub rotated: bool,
 }
 
-/// Markley `eps` for R: cross-product norms and `gamma` below it fail (SPEC §7).
+/// Markley `eps` (both precisions): cross-product norms and `gamma` below it fail (SPEC §7).
 pub const MARKLEY_EPS: f64 = 1e-12;
 
 /// Markley's solution with the C17 guard. The guard (`T = diag(-1,-1,1)`) is valid when

@@ -24,8 +24,6 @@ pub trait Real: RealField + Copy + Default + Serialize + DeserializeOwned {
     const NAN: Self;
     /// +∞.
     const INFINITY: Self;
-    /// Machine epsilon.
-    const EPSILON: Self;
     /// `| |q|² − 1 |` below which a quaternion that came out of an update counts as unit (the
     /// filters' numeric guard): 1e-9 in f64; in f32, 2e-5, about 170 ulp (an update's dozen
     /// roundings, each up to ½ ulp in every component, leave `|q|²` within ~20 ulp of 1).
@@ -66,16 +64,31 @@ pub trait Real: RealField + Copy + Default + Serialize + DeserializeOwned {
     fn r_powf(x: Self, y: Self) -> Self;
 }
 
+/// One elementary function: the platform's (the inherent method of the float type) with
+/// `std`, `libm`'s without.
+macro_rules! elementary {
+    ($t:ty: $($name:ident($($a:ident),+) = $std:ident | $libm:ident;)*) => {$(
+        #[inline(always)]
+        fn $name($($a: Self),+) -> Self {
+            #[cfg(feature = "std")]
+            {
+                <$t>::$std($($a),+)
+            }
+            #[cfg(not(feature = "std"))]
+            {
+                libm::$libm($($a),+)
+            }
+        }
+    )*};
+}
+
 macro_rules! real {
-    ($t:ty, $unit:expr, $renorm:expr, $same:expr,
-     $sqrt:ident, $sin:ident, $cos:ident, $atan2:ident, $atan:ident, $asin:ident,
-     $acos:ident, $log:ident, $expm1:ident, $pow:ident) => {
+    ($t:ty, $unit:expr, $renorm:expr, $same:expr, $f:ident) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
             const NAN: Self = <$t>::NAN;
             const INFINITY: Self = <$t>::INFINITY;
-            const EPSILON: Self = <$t>::EPSILON;
             const UNIT_TOL: Self = $unit;
             const RENORM_TOL: Self = $renorm;
             const SAME_REL: Self = $same;
@@ -92,112 +105,47 @@ macro_rules! real {
             fn bits(self) -> u64 {
                 self.to_bits() as u64
             }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_sqrt(x: Self) -> Self {
-                x.sqrt()
-            }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_sin(x: Self) -> Self {
-                x.sin()
-            }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_cos(x: Self) -> Self {
-                x.cos()
-            }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_atan2(y: Self, x: Self) -> Self {
-                y.atan2(x)
-            }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_atan(x: Self) -> Self {
-                x.atan()
-            }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_asin(x: Self) -> Self {
-                x.asin()
-            }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_acos(x: Self) -> Self {
-                x.acos()
-            }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_ln(x: Self) -> Self {
-                x.ln()
-            }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_exp_m1(x: Self) -> Self {
-                x.exp_m1()
-            }
-            #[cfg(feature = "std")]
-            #[inline(always)]
-            fn r_powf(x: Self, y: Self) -> Self {
-                x.powf(y)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_sqrt(x: Self) -> Self {
-                libm::$sqrt(x)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_sin(x: Self) -> Self {
-                libm::$sin(x)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_cos(x: Self) -> Self {
-                libm::$cos(x)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_atan2(y: Self, x: Self) -> Self {
-                libm::$atan2(y, x)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_atan(x: Self) -> Self {
-                libm::$atan(x)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_asin(x: Self) -> Self {
-                libm::$asin(x)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_acos(x: Self) -> Self {
-                libm::$acos(x)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_ln(x: Self) -> Self {
-                libm::$log(x)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_exp_m1(x: Self) -> Self {
-                libm::$expm1(x)
-            }
-            #[cfg(not(feature = "std"))]
-            #[inline(always)]
-            fn r_powf(x: Self, y: Self) -> Self {
-                libm::$pow(x, y)
-            }
+            $f!($t);
         }
     };
 }
 
-real!(f64, 1e-9, 1e-12, 1e-9, sqrt, sin, cos, atan2, atan, asin, acos, log, expm1, pow);
-real!(f32, 2e-5, 1e-6, 1e-6, sqrtf, sinf, cosf, atan2f, atanf, asinf, acosf, logf, expm1f, powf);
+macro_rules! f64_functions {
+    ($t:ty) => {
+        elementary!($t:
+            r_sqrt(x) = sqrt | sqrt;
+            r_sin(x) = sin | sin;
+            r_cos(x) = cos | cos;
+            r_atan2(y, x) = atan2 | atan2;
+            r_atan(x) = atan | atan;
+            r_asin(x) = asin | asin;
+            r_acos(x) = acos | acos;
+            r_ln(x) = ln | log;
+            r_exp_m1(x) = exp_m1 | expm1;
+            r_powf(x, y) = powf | pow;
+        );
+    };
+}
+
+macro_rules! f32_functions {
+    ($t:ty) => {
+        elementary!($t:
+            r_sqrt(x) = sqrt | sqrtf;
+            r_sin(x) = sin | sinf;
+            r_cos(x) = cos | cosf;
+            r_atan2(y, x) = atan2 | atan2f;
+            r_atan(x) = atan | atanf;
+            r_asin(x) = asin | asinf;
+            r_acos(x) = acos | acosf;
+            r_ln(x) = ln | logf;
+            r_exp_m1(x) = exp_m1 | expm1f;
+            r_powf(x, y) = powf | powf;
+        );
+    };
+}
+
+real!(f64, 1e-9, 1e-12, 1e-9, f64_functions);
+real!(f32, 2e-5, 1e-6, 1e-6, f32_functions);
 
 /// Square root (`libm` without std).
 #[inline(always)]
