@@ -296,6 +296,7 @@ pub fn sock_estimator(
     let mut to_pub = Stage::new("ingest publish -> attitude");
     let mut sample_to_pub = Stage::new("sample -> attitude publish");
     let (mut received, mut published, mut malformed, mut send_errors) = (0u64, 0u64, 0u64, 0u64);
+    let mut v = margbus_msg::Validator::default();
     println!("READY");
     let mut buf = [0u8; 512];
     loop {
@@ -312,7 +313,10 @@ pub fn sock_estimator(
             continue;
         };
         received += 1;
-        let Some((mut a, c)) = proc.process(&s, t_recv) else {
+        let Ok(restart) = v.marg(&s) else {
+            continue;
+        };
+        let Some((mut a, c)) = proc.process(&s, restart, t_recv) else {
             continue;
         };
         let t_pub = now_ns();
@@ -334,7 +338,6 @@ pub fn sock_estimator(
         st.write_hgrm(&out.join(format!("{}_{}.hgrm", kind.name(), st.key())))
             .map_err(|e| e.to_string())?;
     }
-    let v = proc.validator();
     summary::Estimator {
         name: kind.name().into(),
         filter: kind.name().into(),

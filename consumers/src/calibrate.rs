@@ -9,13 +9,15 @@ use clap::Parser;
 use margbus_filters::calib::{CalibError, Calibration, Event, Face, Session, SessionConfig};
 use margbus_filters::math::DEG;
 use margbus_filters::Vec3;
-use margbus_msg::{validity, Validator};
+use margbus_msg::validity;
 use margbus_runtime::calfile::{
     AccelSection, CalibrationFile, GyroSection, MagSection, QualitySection,
     CALIBRATION_FILE_VERSION,
 };
-use margbus_runtime::{now_ns, termination_requested};
+use margbus_runtime::node::{Node, Wake};
+use margbus_runtime::{now_ns, Error};
 use std::io::{IsTerminal, Write};
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -169,28 +171,24 @@ impl Guide {
 }
 
 /// Runs the session; `Ok` once the file is written, `Err` with the reason otherwise.
-pub fn run(cli: Cli) -> Result<(), String> {
+pub fn run(cli: Cli) -> Result<(), Error> {
     if !(cli.timeout_s > 0.0 && cli.timeout_s.is_finite()) {
-        return Err(format!("--timeout-s {}: must be > 0", cli.timeout_s));
+        return Err(Error::value("--timeout-s", cli.timeout_s, "must be > 0"));
     }
     if !(cli.field_ut > 0.0 && cli.field_ut.is_finite()) {
-        return Err(format!("--field-ut {}: must be > 0", cli.field_ut));
+        return Err(Error::value("--field-ut", cli.field_ut, "must be > 0"));
     }
     if !(cli.session_hz >= 20.0 && cli.session_hz <= 1000.0) {
-        return Err(format!(
-            "--session-hz {}: must be in [20, 1000]",
-            cli.session_hz
-        ));
+        let why = "must be in [20, 1000]";
+        return Err(Error::value("--session-hz", cli.session_hz, why));
     }
-    let node = margbus_msg::node(&cli.domain, "margbus-calibrate").map_err(|e| e.to_string())?;
-    let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-    let sub = marg.subscriber().map_err(|e| e.to_string())?;
-    let listener = marg.listener().map_err(|e| e.to_string())?;
+    let node = Node::join("margbus-calibrate", &cli.domain)?;
+    let mut marg = node.input(node.marg()?, Wake::Event(Duration::from_millis(20)), 0)?;
     let mut guide = Guide {
         interactive: !cli.non_interactive && std::io::stdout().is_terminal(),
         last_status: String::new(),
     };
-    println!("READY");
+    margbus_runtime::node::ready();
     guide.line(
         "margbus calibrate: six faces, each held still, then turned once about the vertical.",
     );
@@ -201,9 +199,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         ..SessionConfig::default()
     };
     let mut session: Box<Session<SESSION_MAG>> = Box::new(Session::new(cfg));
-    let mut v = Validator::default();
-    let start = now_ns();
-    let deadline = start + (cli.timeout_s * 1e9) as u64;
+    let deadline = now_ns() + (cli.timeout_s * 1e9) as u64;
     let block_ns = (1e9 / cli.session_hz) as u64;
     // block mean accumulator
     let (mut gs, mut fs, mut hs, mut n) = (Vec3::zeros(), Vec3::zeros(), Vec3::zeros(), 0u32);
@@ -211,41 +207,25 @@ pub fn run(cli: Cli) -> Result<(), String> {
     let mut last_event_line = String::new();
     let mut turning: Option<(Face, f64)> = None;
     let mut calibrated_input = false;
-    loop {
-        if termination_requested() {
-            return Err("interrupted; nothing written".into());
+    let mut done = None;
+    node.run(&mut marg, |marg, tick| {
+        if tick.last {
+            return Err(Error::Unfinished("interrupted; nothing written".into()));
         }
-        if now_ns() > deadline {
-            let missing: Vec<&str> = session.missing_faces().map(Face::name).collect();
-            let turn = match turning {
-                Some((f, deg)) => format!(
-                    "; the turn on {} covered only {deg:.0}° of 360° (rotate a full turn about the vertical)",
-                    f.name()
-                ),
-                None => String::new(),
-            };
-            return Err(format!(
-                "timed out after {:.0} s; faces still missing: {}{turn}; nothing written",
-                cli.timeout_s,
-                if missing.is_empty() {
-                    "none".to_string()
-                } else {
-                    missing.join(", ")
-                }
-            ));
+        if tick.now_ns > deadline {
+            return Err(timed_out(&cli, &session, turning));
         }
-        let _ = listener.timed_wait(|_| {}, Duration::from_millis(20));
-        while let Ok(Some(s)) = sub.receive() {
-            let s = *s.payload();
-            if v.marg(&s).is_err() {
-                continue;
+        marg.drain(|r| {
+            let s = r.sample;
+            if done.is_some() {
+                return;
             }
             if s.validity & validity::CALIBRATED != 0 {
                 calibrated_input = true;
             }
             let fin = |a: &[f64; 3]| a.iter().all(|x| x.is_finite());
             if !(fin(&s.gyro_rad_s) && fin(&s.specific_force_m_s2) && fin(&s.mag_ut)) {
-                continue;
+                return;
             }
             let b0 = *block_start.get_or_insert(last_t.unwrap_or(s.t_sample_ns));
             gs += Vec3::from(s.gyro_rad_s);
@@ -255,7 +235,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             last_t = Some(s.t_sample_ns);
             let span = s.t_sample_ns.saturating_sub(b0);
             if span + s.period_ns / 2 < block_ns {
-                continue;
+                return;
             }
             let k = 1.0 / f64::from(n);
             let dt = span.max(1) as f64 * 1e-9;
@@ -267,12 +247,38 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 Event::TurnComplete { .. } | Event::Complete(_) => turning = None,
                 _ => {}
             }
-            let done = session_event(&mut guide, &mut last_event_line, &e, &session);
-            if let Some(result) = done {
-                return finish(&cli, &mut guide, result, calibrated_input);
+            done = session_event(&mut guide, &mut last_event_line, &e, &session);
+        });
+        match done.take() {
+            Some(result) => {
+                finish(&cli, &mut guide, result, calibrated_input)?;
+                Ok(ControlFlow::Break(()))
             }
+            None => Ok(ControlFlow::Continue(())),
         }
-    }
+    })
+}
+
+/// Why a session that ran out of time failed: the faces still missing and how far the
+/// last turn got.
+fn timed_out(cli: &Cli, session: &Session<SESSION_MAG>, turning: Option<(Face, f64)>) -> Error {
+    let missing: Vec<&str> = session.missing_faces().map(Face::name).collect();
+    let turn = match turning {
+        Some((f, deg)) => format!(
+            "; the turn on {} covered only {deg:.0}° of 360° (rotate a full turn about the vertical)",
+            f.name()
+        ),
+        None => String::new(),
+    };
+    Error::Unfinished(format!(
+        "timed out after {:.0} s; faces still missing: {}{turn}; nothing written",
+        cli.timeout_s,
+        if missing.is_empty() {
+            "none".to_string()
+        } else {
+            missing.join(", ")
+        }
+    ))
 }
 
 /// Shows one event; `Some` when the session has ended.
@@ -346,13 +352,13 @@ fn finish(
     guide: &mut Guide,
     result: Result<Calibration, CalibError>,
     calibrated_input: bool,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     let c = result.map_err(|e| {
-        format!(
+        Error::Unfinished(format!(
             "calibration refused: {}; nothing written to {}",
             explain(&e),
             cli.output.display()
-        )
+        ))
     })?;
     let file = to_file(&c, &cli.sensor_id);
     file.save(&cli.output)?;

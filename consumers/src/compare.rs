@@ -9,12 +9,12 @@ use clap::Parser;
 use margbus_filters::metrics::{broad_errors, Rms};
 use margbus_filters::quat::Q_NED_TO_ENU;
 use margbus_filters::Quat;
-use margbus_msg::{attitude_flags, validity, Validator};
+use margbus_msg::{attitude_flags, validity, Attitude};
+use margbus_runtime::node::{Common, Input, Node, Wake};
 use margbus_runtime::stats::Stage;
-use margbus_runtime::summary::{self, Summary};
-use margbus_runtime::{now_ns, termination_requested};
+use margbus_runtime::{summary, Error};
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::ops::ControlFlow;
 use std::time::Duration;
 
 #[derive(Parser, Debug)]
@@ -23,44 +23,34 @@ use std::time::Duration;
     about = "Compare several estimators live, on the same samples"
 )]
 pub struct Cli {
-    #[arg(long, default_value = "margbus")]
-    pub domain: String,
+    #[command(flatten)]
+    pub common: Common,
     /// Estimators to compare (their attitude service names).
     #[arg(long, value_delimiter = ',', default_value = "afcf,ekf")]
     pub estimators: Vec<String>,
     /// The estimator the others are compared with (default: the first).
     #[arg(long)]
     pub reference: Option<String>,
-    /// Stop after this many seconds (default: until SIGTERM).
-    #[arg(long)]
-    pub seconds: Option<f64>,
-    /// Write compare.json here.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
 }
 
 impl margbus_runtime::process::ProcessArgs for Cli {
     fn domain(&self) -> &str {
-        &self.domain
+        &self.common.domain
     }
 }
 
 #[derive(Default)]
 struct Answers {
-    validator: Validator,
     /// source_seq → (q body→NED, ingest publish → attitude publish, ns)
     by_seq: HashMap<u64, (Quat, u64)>,
     duplicates: u64,
     stale: u64,
-    rejected: u64,
 }
 
 impl Answers {
-    /// Files one received attitude: refused, stale, a duplicate, or an answer.
+    /// Files one valid attitude: stale, a duplicate, or an answer.
     fn add(&mut self, a: &margbus_msg::Attitude) {
-        if self.validator.attitude(a).is_err() {
-            self.rejected += 1;
-        } else if a.flags & attitude_flags::INPUT_STALE != 0 {
+        if a.flags & attitude_flags::INPUT_STALE != 0 {
             self.stale += 1;
         } else {
             let lat = a.t_publish_ns.saturating_sub(a.t_sample_publish_ns);
@@ -72,18 +62,10 @@ impl Answers {
     }
 }
 
-type AttitudeSub = iceoryx2::port::subscriber::Subscriber<
-    iceoryx2::prelude::ipc::Service,
-    margbus_msg::Attitude,
-    (),
->;
-
-/// Takes every attitude waiting on each estimator's subscriber.
-fn drain(subs: &mut [(String, AttitudeSub, Answers)]) {
-    for (_, sub, ans) in subs.iter_mut() {
-        while let Ok(Some(a)) = sub.receive() {
-            ans.add(a.payload());
-        }
+/// Takes every attitude waiting for each estimator.
+fn drain(subs: &mut [(String, Input<Attitude>, Answers)]) {
+    for (_, input, ans) in subs.iter_mut() {
+        input.drain(|r| ans.add(&r.sample));
     }
 }
 
@@ -100,62 +82,45 @@ fn num(x: f64) -> Option<f64> {
 }
 
 /// Runs until SIGINT/SIGTERM or `--seconds`; prints the table and writes compare.json.
-pub fn run(cli: Cli) -> Result<(), String> {
+pub fn run(cli: Cli) -> Result<(), Error> {
     if cli.estimators.is_empty() {
-        return Err("--estimators: name at least one".into());
+        return Err(Error::value("--estimators", "", "name at least one"));
     }
     let reference = cli
         .reference
         .clone()
         .unwrap_or_else(|| cli.estimators[0].clone());
     if !cli.estimators.contains(&reference) {
-        return Err(format!(
-            "--reference {reference}: not one of --estimators {:?}",
-            cli.estimators
-        ));
+        let why = format!("not one of --estimators {:?}", cli.estimators);
+        return Err(Error::value("--reference", &reference, why));
     }
-    let node = margbus_msg::node(&cli.domain, "margbus-compare").map_err(|e| e.to_string())?;
-    let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-    let marg_sub = marg.subscriber().map_err(|e| e.to_string())?;
-    let listener = marg.listener().map_err(|e| e.to_string())?;
+    let node = Node::open("margbus-compare", &cli.common)?;
+    let mut marg = node.input(node.marg()?, Wake::Event(Duration::from_millis(5)), 0)?;
     let mut subs = Vec::new();
-    let mut topics = Vec::new(); // the services stay open while their subscribers live
     for e in &cli.estimators {
-        let t = margbus_msg::open_attitude(&node, e).map_err(|e| e.to_string())?;
-        let s = t.subscriber().map_err(|e| e.to_string())?;
-        topics.push(t);
-        subs.push((e.clone(), s, Answers::default()));
+        let input = node.input(node.attitude(e)?, Wake::Never, 0)?;
+        subs.push((e.clone(), input, Answers::default()));
     }
-    println!("READY");
-    let end = cli.seconds.map(|s| now_ns() + (s * 1e9) as u64);
     // truth (sensor → ENU) by sample seq, and every seq seen
     let mut truth: HashMap<u64, Quat> = HashMap::new();
     let mut samples = 0u64;
-    let mut marg_v = Validator::default();
-    loop {
-        let stop = termination_requested() || end.is_some_and(|e| now_ns() >= e);
-        let _ = listener.timed_wait(|_| {}, Duration::from_millis(5));
-        while let Ok(Some(s)) = marg_sub.receive() {
-            let s = *s.payload();
-            if marg_v.marg(&s).is_err() {
-                continue;
-            }
+    node.run(&mut marg, |marg, tick| {
+        marg.drain(|r| {
             samples += 1;
+            let s = r.sample;
             if s.validity & validity::TRUTH != 0 {
-                truth.insert(
-                    s.seq,
-                    Q_NED_TO_ENU.mul(&Quat::from_array(s.truth_q_body_to_ned)),
-                );
+                let q = Q_NED_TO_ENU.mul(&Quat::from_array(s.truth_q_body_to_ned));
+                truth.insert(s.seq, q);
             }
-        }
+        });
         drain(&mut subs);
-        if stop {
+        if tick.last {
             // the last answers are at most one estimator hop behind the last sample
             std::thread::sleep(Duration::from_millis(100));
             drain(&mut subs);
-            break;
         }
-    }
+        Ok::<_, Error>(ControlFlow::Continue(()))
+    })?;
 
     let ref_answers: HashMap<u64, Quat> = subs
         .iter()
@@ -167,7 +132,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "\n{:<12} {:>8} {:>8} | {:>8} {:>8} {:>8} (° vs {reference}) | {:>8} {:>8} {:>8} (latency µs) | {:>7} {:>7} {:>7} (RMSE ° vs truth)",
         "estimator", "answers", "missing", "p50", "p99", "max", "p50", "p99", "max", "total", "head", "incl"
     );
-    for (name, _, ans) in &subs {
+    for (name, input, ans) in &subs {
         let mut lat = Stage::new("ingest publish -> attitude publish");
         let mut angles = Vec::new();
         let (mut tot, mut head, mut incl) = (Rms::default(), Rms::default(), Rms::default());
@@ -212,7 +177,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 missing,
                 duplicates: ans.duplicates,
                 stale: ans.stale,
-                rejected: ans.rejected,
+                rejected: input.validator.rejected(),
                 angle_to_reference_deg: summary::Angles {
                     p50: num(p50),
                     p99: num(p99),
@@ -235,8 +200,5 @@ pub fn run(cli: Cli) -> Result<(), String> {
         samples_with_truth: truth.len() as u64,
         estimators: per,
     };
-    if let Some(dir) = &cli.out {
-        report.write(dir, "").map_err(|e| e.to_string())?;
-    }
-    Ok(())
+    node.summary(&report, "")
 }

@@ -14,13 +14,14 @@
 
 use clap::{Parser, ValueEnum};
 use margbus_filters::Quat;
-use margbus_msg::{ActuatorCommand, Attitude, Validator};
+use margbus_msg::{ActuatorCommand, Attitude};
+use margbus_runtime::node::{Common, Node, Wake};
 use margbus_runtime::stats::Stage;
-use margbus_runtime::summary::{self, Summary};
+use margbus_runtime::summary;
 pub use margbus_runtime::wait::Mode;
 use margbus_runtime::wait::Waiter;
-use margbus_runtime::{now_ns, termination_requested};
-use std::path::PathBuf;
+use margbus_runtime::{now_ns, Error};
+use std::ops::ControlFlow;
 use std::time::Duration;
 
 #[derive(Parser, Debug)]
@@ -29,8 +30,8 @@ use std::time::Duration;
     about = "PD attitude hold with a staleness failsafe"
 )]
 pub struct Cli {
-    #[arg(long, default_value = "margbus")]
-    pub domain: String,
+    #[command(flatten)]
+    pub common: Common,
     /// The attitude service to follow (estimator name).
     #[arg(long, default_value = "afcf-plus")]
     pub attitude: String,
@@ -62,14 +63,11 @@ pub struct Cli {
     /// Pin to this CPU id (keep a polling controller off the estimator's core).
     #[arg(long)]
     pub cpu: Option<usize>,
-    /// Directory for the JSON summary and .hgrm files.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
 }
 
 impl margbus_runtime::process::ProcessArgs for Cli {
     fn domain(&self) -> &str {
-        &self.domain
+        &self.common.domain
     }
 }
 
@@ -141,23 +139,28 @@ fn settled(a: &Attitude) -> bool {
     a.flags & margbus_msg::attitude_flags::TILT_SETTLED != 0
 }
 
-pub fn run(cli: Cli) -> Result<(), String> {
+pub fn run(cli: Cli) -> Result<(), Error> {
     if cli.setpoint_rpy_deg.len() != 3 {
-        return Err("--setpoint-rpy-deg takes three values: roll,pitch,yaw".into());
+        let v = format!("{:?}", cli.setpoint_rpy_deg);
+        return Err(Error::value(
+            "--setpoint-rpy-deg",
+            v,
+            "three values: roll,pitch,yaw",
+        ));
     }
     if !(cli.rate_hz > 0.0 && cli.rate_hz <= 100_000.0) {
-        return Err(format!("--rate-hz {}: must be in (0, 100000]", cli.rate_hz));
+        return Err(Error::value(
+            "--rate-hz",
+            cli.rate_hz,
+            "must be in (0, 100000]",
+        ));
     }
     if !(cli.stale_ms > 0.0 && cli.stale_ms.is_finite()) {
-        return Err(format!("--stale-ms {}: must be > 0", cli.stale_ms));
+        return Err(Error::value("--stale-ms", cli.stale_ms, "must be > 0"));
     }
     let d = std::f64::consts::PI / 180.0;
-    let sp = Quat::from_euler(
-        cli.setpoint_rpy_deg[0] * d,
-        cli.setpoint_rpy_deg[1] * d,
-        cli.setpoint_rpy_deg[2] * d,
-    )
-    .to_array();
+    let [r, p, y] = [0, 1, 2].map(|i| cli.setpoint_rpy_deg[i] * d);
+    let sp = Quat::from_euler(r, p, y).to_array();
     let rt = margbus_runtime::rt::setup(
         "margbus-controller",
         margbus_runtime::rt::Request {
@@ -165,48 +168,48 @@ pub fn run(cli: Cli) -> Result<(), String> {
             ..Default::default()
         },
     );
-    let node = margbus_msg::node(&cli.domain, "margbus-controller").map_err(|e| e.to_string())?;
-    let att = margbus_msg::open_attitude(&node, &cli.attitude).map_err(|e| e.to_string())?;
-    let sub = att.subscriber().map_err(|e| e.to_string())?;
-    let listener = att.listener().map_err(|e| e.to_string())?;
-    let act = margbus_msg::open_actuator(&node).map_err(|e| e.to_string())?;
-    let publisher = act.publisher().map_err(|e| e.to_string())?;
-    println!("READY");
-
+    let node = Node::open("margbus-controller", &cli.common)?;
     let stale_ns = (cli.stale_ms * 1e6) as u64;
     let poll = Duration::from_nanos((stale_ns / 4).clamp(100_000, 5_000_000));
+    let waiter = Waiter::new(cli.mode, cli.rate_hz, now_ns(), poll);
+    let mut att = node.input(node.attitude(&cli.attitude)?, Wake::Waiter(waiter), 0)?;
+    let mut act = node.output(node.actuator()?)?;
+
     let mut st = Tracker::new(now_ns());
-    let mut v = Validator::default();
     let mut last_valid_pub: Option<u64> = None;
     let (mut received, mut commands, mut unsettled) = (0u64, 0u64, 0u64);
     let mut age = Stage::new("attitude age at use");
     let mut hop = Stage::new("attitude publish -> controller");
     let mut e2e = Stage::new("end to end");
     let mut cmd_seq = 0u64;
-    let mut waiter = Waiter::new(cli.mode, cli.rate_hz, now_ns(), poll);
-    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
-    while !termination_requested() {
-        waiter.wait(&listener, || sub.has_samples().unwrap_or(true));
+    let mut command = |source_seq, torque_cmd, state: State| {
+        let sent = act.send(|t_publish_ns| ActuatorCommand {
+            seq: cmd_seq,
+            source_seq,
+            t_publish_ns,
+            torque_cmd,
+            state: state as u32,
+            reserved: 0,
+        });
+        cmd_seq += u64::from(sent.is_some());
+        sent.is_some()
+    };
+    node.run(&mut att, |att, _tick| {
         let mut newest: Option<Attitude> = None;
-        while let Ok(Some(a)) = sub.receive() {
-            let a: Attitude = *a.payload();
-            let now = now_ns();
-            waiter.observe(a.t_publish_ns, a.seq);
-            if v.attitude(&a).is_err() {
-                continue;
-            }
+        att.drain(|r| {
+            let a = r.sample;
             received += 1;
             if st.state == State::Waiting && cli.engage == Engage::TiltSettled && !settled(&a) {
                 // every valid attitude it waits through, not one per wake: a slow host drains
                 // several per wake
                 unsettled += u64::from(a.is_valid());
             }
-            hop.record(now.saturating_sub(a.t_publish_ns));
-            if a.t_sample_ns <= now && now - a.t_sample_ns < 10_000_000_000 {
-                e2e.record(now - a.t_sample_ns);
+            hop.record(r.t_receive_ns.saturating_sub(a.t_publish_ns));
+            if a.t_sample_ns <= r.t_receive_ns && r.t_receive_ns - a.t_sample_ns < 10_000_000_000 {
+                e2e.record(r.t_receive_ns - a.t_sample_ns);
             }
             newest = Some(a);
-        }
+        });
         let now = now_ns();
         if let Some(a) = newest {
             let engaged = st.state != State::Waiting || cli.engage == Engage::Valid || settled(&a);
@@ -215,20 +218,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 age.record(now.saturating_sub(a.t_publish_ns));
                 st.set(State::Active, now);
                 let torque = pd_torque(sp, a.q_body_to_ned, a.rate_rad_s, cli.kp, cli.kd);
-                if let Ok(l) = publisher.loan_uninit() {
-                    let _ = l
-                        .write_payload(ActuatorCommand {
-                            seq: cmd_seq,
-                            source_seq: a.source_seq,
-                            t_publish_ns: now_ns(),
-                            torque_cmd: torque,
-                            state: State::Active as u32,
-                            reserved: 0,
-                        })
-                        .send();
-                    cmd_seq += 1;
-                    commands += 1;
-                }
+                commands += u64::from(command(a.source_seq, torque, State::Active));
             } else if st.state == State::Active {
                 st.set(State::Failsafe, now);
             }
@@ -237,21 +227,10 @@ pub fn run(cli: Cli) -> Result<(), String> {
             && last_valid_pub.is_some_and(|t| now.saturating_sub(t) > stale_ns)
         {
             st.set(State::Failsafe, now);
-            if let Ok(l) = publisher.loan_uninit() {
-                let _ = l
-                    .write_payload(ActuatorCommand {
-                        seq: cmd_seq,
-                        source_seq: u64::MAX,
-                        t_publish_ns: now_ns(),
-                        torque_cmd: [0.0; 3],
-                        state: State::Failsafe as u32,
-                        reserved: 0,
-                    })
-                    .send();
-                cmd_seq += 1;
-            }
+            command(u64::MAX, [0.0; 3], State::Failsafe);
         }
-    }
+        Ok::<_, Error>(ControlFlow::Continue(()))
+    })?;
     st.set(st.state, now_ns()); // close the current interval
     let (failsafe_ns, failsafe_entries, state) = (st.failsafe_ns, st.entries, st.state);
     let summary = summary::Controller {
@@ -264,14 +243,14 @@ pub fn run(cli: Cli) -> Result<(), String> {
             .map(|v| v.get_name().to_owned())
             .unwrap_or_default(),
         waited_unsettled: unsettled,
-        sequence_gaps: v.gaps,
-        rejected: v.rejected(),
+        sequence_gaps: att.validator.gaps,
+        rejected: att.validator.rejected(),
         failsafe_ms: failsafe_ns as f64 / 1e6,
         failsafe_entries,
         final_state: format!("{state:?}").to_lowercase(),
         mode: cli.mode.name().into(),
-        wait: waiter.summary(),
-        cpu: margbus_runtime::cpu_since(cpu0, wall0),
+        wait: att.waiter().and_then(Waiter::summary),
+        cpu: node.cpu(),
         realtime: rt,
         // every stage, also one that recorded nothing (the age, before it engaged)
         latency_ns: [&hop, &e2e, &age]
@@ -283,19 +262,10 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "margbus-controller: {received} attitudes, {:.1} ms in failsafe ({failsafe_entries} entries)",
         failsafe_ns as f64 / 1e6
     );
-    if let Some(dir) = &cli.out {
-        std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-        for s in [&hop, &e2e] {
-            if s.count() > 0 {
-                s.write_hgrm(&dir.join(format!("{}.hgrm", s.key())))
-                    .map_err(|e| e.to_string())?;
-            }
-        }
-        for s in waiter.stages().into_iter().filter(|s| s.count() > 0) {
-            s.write_hgrm(&dir.join(format!("controller_{}.hgrm", s.key())))
-                .map_err(|e| e.to_string())?;
-        }
-        summary.write(dir, "").map_err(|e| e.to_string())?;
-    }
-    Ok(())
+    node.histograms("", [&hop, &e2e])?;
+    node.histograms(
+        "controller_",
+        att.waiter().into_iter().flat_map(Waiter::stages),
+    )?;
+    node.summary(&summary, "")
 }

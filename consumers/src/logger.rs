@@ -16,11 +16,14 @@
 use crate::flightlog::{self, Recorder, WhenFull};
 use clap::Parser;
 use margbus_filters::quat::{Quat, Q_NED_TO_ENU};
-use margbus_msg::{validity, Attitude, MargSample, Validator, WriterCheck};
+use margbus_msg::{validity, Attitude, MargSample};
+use margbus_runtime::error::{Action, Error};
+use margbus_runtime::node::{Common, Node, Wake};
+use margbus_runtime::now_ns;
 use margbus_runtime::summary::{self, Summary};
-use margbus_runtime::{now_ns, termination_requested};
 use std::fs::File;
 use std::io::Write;
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -30,14 +33,12 @@ use std::time::Duration;
     about = "Log margbus samples and attitudes to CSV and MCAP"
 )]
 pub struct Cli {
-    #[arg(long, default_value = "margbus")]
-    pub domain: String,
+    /// (`--out` is where the logs go; default `margbus-out`.)
+    #[command(flatten)]
+    pub common: Common,
     /// Attitude services to record (estimator names, comma separated).
     #[arg(long, value_delimiter = ',', default_value = "afcf-plus")]
     pub attitude: Vec<String>,
-    /// Output directory.
-    #[arg(long, default_value = "margbus-out")]
-    pub out: PathBuf,
     /// Flush the CSV files at least this often, ms.
     #[arg(long, default_value_t = 100)]
     pub flush_ms: u64,
@@ -79,46 +80,54 @@ pub struct Cli {
 
 impl margbus_runtime::process::ProcessArgs for Cli {
     fn domain(&self) -> &str {
-        &self.domain
+        &self.common.domain
     }
 }
 
 impl Cli {
-    fn check(&self) -> Result<(), String> {
+    /// Where the logs go: `--out`, or `margbus-out`.
+    pub fn out(&self) -> PathBuf {
+        self.common
+            .out
+            .clone()
+            .unwrap_or_else(|| "margbus-out".into())
+    }
+
+    fn check(&self) -> Result<(), Error> {
         for (k, v) in [
             ("--marg-every", self.marg_every),
             ("--attitude-every", self.attitude_every),
             ("--tf-every", self.tf_every),
         ] {
             if v == 0 {
-                return Err(format!("{k} 0: must be at least 1 (every message)"));
+                return Err(Error::value(k, 0, "must be at least 1 (every message)"));
             }
         }
         if self.chunk_ms < 10 {
-            return Err(format!("--chunk-ms {}: must be at least 10", self.chunk_ms));
+            return Err(Error::value(
+                "--chunk-ms",
+                self.chunk_ms,
+                "must be at least 10",
+            ));
         }
         if self.zstd_level > 19 {
-            return Err(format!(
-                "--zstd-level {}: zstd's levels are 1 to 19",
-                self.zstd_level
-            ));
+            let why = "zstd's levels are 1 to 19";
+            return Err(Error::value("--zstd-level", self.zstd_level, why));
         }
         for (k, v) in [
             ("--segment-mb", self.segment_mb),
             ("--budget-mb", self.budget_mb),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
-                return Err(format!("{k} {v}: must be a size >= 0"));
+                return Err(Error::value(k, v, "must be a size >= 0"));
             }
         }
         if self.budget_mb > 0.0
             && (self.segment_mb == 0.0 || 2.0 * self.segment_mb > self.budget_mb)
         {
-            return Err(format!(
-                "--segment-mb {} with --budget-mb {}: a segment must be at most half the budget, \
-                 so that rotation can keep it",
-                self.segment_mb, self.budget_mb
-            ));
+            let v = format!("{} with --budget-mb {}", self.segment_mb, self.budget_mb);
+            let why = "a segment must be at most half the budget, so that rotation can keep it";
+            return Err(Error::value("--segment-mb", v, why));
         }
         Ok(())
     }
@@ -137,8 +146,7 @@ pub struct LineFile {
 }
 
 impl LineFile {
-    pub fn create(path: &std::path::Path) -> Result<Self, margbus_runtime::Error> {
-        use margbus_runtime::error::{Action, Error};
+    pub fn create(path: &std::path::Path) -> Result<Self, Error> {
         Ok(LineFile {
             f: File::create(path).map_err(|e| Error::file(path, Action::Create, e))?,
             buf: Vec::with_capacity(1 << 16),
@@ -156,90 +164,61 @@ impl LineFile {
 }
 
 /// A CSV file, or none (`--csv` not given): rows are formatted only when it exists.
-fn csv_file(on: bool, path: std::path::PathBuf, header: &str) -> Result<Option<LineFile>, String> {
+fn csv_file(on: bool, path: PathBuf, header: &str) -> Result<Option<LineFile>, Error> {
     if !on {
         return Ok(None);
     }
     let mut w = LineFile::create(&path)?;
-    writeln!(w.buf, "{header}").map_err(|e| e.to_string())?;
+    w.buf.extend_from_slice(header.as_bytes());
+    w.buf.push(b'\n');
     Ok(Some(w))
 }
 
-/// Runs the logger until SIGINT/SIGTERM.
-pub fn run(cli: Cli) -> Result<(), String> {
+/// Runs the logger until SIGINT/SIGTERM (or `--seconds`).
+pub fn run(cli: Cli) -> Result<(), Error> {
     cli.check()?;
-    std::fs::create_dir_all(&cli.out)
-        .map_err(|e| format!("cannot create {}: {e}", cli.out.display()))?;
-    let node = margbus_msg::node(&cli.domain, "margbus-logger").map_err(|e| e.to_string())?;
-    let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-    let marg_sub = marg.subscriber().map_err(|e| e.to_string())?;
+    let out = cli.out();
+    std::fs::create_dir_all(&out).map_err(|e| Error::file(&out, Action::Create, e))?;
+    let node = Node::open("margbus-logger", &cli.common)?;
+    // in batches: the logger's latency does not matter, and without a listener of its own
+    // it neither wakes 2000 times a second nor costs the ingest a notification
+    let mut marg = node.input(node.marg()?, Wake::Sleep(Duration::from_millis(5)), 0)?;
     let mut atts = Vec::new();
     for n in &cli.attitude {
-        let t = margbus_msg::open_attitude(&node, n).map_err(|e| e.to_string())?;
-        let sub = t.subscriber().map_err(|e| e.to_string())?;
-        let w = csv_file(
-            cli.csv,
-            cli.out.join(format!("attitude_{n}.csv")),
-            "seq,source_seq,t_s,qw,qx,qy,qz,flags",
-        )?;
-        atts.push((
-            n.clone(),
-            t,
-            sub,
-            w,
-            Validator::default(),
-            0u64,
-            WriterCheck::default(),
-        ));
+        let input = node.input(node.attitude(n)?, Wake::Never, 0)?;
+        let path = out.join(format!("attitude_{n}.csv"));
+        let w = csv_file(cli.csv, path, "seq,source_seq,t_s,qw,qx,qy,qz,flags")?;
+        atts.push((n.clone(), input, w, 0u64));
     }
-    let mut marg_csv = csv_file(
-        cli.csv,
-        cli.out.join("marg.csv"),
-        "t_s,gx,gy,gz,ax,ay,az,mx,my,mz,qw,qx,qy,qz,movement",
-    )?;
+    let header = "t_s,gx,gy,gz,ax,ay,az,mx,my,mz,qw,qx,qy,qz,movement";
+    let mut marg_csv = csv_file(cli.csv, out.join("marg.csv"), header)?;
     let mut log = if cli.no_mcap {
         None
     } else {
-        Some(Recorder::open(
-            flightlog::Config {
-                dir: cli.out.clone(),
-                segment_bytes: (cli.segment_mb * 1048576.0) as u64,
-                segment_s: cli.segment_s,
-                budget_bytes: (cli.budget_mb * 1048576.0) as u64,
-                when_full: cli.when_full,
-                chunk_ms: cli.chunk_ms,
-                zstd_level: cli.zstd_level,
-                names: cli.attitude.clone(),
-            },
-            now_ns(),
-        )?)
+        let cfg = flightlog::Config {
+            dir: out.clone(),
+            segment_bytes: (cli.segment_mb * 1048576.0) as u64,
+            segment_s: cli.segment_s,
+            budget_bytes: (cli.budget_mb * 1048576.0) as u64,
+            when_full: cli.when_full,
+            chunk_ms: cli.chunk_ms,
+            zstd_level: cli.zstd_level,
+            names: cli.attitude.clone(),
+        };
+        Some(Recorder::open(cfg, now_ns())?)
     };
-    println!("READY");
 
-    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
-    let mut marg_v = Validator::default();
-    let mut marg_w = WriterCheck::default();
     let mut marg_rows = 0u64;
     let mut t0: Option<u64> = None;
     let mut last_flush = now_ns();
-    let io = |e: std::io::Error| format!("write failed: {e}");
-    loop {
-        let stop = termination_requested();
-        // in batches: the logger's latency does not matter, and without a listener of its
-        // own it neither wakes 2000 times a second nor costs the ingest a notification
-        std::thread::sleep(Duration::from_millis(5));
-        let now = now_ns();
-        while let Ok(Some(sample)) = marg_sub.receive() {
-            let s: MargSample = *sample.payload();
-            let start = s.validity & validity::STREAM_START != 0;
-            let writer = sample.header().publisher_id();
-            drop(sample);
-            if !marg_w.check("margbus-logger", &marg, writer, start) {
-                continue;
-            }
-            if marg_v.marg(&s).is_err() {
-                continue;
-            }
+    let io = |path: &str| {
+        let p = out.join(path);
+        move |e| Error::file(p, Action::Write, e)
+    };
+    node.run(&mut marg, |marg, tick| {
+        let now = tick.now_ns;
+        marg.try_drain(|r| {
+            let s: MargSample = r.sample;
             let base = *t0.get_or_insert(s.t_sample_ns);
             if let Some(csv) = &mut marg_csv {
                 let t_s = s.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
@@ -256,7 +235,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                     "{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{},0",
                     g[0], g[1], g[2], f[0], f[1], f[2], m[0], m[1], m[2], q[0], q[1], q[2], q[3]
                 )
-                .map_err(io)?;
+                .map_err(io("marg.csv"))?;
             }
             if let Some(log) = &mut log {
                 if marg_rows.is_multiple_of(cli.marg_every) {
@@ -264,18 +243,11 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 }
             }
             marg_rows += 1;
-        }
-        for (name, topic, sub, w, v, rows, wc) in atts.iter_mut() {
-            while let Ok(Some(sample)) = sub.receive() {
-                let a: Attitude = *sample.payload();
-                let writer = sample.header().publisher_id();
-                drop(sample);
-                if !wc.check("margbus-logger", topic, writer, false) {
-                    continue;
-                }
-                if v.attitude(&a).is_err() {
-                    continue;
-                }
+            Ok::<_, Error>(())
+        })?;
+        for (name, input, w, rows) in atts.iter_mut() {
+            input.try_drain(|r| {
+                let a: Attitude = r.sample;
                 if let Some(w) = w {
                     let base = t0.unwrap_or(a.t_sample_ns);
                     let t_s = a.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
@@ -285,7 +257,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                         "{},{},{t_s},{},{},{},{},{}",
                         a.seq, a.source_seq, q[0], q[1], q[2], q[3], a.flags
                     )
-                    .map_err(io)?;
+                    .map_err(io(&format!("attitude_{name}.csv")))?;
                 }
                 if let Some(log) = &mut log {
                     if rows.is_multiple_of(cli.attitude_every) {
@@ -296,30 +268,30 @@ pub fn run(cli: Cli) -> Result<(), String> {
                     }
                 }
                 *rows += 1;
-            }
+                Ok::<_, Error>(())
+            })?;
         }
         if let Some(log) = &mut log {
             log.tick(now);
         }
-        if stop || now - last_flush >= cli.flush_ms * 1_000_000 {
+        if tick.last || now - last_flush >= cli.flush_ms * 1_000_000 {
             if let Some(csv) = &mut marg_csv {
-                csv.commit().map_err(io)?;
+                csv.commit().map_err(io("marg.csv"))?;
             }
-            for (_, _, _, w, _, _, _) in atts.iter_mut() {
+            for (name, _, w, _) in atts.iter_mut() {
                 if let Some(w) = w {
-                    w.commit().map_err(io)?;
+                    w.commit().map_err(io(&format!("attitude_{name}.csv")))?;
                 }
             }
             last_flush = now;
         }
-        if stop {
-            break;
-        }
-    }
+        Ok::<_, Error>(ControlFlow::Continue(()))
+    })?;
     let flight_log = log.map(|l| l.finish());
     let mut attitude = std::collections::BTreeMap::new();
-    let mut gaps = marg_v.gaps;
-    for (name, _, _, _, v, rows, wc) in &atts {
+    let mut gaps = marg.validator.gaps;
+    for (name, input, _, rows) in &atts {
+        let v = &input.validator;
         attitude.insert(
             name.clone(),
             summary::LoggedAttitude {
@@ -327,7 +299,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 sequence_gaps: v.gaps,
                 rejected: v.rejected(),
                 restarts: v.restarts,
-                foreign_writer_samples: wc.foreign,
+                foreign_writer_samples: input.foreign_writer_samples(),
             },
         );
         gaps += v.gaps;
@@ -343,13 +315,13 @@ pub fn run(cli: Cli) -> Result<(), String> {
     }
     let summary = summary::Logger {
         marg_rows,
-        marg_sequence_gaps: marg_v.gaps,
-        marg_restarts: marg_v.restarts,
-        marg_foreign_writer_samples: marg_w.foreign,
+        marg_sequence_gaps: marg.validator.gaps,
+        marg_restarts: marg.validator.restarts,
+        marg_foreign_writer_samples: marg.foreign_writer_samples(),
         attitude,
         sequence_gaps: gaps,
         flight_log,
-        cpu: margbus_runtime::cpu_since(cpu0, wall0),
+        cpu: node.cpu(),
     };
-    summary.write(&cli.out, "").map_err(|e| e.to_string())
+    Ok(summary.write(&out, "")?)
 }

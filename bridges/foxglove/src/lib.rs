@@ -19,10 +19,10 @@ use clap::Parser;
 use foxglove::{Context, RawChannel, Schema, WebSocketServer};
 use margbus_consumers::foxglove as fx;
 use margbus_msg::{ActuatorCommand, Attitude};
-use margbus_runtime::summary::{self, Summary};
-use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
+use margbus_runtime::node::{Common, Every, Input, Node, Wake};
+use margbus_runtime::{now_ns, summary, Error};
 use serde_json::Value;
-use std::path::PathBuf;
+use std::ops::ControlFlow;
 use std::sync::Arc;
 
 #[derive(Parser, Debug, Clone)]
@@ -31,8 +31,8 @@ use std::sync::Arc;
     about = "A live Foxglove WebSocket server of margbus's attitudes and controller (decimated, ≤ 100 Hz)"
 )]
 pub struct Cli {
-    #[arg(long, default_value = "margbus")]
-    pub domain: String,
+    #[command(flatten)]
+    pub common: Common,
     /// Estimators to show, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "afcf-plus")]
     pub attitude: Vec<String>,
@@ -46,14 +46,11 @@ pub struct Cli {
     /// Messages per second per channel, at most 100.
     #[arg(long, default_value_t = 50.0)]
     pub rate_hz: f64,
-    /// Directory for the JSON summary.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
 }
 
 impl margbus_runtime::process::ProcessArgs for Cli {
     fn domain(&self) -> &str {
-        &self.domain
+        &self.common.domain
     }
 }
 
@@ -61,7 +58,7 @@ fn channel(
     ctx: &Arc<Context>,
     topic: &str,
     (name, schema): (&str, Value),
-) -> Result<Arc<RawChannel>, String> {
+) -> Result<Arc<RawChannel>, Error> {
     ctx.channel_builder(topic)
         .message_encoding("json")
         .schema(Schema::new(
@@ -70,12 +67,12 @@ fn channel(
             schema.to_string().into_bytes(),
         ))
         .build_raw()
-        .map_err(|e| format!("cannot create the Foxglove channel {topic}: {e}"))
+        .map_err(|e| Error::value("the Foxglove channel", topic, e))
 }
 
 struct Shown {
     name: String,
-    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, Attitude, ()>,
+    input: Input<Attitude>,
     att: Arc<RawChannel>,
     tf: Arc<RawChannel>,
     sent: u64,
@@ -90,63 +87,58 @@ fn wall_and_mono() -> (u64, u64) {
     (wall, now_ns())
 }
 
-/// Runs until SIGINT/SIGTERM.
-pub fn run(cli: Cli) -> Result<(), String> {
+/// Runs until SIGINT/SIGTERM (or `--seconds`).
+pub fn run(cli: Cli) -> Result<(), Error> {
     if !(cli.rate_hz > 0.0 && cli.rate_hz <= 100.0) {
-        return Err(format!("--rate-hz {}: must be in (0, 100]", cli.rate_hz));
-    }
-    if cli.attitude.is_empty() || cli.attitude.iter().any(|n| n.is_empty() || n.len() > 16) {
-        return Err(format!(
-            "--attitude {}: estimator names of 1-16 bytes, comma-separated",
-            cli.attitude.join(",")
+        return Err(Error::value(
+            "--rate-hz",
+            cli.rate_hz,
+            "must be in (0, 100]",
         ));
     }
-    let node = margbus_msg::node(&cli.domain, "margbus-viz").map_err(|e| e.to_string())?;
+    if cli.attitude.is_empty() || cli.attitude.iter().any(|n| n.is_empty() || n.len() > 16) {
+        let why = "estimator names of 1-16 bytes, comma-separated";
+        return Err(Error::value("--attitude", cli.attitude.join(","), why));
+    }
+    let node = Node::open("margbus-viz", &cli.common)?;
     let ctx = Context::new();
     let mut shown = Vec::new();
-    let mut topics = Vec::new();
     for name in &cli.attitude {
-        let t = margbus_msg::open_attitude(&node, name).map_err(|e| e.to_string())?;
         shown.push(Shown {
             name: name.clone(),
-            sub: t.subscriber().map_err(|e| e.to_string())?,
+            input: node.input(node.attitude(name)?, Wake::Never, 0)?,
             att: channel(&ctx, &fx::attitude_topic(name), fx::attitude_schema())?,
             tf: channel(&ctx, &fx::tf_topic(name), fx::frame_transform_schema())?,
             sent: 0,
         });
-        topics.push(t);
     }
-    let act_topic = margbus_msg::open_actuator(&node).map_err(|e| e.to_string())?;
-    let act_sub = act_topic.subscriber().map_err(|e| e.to_string())?;
+    let mut act = node.input(node.actuator()?, Wake::Never, 0)?;
     let act_ch = channel(&ctx, margbus_msg::ACTUATOR_SERVICE, fx::actuator_schema())?;
     let server = WebSocketServer::new()
         .name("margbus")
         .bind(cli.bind.clone(), cli.port)
         .context(&ctx)
         .start_blocking()
-        .map_err(|e| format!("cannot serve Foxglove on {}:{}: {e}", cli.bind, cli.port))?;
-    println!("READY");
+        .map_err(|e| {
+            let why = format!("cannot serve Foxglove there: {e}");
+            Error::value("--bind/--port", format!("{}:{}", cli.bind, cli.port), why)
+        })?;
     eprintln!(
         "margbus-viz: Foxglove WebSocket on ws://{}:{} (open it in Foxglove: Open connection → Foxglove WebSocket)",
         cli.bind,
         server.port()
     );
 
-    let period = (1e9 / cli.rate_hz).round() as u64;
     let start = now_ns();
-    let mut tick = start;
     let mut act_sent = 0u64;
     let mut received = 0u64;
-    while !termination_requested() {
-        tick += period;
-        sleep_until_ns(tick);
+    // no listener: every channel is drained at --rate-hz
+    let mut clock = Every::new(std::time::Duration::from_secs_f64(1.0 / cli.rate_hz));
+    node.run(&mut clock, |_, _| {
         let (wall, mono) = wall_and_mono();
         for s in shown.iter_mut() {
             let mut latest = None;
-            while let Ok(Some(a)) = s.sub.receive() {
-                latest = Some(*a.payload());
-                received += 1;
-            }
+            received += s.input.drain(|r| latest = Some(r.sample)) as u64;
             if let Some(a) = latest {
                 let t = wall.saturating_sub(mono.saturating_sub(a.t_sample_ns));
                 s.att.log(fx::attitude(&a).to_string().as_bytes());
@@ -155,18 +147,13 @@ pub fn run(cli: Cli) -> Result<(), String> {
             }
         }
         let mut latest: Option<ActuatorCommand> = None;
-        while let Ok(Some(c)) = act_sub.receive() {
-            latest = Some(*c.payload());
-        }
+        act.drain(|r| latest = Some(r.sample));
         if let Some(c) = latest {
             act_ch.log(fx::actuator(&c).to_string().as_bytes());
             act_sent += 1;
         }
-        let now = now_ns();
-        if now > tick + 100 * period {
-            tick = now; // a stall: no burst to catch up
-        }
-    }
+        Ok::<_, Error>(ControlFlow::Continue(()))
+    })?;
     let clients = server.client_count();
     server.stop().wait_blocking();
     let summary = summary::Viz {
@@ -182,9 +169,5 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "margbus-viz: {} attitude messages per estimator at most, {act_sent} actuator; {clients} clients at exit",
         shown.iter().map(|s| s.sent).max().unwrap_or(0)
     );
-    if let Some(dir) = &cli.out {
-        summary.write(dir, "").map_err(|e| e.to_string())?;
-    }
-    drop((shown, topics, act_sub, act_topic, node));
-    Ok(())
+    node.summary(&summary, "")
 }

@@ -25,11 +25,12 @@
 use clap::Parser;
 use margbus_filters::Quat;
 use margbus_msg::{validity, Attitude, MargSample};
-use margbus_runtime::summary::{self, Summary};
-use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
+use margbus_runtime::node::{Common, Every, Node, Wake};
+use margbus_runtime::{now_ns, summary, Error};
 use mavlink::dialects::common::{self as mav, MavMessage};
 use mavlink::{MavConnection, MavHeader, MavlinkVersion};
-use std::path::PathBuf;
+use std::ops::ControlFlow;
+use std::time::Duration;
 
 #[derive(Parser, Debug, Clone)]
 #[command(
@@ -37,8 +38,8 @@ use std::path::PathBuf;
     about = "margbus attitude and IMU as MAVLink 2 (ATTITUDE_QUATERNION, ATTITUDE, HIGHRES_IMU, HEARTBEAT)"
 )]
 pub struct Cli {
-    #[arg(long, default_value = "margbus")]
-    pub domain: String,
+    #[command(flatten)]
+    pub common: Common,
     /// The estimator whose attitude is sent.
     #[arg(long, default_value = "afcf-plus")]
     pub attitude: String,
@@ -65,14 +66,11 @@ pub struct Cli {
     /// MAVLink component id (191: MAV_COMP_ID_ONBOARD_COMPUTER).
     #[arg(long, default_value_t = 191)]
     pub component_id: u8,
-    /// Directory for the JSON summary.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
 }
 
 impl margbus_runtime::process::ProcessArgs for Cli {
     fn domain(&self) -> &str {
-        &self.domain
+        &self.common.domain
     }
 }
 
@@ -96,11 +94,15 @@ const OUTS: [Out; 6] = [
     Out::Settled,
 ];
 
-fn rate_ok(name: &str, hz: f64) -> Result<(), String> {
+fn rate_ok(name: &str, hz: f64) -> Result<(), Error> {
     if hz.is_finite() && (0.0..=1000.0).contains(&hz) {
         Ok(())
     } else {
-        Err(format!("--{name} {hz}: must be in [0, 1000] Hz"))
+        Err(Error::value(
+            format!("--{name}"),
+            hz,
+            "must be in [0, 1000] Hz",
+        ))
     }
 }
 
@@ -217,8 +219,8 @@ fn heartbeat(stale: bool) -> mav::HEARTBEAT_DATA {
     }
 }
 
-/// Runs until SIGINT/SIGTERM.
-pub fn run(cli: Cli) -> Result<(), String> {
+/// Runs until SIGINT/SIGTERM (or `--seconds`).
+pub fn run(cli: Cli) -> Result<(), Error> {
     for (n, hz) in [
         ("attitude-quaternion-hz", cli.attitude_quaternion_hz),
         ("attitude-hz", cli.attitude_hz),
@@ -227,24 +229,20 @@ pub fn run(cli: Cli) -> Result<(), String> {
         rate_ok(n, hz)?;
     }
     if !(cli.stale_ms > 0.0 && cli.stale_ms.is_finite()) {
-        return Err(format!("--stale-ms {}: must be > 0", cli.stale_ms));
+        return Err(Error::value("--stale-ms", cli.stale_ms, "must be > 0"));
     }
     let scheme = cli.target.split(':').next().unwrap_or("");
     if !["udpout", "udpin", "serial", "tcpout", "tcpin"].contains(&scheme) {
-        return Err(format!(
-            "--target `{}`: expected udpout:HOST:PORT, udpin:ADDR:PORT, serial:DEVICE:BAUD or tcpout:HOST:PORT",
-            cli.target
-        ));
+        let why =
+            "expected udpout:HOST:PORT, udpin:ADDR:PORT, serial:DEVICE:BAUD or tcpout:HOST:PORT";
+        return Err(Error::value("--target", format!("`{}`", cli.target), why));
     }
     let mut conn = mavlink::connect::<MavMessage>(&cli.target)
-        .map_err(|e| format!("--target {}: {e}", cli.target))?;
+        .map_err(|e| Error::value("--target", &cli.target, e))?;
     conn.set_protocol_version(MavlinkVersion::V2);
-    let node = margbus_msg::node(&cli.domain, "margbus-mavlink").map_err(|e| e.to_string())?;
-    let att_topic = margbus_msg::open_attitude(&node, &cli.attitude).map_err(|e| e.to_string())?;
-    let att_sub = att_topic.subscriber().map_err(|e| e.to_string())?;
-    let marg_topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-    let marg_sub = marg_topic.subscriber().map_err(|e| e.to_string())?;
-    println!("READY");
+    let node = Node::open("margbus-mavlink", &cli.common)?;
+    let mut att = node.input(node.attitude(&cli.attitude)?, Wake::Never, 0)?;
+    let mut marg = node.input(node.marg()?, Wake::Never, 0)?;
 
     let period = |hz: f64| (hz > 0.0).then(|| (1e9 / hz).round() as u64);
     let periods = [
@@ -267,20 +265,12 @@ pub fn run(cli: Cli) -> Result<(), String> {
         sequence: 0,
     };
     let stale_ns = (cli.stale_ms * 1e6) as u64;
-    let mut tick = start;
-    while !termination_requested() {
-        tick += 1_000_000;
-        sleep_until_ns(tick);
-        while let Ok(Some(a)) = att_sub.receive() {
-            last_att = Some(*a.payload());
-        }
-        while let Ok(Some(s)) = marg_sub.receive() {
-            last_marg = Some(*s.payload());
-        }
-        let now = now_ns();
-        if now > tick + 100_000_000 {
-            tick = now; // a stall: do not burst to catch up
-        }
+    // every output is due on a 1 ms tick
+    let mut clock = Every::new(Duration::from_millis(1));
+    node.run(&mut clock, |_, tick| {
+        att.drain(|r| last_att = Some(r.sample));
+        marg.drain(|r| last_marg = Some(r.sample));
+        let now = tick.now_ns;
         let fresh =
             last_att.filter(|a| a.is_valid() && now.saturating_sub(a.t_publish_ns) <= stale_ns);
         for (i, out) in OUTS.iter().enumerate() {
@@ -326,7 +316,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
             }
             header.sequence = header.sequence.wrapping_add(1);
         }
-    }
+        Ok::<_, Error>(ControlFlow::Continue(()))
+    })?;
     let summary = summary::Mavlink {
         target: cli.target.clone(),
         attitude: cli.attitude.clone(),
@@ -346,8 +337,5 @@ pub fn run(cli: Cli) -> Result<(), String> {
         "margbus-mavlink: sent {} ATTITUDE_QUATERNION, {} ATTITUDE, {} HIGHRES_IMU, {} HEARTBEAT; {stale_skipped} attitudes withheld (stale)",
         sent[1], sent[2], sent[3], sent[0]
     );
-    if let Some(dir) = &cli.out {
-        summary.write(dir, "").map_err(|e| e.to_string())?;
-    }
-    Ok(())
+    node.summary(&summary, "")
 }

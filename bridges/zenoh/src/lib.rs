@@ -32,13 +32,14 @@
 //! consumers) hold only when the two share a clock (loopback, or PTP-synchronised hosts).
 
 use clap::Parser;
-use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
+use iceoryx2::prelude::ZeroCopySend;
 use margbus_msg::{ActuatorCommand, Attitude, MargSample, Topic};
+use margbus_runtime::node::{Common, Every, Input, Node, Payload, Wake};
+use margbus_runtime::now_ns;
 use margbus_runtime::stats::Stage;
-use margbus_runtime::summary::{self, Summary};
+use margbus_runtime::summary;
 use margbus_runtime::Error;
-use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
-use std::fmt::Debug;
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Duration;
 use zenoh::bytes::{Encoding, ZBytes};
@@ -51,8 +52,8 @@ use zenoh::Wait;
     about = "margbus topics to and from Zenoh (margbus/<host>/<topic>), in the payload ABI"
 )]
 pub struct Cli {
-    #[arg(long, default_value = "margbus")]
-    pub domain: String,
+    #[command(flatten)]
+    pub common: Common,
     /// This machine's name in the Zenoh keys (`margbus/<host>/…`); default: the hostname.
     #[arg(long)]
     pub host: Option<String>,
@@ -83,71 +84,46 @@ pub struct Cli {
     /// How often the exports drain their local subscribers, Hz.
     #[arg(long, default_value_t = 1000.0)]
     pub poll_hz: f64,
-    /// Directory for the JSON summary and the latency histograms.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
 }
 
 impl margbus_runtime::process::ProcessArgs for Cli {
     fn domain(&self) -> &str {
-        &self.domain
+        &self.common.domain
     }
 }
 
-/// The payloads a bridge carries, and what it needs to know of each.
-pub trait Wire: Copy + Debug + ZeroCopySend + 'static {
+/// The payloads a bridge carries, and what it needs to know of each beyond [`Payload`].
+pub trait Wire: Payload {
     /// The local topic `name` (`marg`, `attitude/<n>`, `actuator`) of this payload.
-    fn open(node: &Node<ipc::Service>, name: &str) -> Result<Topic<Self>, String>;
+    fn open(node: &Node, name: &str) -> Result<Topic<Self>, Error>;
     /// The time decimation runs on.
     fn t_ns(&self) -> u64;
-    /// The writer's publish time, CLOCK_MONOTONIC.
-    fn t_publish_ns(&self) -> u64;
-    fn seq(&self) -> u64;
 }
 
 impl Wire for MargSample {
-    fn open(node: &Node<ipc::Service>, _: &str) -> Result<Topic<Self>, String> {
-        margbus_msg::open_marg(node).map_err(|e| e.to_string())
+    fn open(node: &Node, _: &str) -> Result<Topic<Self>, Error> {
+        node.marg()
     }
     fn t_ns(&self) -> u64 {
         self.t_sample_ns
-    }
-    fn t_publish_ns(&self) -> u64 {
-        self.t_publish_ns
-    }
-    fn seq(&self) -> u64 {
-        self.seq
     }
 }
 
 impl Wire for Attitude {
-    fn open(node: &Node<ipc::Service>, name: &str) -> Result<Topic<Self>, String> {
-        let est = name.strip_prefix("attitude/").unwrap_or(name);
-        margbus_msg::open_attitude(node, est).map_err(|e| e.to_string())
+    fn open(node: &Node, name: &str) -> Result<Topic<Self>, Error> {
+        node.attitude(name.strip_prefix("attitude/").unwrap_or(name))
     }
     fn t_ns(&self) -> u64 {
         self.t_sample_ns
     }
-    fn t_publish_ns(&self) -> u64 {
-        self.t_publish_ns
-    }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
 }
 
 impl Wire for ActuatorCommand {
-    fn open(node: &Node<ipc::Service>, _: &str) -> Result<Topic<Self>, String> {
-        margbus_msg::open_actuator(node).map_err(|e| e.to_string())
+    fn open(node: &Node, _: &str) -> Result<Topic<Self>, Error> {
+        node.actuator()
     }
     fn t_ns(&self) -> u64 {
         self.t_publish_ns
-    }
-    fn t_publish_ns(&self) -> u64 {
-        self.t_publish_ns
-    }
-    fn seq(&self) -> u64 {
-        self.seq
     }
 }
 
@@ -356,19 +332,19 @@ fn hostname() -> String {
     }
 }
 
-fn zenoh_config(cli: &Cli) -> Result<zenoh::Config, String> {
+fn zenoh_config(cli: &Cli) -> Result<zenoh::Config, Error> {
     let mut c = match &cli.zenoh_config {
         Some(p) => zenoh::Config::from_file(p)
-            .map_err(|e| format!("--zenoh-config {}: {e}", p.display()))?,
+            .map_err(|e| Error::value("--zenoh-config", p.display(), e))?,
         None => zenoh::Config::default(),
     };
     if !["peer", "client"].contains(&cli.mode.as_str()) {
-        return Err(format!("--mode {}: expected peer or client", cli.mode));
+        return Err(Error::value("--mode", &cli.mode, "expected peer or client"));
     }
-    let list = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
+    let list = |v: &[String]| serde_json::to_string(v).unwrap_or_default();
     let set = |c: &mut zenoh::Config, k: &str, v: &str| {
         c.insert_json5(k, v)
-            .map_err(|e| format!("zenoh configuration {k} = {v}: {e}"))
+            .map_err(|e| Error::value(format!("the Zenoh configuration's {k}"), v, e))
     };
     set(&mut c, "mode", &format!("\"{}\"", cli.mode))?;
     if !cli.listen.is_empty() {
@@ -396,8 +372,7 @@ fn zenoh_config(cli: &Cli) -> Result<zenoh::Config, String> {
 /// One export's state: its subscriber, its Zenoh publisher, its decimation.
 struct Out<T: Wire> {
     spec: Export,
-    topic: Topic<T>,
-    sub: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    input: Input<T>,
     publisher: zenoh::pubsub::Publisher<'static>,
     attachment: ZBytes,
     period_ns: Option<u64>,
@@ -410,26 +385,20 @@ struct Out<T: Wire> {
 }
 
 impl<T: Wire> Out<T> {
-    fn new(
-        node: &Node<ipc::Service>,
-        session: &zenoh::Session,
-        host: &str,
-        spec: Export,
-    ) -> Result<Self, String> {
-        let topic = T::open(node, &spec.topic)?;
-        let sub = topic.subscriber().map_err(|e| e.to_string())?;
+    fn new(node: &Node, session: &zenoh::Session, host: &str, spec: Export) -> Result<Self, Error> {
+        // no listener: drained at --poll-hz
+        let input = node.input(T::open(node, &spec.topic)?, Wake::Never, 0)?;
         let k = key(host, &spec.topic);
         let publisher = session
             .declare_publisher(k.clone())
             .encoding(Encoding::APPLICATION_OCTET_STREAM.with_schema(type_name::<T>()))
             .congestion_control(CongestionControl::Drop)
             .wait()
-            .map_err(|e| format!("cannot declare the Zenoh publisher {k}: {e}"))?;
+            .map_err(|e| Error::value("the Zenoh publisher", k, e))?;
         Ok(Out {
             period_ns: spec.hz.map(|hz| (1e9 / hz).round() as u64),
             spec,
-            topic,
-            sub,
+            input,
             publisher,
             attachment: ZBytes::from(attachment::<T>()),
             next_ns: None,
@@ -443,45 +412,55 @@ impl<T: Wire> Out<T> {
 
     /// Everything the local topic has: each sample the rate limit lets through goes out.
     fn drain(&mut self) {
-        while let Ok(Some(s)) = self.sub.receive() {
-            let v: T = *s.payload();
-            drop(s);
-            self.received += 1;
-            // a restarted writer (its seq went back) starts the decimation again
-            if self.last_seq.is_some_and(|l| v.seq() <= l) {
-                self.next_ns = None;
+        let Out {
+            input,
+            publisher,
+            attachment,
+            period_ns,
+            next_ns,
+            last_seq,
+            received,
+            sent,
+            send_errors,
+            latency,
+            ..
+        } = self;
+        input.drain(|r| {
+            let v = r.sample;
+            *received += 1;
+            // a restarted writer starts the decimation again
+            if r.restart {
+                *next_ns = None;
             }
-            self.last_seq = Some(v.seq());
-            if let Some(p) = self.period_ns {
+            *last_seq = Some(v.seq());
+            if let Some(p) = *period_ns {
                 let t = v.t_ns();
-                if self.next_ns.is_some_and(|n| t < n) {
-                    continue;
+                if next_ns.is_some_and(|n| t < n) {
+                    return;
                 }
-                let mut n = self.next_ns.unwrap_or(t) + p;
+                let mut n = next_ns.unwrap_or(t) + p;
                 if n <= t {
                     n = t + p; // after a gap, not a burst
                 }
-                self.next_ns = Some(n);
+                *next_ns = Some(n);
             }
-            match self
-                .publisher
+            match publisher
                 .put(to_bytes(&v))
-                .attachment(self.attachment.clone())
+                .attachment(attachment.clone())
                 .wait()
             {
                 Ok(()) => {
-                    self.sent += 1;
-                    self.latency
-                        .record(now_ns().saturating_sub(v.t_publish_ns()));
+                    *sent += 1;
+                    latency.record(now_ns().saturating_sub(v.t_publish_ns()));
                 }
-                Err(_) => self.send_errors += 1,
+                Err(_) => *send_errors += 1,
             }
-        }
+        });
     }
 
     fn summary(&self) -> summary::BridgeExport {
         summary::BridgeExport {
-            topic: self.topic.name.clone(),
+            topic: self.input.topic.name.clone(),
             key: self.publisher.key_expr().as_str().into(),
             rate_hz: self.spec.hz,
             received: self.received,
@@ -532,24 +511,22 @@ struct InReport {
 
 /// One import, on its own thread with its own node: Zenoh sample in, local sample out.
 fn import<T: Wire>(
-    domain: &str,
+    common: &Common,
     session: &zenoh::Session,
     spec: &Import,
-    ready: &std::sync::mpsc::Sender<Result<(), String>>,
+    ready: &std::sync::mpsc::Sender<Result<(), Error>>,
 ) -> InReport {
-    let setup = || -> Result<_, String> {
-        let node = margbus_msg::node(domain, "margbus-bridge").map_err(|e| e.to_string())?;
-        let topic = T::open(&node, &spec.local)?;
-        let publisher = topic.publisher().map_err(|e| e.to_string())?;
-        let notifier = topic.notifier().map_err(|e| e.to_string())?;
+    let setup = || -> Result<_, Error> {
+        let node = Node::open("margbus-bridge", common)?;
+        let output = node.output(T::open(&node, &spec.local)?)?;
         let k = key(&spec.host, &spec.topic);
         let sub = session
             .declare_subscriber(k.clone())
             .wait()
-            .map_err(|e| format!("cannot subscribe to the Zenoh key {k}: {e}"))?;
-        Ok((node, topic, publisher, notifier, sub))
+            .map_err(|e| Error::value("the Zenoh key", k, e))?;
+        Ok((node, output, sub))
     };
-    let (node, topic, publisher, notifier, sub) = match setup() {
+    let (node, mut output, sub) = match setup() {
         Ok(v) => {
             let _ = ready.send(Ok(()));
             v
@@ -563,10 +540,10 @@ fn import<T: Wire>(
         }
     };
     let mut latency = Stage::new("publish -> bridge import");
-    let (mut received, mut published, mut publish_errors) = (0u64, 0u64, 0u64);
+    let (mut received, mut published) = (0u64, 0u64);
     let mut refused: std::collections::BTreeMap<String, u64> = Default::default();
     let (mut gaps, mut restarts, mut last_seq) = (0u64, 0u64, None::<u64>);
-    while !termination_requested() {
+    while node.running() {
         let Ok(Some(sample)) = sub.recv_timeout(Duration::from_millis(100)) else {
             continue;
         };
@@ -597,40 +574,32 @@ fn import<T: Wire>(
             None => {}
         }
         last_seq = Some(v.seq());
-        let sent = publisher
-            .loan_uninit()
-            .map(|l| l.write_payload(v))
-            .map_err(|e| format!("{e:?}"))
-            .and_then(|l| l.send().map_err(|e| format!("{e:?}")));
-        match sent {
-            Ok(_) => {
-                published += 1;
-                let _ = notifier.notify_with_custom_event_id(margbus_msg::sample_event());
-                latency.record(now_ns().saturating_sub(v.t_publish_ns()));
-            }
-            Err(_) => publish_errors += 1,
+        // the writer's publish time stays in the payload: the latency is from it
+        if output.send(|_| v).is_some() {
+            published += 1;
+            latency.record(now_ns().saturating_sub(v.t_publish_ns()));
         }
     }
     let summary = Some(summary::BridgeImport {
         key: sub.key_expr().as_str().into(),
-        local: topic.name.clone(),
+        local: output.topic.name.clone(),
         received,
         published,
-        publish_errors,
+        publish_errors: output.send_errors,
         refused,
         seq_gaps: gaps,
         seq_restarts: restarts,
         last_seq,
         latency_ns: latency.summary(),
     });
-    drop((notifier, publisher, topic, node));
+    drop((output, node));
     InReport { summary, latency }
 }
 
-/// Runs until SIGINT/SIGTERM.
-pub fn run(cli: Cli) -> Result<(), String> {
+/// Runs until SIGINT/SIGTERM (or `--seconds`).
+pub fn run(cli: Cli) -> Result<(), Error> {
     let host = cli.host.clone().unwrap_or_else(hostname);
-    host_ok(&host).map_err(|e| format!("--host: {e}"))?;
+    host_ok(&host).map_err(|why| Error::value("--host", &host, why))?;
     let exports = cli
         .exports
         .iter()
@@ -642,25 +611,29 @@ pub fn run(cli: Cli) -> Result<(), String> {
         .map(|s| parse_import(s))
         .collect::<Result<Vec<_>, _>>()?;
     if exports.is_empty() && imports.is_empty() {
-        return Err("nothing to bridge: give at least one --export or --import".into());
+        let why = "nothing to bridge: give at least one --export or --import";
+        return Err(Error::value("--export/--import", "", why));
     }
     if !(cli.poll_hz > 0.0 && cli.poll_hz <= 10_000.0) {
-        return Err(format!("--poll-hz {}: must be in (0, 10000]", cli.poll_hz));
+        return Err(Error::value(
+            "--poll-hz",
+            cli.poll_hz,
+            "must be in (0, 10000]",
+        ));
     }
     let session = zenoh::open(zenoh_config(&cli)?)
         .wait()
-        .map_err(|e| format!("cannot open the Zenoh session: {e}"))?;
+        .map_err(|e| Error::value("the Zenoh session", "", format!("cannot open it: {e}")))?;
 
     // imports first: each takes its local topic's one writer slot, or the bridge fails here
     let mut threads = Vec::new();
     let (tx, rx) = std::sync::mpsc::channel();
-    let domain = cli.domain.clone();
     for spec in imports.clone() {
-        let (session, tx, domain) = (session.clone(), tx.clone(), domain.clone());
+        let (session, tx, common) = (session.clone(), tx.clone(), cli.common.clone());
         threads.push(std::thread::spawn(move || match spec.kind {
-            Kind::Marg => import::<MargSample>(&domain, &session, &spec, &tx),
-            Kind::Attitude => import::<Attitude>(&domain, &session, &spec, &tx),
-            Kind::Actuator => import::<ActuatorCommand>(&domain, &session, &spec, &tx),
+            Kind::Marg => import::<MargSample>(&common, &session, &spec, &tx),
+            Kind::Attitude => import::<Attitude>(&common, &session, &spec, &tx),
+            Kind::Actuator => import::<ActuatorCommand>(&common, &session, &spec, &tx),
         }));
     }
     drop(tx);
@@ -670,7 +643,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             failed.get_or_insert(e);
         }
     }
-    let node = margbus_msg::node(&cli.domain, "margbus-bridge").map_err(|e| e.to_string())?;
+    let node = Node::open("margbus-bridge", &cli.common)?;
     let mut outs = Vec::new();
     if failed.is_none() {
         for spec in exports {
@@ -695,7 +668,6 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
         return Err(e);
     }
-    println!("READY");
     eprintln!(
         "margbus-bridge: host `{host}`, zenoh id {}; exporting {}; importing {}",
         session.zid(),
@@ -704,19 +676,13 @@ pub fn run(cli: Cli) -> Result<(), String> {
     );
 
     let start = now_ns();
-    let period = (1e9 / cli.poll_hz).round() as u64;
-    let mut tick = start;
-    while !termination_requested() {
-        tick += period;
-        sleep_until_ns(tick);
-        for o in outs.iter_mut() {
-            o.drain();
-        }
-        let now = now_ns();
-        if now > tick + 100 * period {
-            tick = now;
-        }
-    }
+    let mut clock = Every::new(Duration::from_secs_f64(1.0 / cli.poll_hz));
+    node.run(&mut clock, |_, _| {
+        outs.iter_mut().for_each(AnyOut::drain);
+        Ok::<_, Error>(ControlFlow::Continue(()))
+    })?;
+    // (an import thread ends on SIGINT/SIGTERM or --seconds, as this loop did)
+    margbus_runtime::request_stop();
     let ins: Vec<InReport> = threads.into_iter().filter_map(|t| t.join().ok()).collect();
     let summary = summary::Bridge {
         host: host.clone(),
@@ -737,26 +703,19 @@ pub fn run(cli: Cli) -> Result<(), String> {
             i.key, i.received, i.published, i.refused
         );
     }
-    if let Some(dir) = &cli.out {
-        summary.write(dir, "").map_err(|e| e.to_string())?;
-        for (i, o) in outs.iter().enumerate() {
-            o.latency()
-                .write_hgrm(&dir.join(format!("bridge_export_{i}.hgrm")))
-                .map_err(|e| e.to_string())?;
-        }
-        for (i, r) in ins.iter().enumerate() {
-            r.latency
-                .write_hgrm(&dir.join(format!("bridge_import_{i}.hgrm")))
-                .map_err(|e| e.to_string())?;
-        }
+    node.summary(&summary, "")?;
+    for (i, o) in outs.iter().enumerate() {
+        node.histogram(&format!("bridge_export_{i}"), o.latency())?;
+    }
+    for (i, r) in ins.iter().enumerate() {
+        node.histogram(&format!("bridge_import_{i}"), &r.latency)?;
     }
     drop(outs);
     drop(node);
     session
         .close()
         .wait()
-        .map_err(|e| format!("closing the Zenoh session: {e}"))?;
-    Ok(())
+        .map_err(|e| Error::value("the Zenoh session", "", format!("cannot close it: {e}")))
 }
 
 #[cfg(test)]

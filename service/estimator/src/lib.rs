@@ -15,13 +15,15 @@ pub use filter::{BoxedFilter, FilterKind, ParamsError, ParamsFile, REGISTRY};
 
 use clap::Parser;
 use margbus_filters::{AttitudeFilter, Vec3};
-use margbus_msg::{attitude_flags, estimator_field, validity, Attitude, MargSample, Validator};
+use margbus_msg::{attitude_flags, estimator_field, validity, Attitude, MargSample};
 
 /// The field passed to a filter for a sample without a fresh magnetometer reading.
 const NO_FIELD: [f64; 3] = [f64::NAN; 3];
+use margbus_runtime::node::{Common, Node, Wake};
 use margbus_runtime::stats::{table_header, Stage};
-use margbus_runtime::summary::{self, Summary};
-use margbus_runtime::{now_ns, termination_requested};
+use margbus_runtime::summary;
+use margbus_runtime::{now_ns, Error};
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -35,8 +37,8 @@ use margbus_runtime::wait::Waiter;
     about = "Run an attitude filter on margbus/marg"
 )]
 pub struct Cli {
-    #[arg(long, default_value = "margbus")]
-    pub domain: String,
+    #[command(flatten)]
+    pub common: Common,
     #[arg(long, value_parser = FilterKind::parser(), default_value = FilterKind::default().name())]
     pub filter: FilterKind,
     /// Service name suffix: publishes on margbus/attitude/<name> (default: the filter's name).
@@ -58,12 +60,6 @@ pub struct Cli {
     /// rejected, never used.
     #[arg(long)]
     pub require_calibrated: bool,
-    /// Stop after this many seconds (default: until SIGTERM).
-    #[arg(long)]
-    pub seconds: Option<f64>,
-    /// Directory for the .hgrm files and the JSON summary written on exit.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
     /// Print a latency table every this many seconds (0: only at exit).
     #[arg(long, default_value_t = 5.0)]
     pub report_every_s: f64,
@@ -76,7 +72,7 @@ pub struct Cli {
 
 impl margbus_runtime::process::ProcessArgs for Cli {
     fn domain(&self) -> &str {
-        &self.domain
+        &self.common.domain
     }
 }
 
@@ -132,7 +128,6 @@ pub const WARM_WINDOW_S: f64 = 1.0;
 pub struct Processor {
     filter: Box<dyn AttitudeFilter + Send>,
     name: [u8; 16],
-    validator: Validator,
     prev_t_sample_ns: Option<u64>,
     seq: u64,
     /// Samples published before this process subscribed (iceoryx2 history), held for the
@@ -149,7 +144,6 @@ impl Processor {
         Processor {
             filter,
             name: estimator_field(name),
-            validator: Validator::default(),
             prev_t_sample_ns: None,
             seq: 0,
             history: Vec::with_capacity(margbus_msg::MARG_HISTORY),
@@ -227,10 +221,6 @@ impl Processor {
         Some((q.rotate_inv(&(f_sum * (1.0 / n as f64))), h))
     }
 
-    pub fn validator(&self) -> &Validator {
-        &self.validator
-    }
-
     /// Takes the next attitude sequence number for a message that is not a new estimate
     /// (a stale republish), so the attitude stream's `seq` stays gap-free.
     pub fn next_seq(&mut self) -> u64 {
@@ -238,23 +228,26 @@ impl Processor {
         self.seq - 1
     }
 
-    /// Runs the filter on `s`; `None` when the sample is refused (sequence going backwards).
-    /// Returns the attitude (without its publish time) and the compute time.
+    /// Runs the filter on `s`, a sample the [`Validator`](margbus_msg::Validator) passed (`restart`: its verdict
+    /// that `s` starts a new stream); `None` for a sample published before this process
+    /// subscribed, kept for the warm start. Returns the attitude (without its publish time)
+    /// and the compute time.
     #[inline]
-    pub fn process(&mut self, s: &MargSample, t_receive_ns: u64) -> Option<(Attitude, u64)> {
+    pub fn process(
+        &mut self,
+        s: &MargSample,
+        restart: bool,
+        t_receive_ns: u64,
+    ) -> Option<(Attitude, u64)> {
         let mut extra = 0;
-        match self.validator.marg(s) {
-            Err(_) => return None,
-            Ok(true) => {
-                // a new stream: power-on semantics, no dt carried over from the old one
-                if self.prev_t_sample_ns.is_some() {
-                    self.filter.reset();
-                    extra |= attitude_flags::STREAM_RESTART;
-                }
-                self.prev_t_sample_ns = None;
-                self.history.clear();
+        if restart {
+            // a new stream: power-on semantics, no dt carried over from the old one
+            if self.prev_t_sample_ns.is_some() {
+                self.filter.reset();
+                extra |= attitude_flags::STREAM_RESTART;
             }
-            Ok(false) => {}
+            self.prev_t_sample_ns = None;
+            self.history.clear();
         }
         if self.prev_t_sample_ns.is_none() && s.t_publish_ns < self.connected_ns {
             // published before we subscribed: keep it for the warm start, do not answer it
@@ -315,9 +308,9 @@ impl Processor {
 }
 
 /// Runs the estimator until SIGINT/SIGTERM or `--seconds`.
-pub fn run(cli: Cli) -> Result<(), String> {
-    let filter =
-        build_filter(cli.filter, cli.filter_params.as_deref()).map_err(|e| e.to_string())?;
+pub fn run(cli: Cli) -> Result<(), Error> {
+    let filter = build_filter(cli.filter, cli.filter_params.as_deref())
+        .map_err(|e| Error::Unfinished(e.to_string()))?;
     run_with(cli, filter, None)
 }
 
@@ -328,10 +321,14 @@ pub fn run_with(
     cli: Cli,
     filter: Box<dyn AttitudeFilter + Send>,
     filter_label: Option<&str>,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     let label = filter_label.unwrap_or(cli.filter.name()).to_string();
     if !(cli.rate_hz > 0.0 && cli.rate_hz <= 100_000.0) {
-        return Err(format!("--rate-hz {}: must be in (0, 100000]", cli.rate_hz));
+        return Err(Error::value(
+            "--rate-hz",
+            cli.rate_hz,
+            "must be in (0, 100000]",
+        ));
     }
     let name = cli.name.clone().unwrap_or_else(|| label.clone());
     if name.is_empty()
@@ -340,104 +337,62 @@ pub fn run_with(
             .bytes()
             .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
     {
-        return Err(format!("--name `{name}`: 1-16 characters of [A-Za-z0-9_-]"));
+        let why = "1-16 characters of [A-Za-z0-9_-]";
+        return Err(Error::value("--name", format!("`{name}`"), why));
     }
     if !(cli.input_timeout_ms >= 0.0 && cli.input_timeout_ms <= 60_000.0) {
-        return Err(format!(
-            "--input-timeout-ms {}: must be in [0, 60000]",
-            cli.input_timeout_ms
+        let why = "must be in [0, 60000]";
+        return Err(Error::value(
+            "--input-timeout-ms",
+            cli.input_timeout_ms,
+            why,
         ));
     }
     let rt = margbus_runtime::rt::setup("margbus-estimator", cli.rt);
-    let node = margbus_msg::node(&cli.domain, &format!("margbus-estimator-{name}"))
-        .map_err(|e| e.to_string())?;
-    let marg = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-    let att = margbus_msg::open_attitude(&node, &name).map_err(|e| e.to_string())?;
-    let subscriber = marg
-        .subscriber_with_history(margbus_msg::MARG_HISTORY)
-        .map_err(|e| e.to_string())?;
-    let connected = now_ns();
-    let listener = marg.listener().map_err(|e| e.to_string())?;
-    let publisher = att.publisher().map_err(|e| e.to_string())?;
-    let notifier = att.notifier().map_err(|e| e.to_string())?;
-    println!("READY");
-
-    let mut proc = Processor::new(filter, &name);
-    proc.set_connected(connected);
-    let mut st = Stages::new();
-    let start = now_ns();
-    let cpu0 = margbus_runtime::process_cpu_ns();
-    let end = cli.seconds.map(|s| start + (s * 1e9) as u64);
-    let mut next_report = start + (cli.report_every_s.max(0.0) * 1e9) as u64;
-    let mut last_wake: Option<u64> = None;
-    let (mut published, mut send_errors, mut receive_errors) = (0u64, 0u64, 0u64);
-    let mut writers = margbus_msg::WriterCheck::default();
+    let node = Node::open(&format!("margbus-estimator-{name}"), &cli.common)?;
     let input_timeout_ns = (cli.input_timeout_ms * 1e6) as u64;
     let event_wait = if input_timeout_ns > 0 {
         Duration::from_nanos(input_timeout_ns.min(50_000_000) / 2)
     } else {
         Duration::from_millis(50)
     };
-    let mut waiter = Waiter::new(cli.mode, cli.rate_hz, start, event_wait);
+    let waiter = Waiter::new(cli.mode, cli.rate_hz, node.started_ns(), event_wait);
+    let history = margbus_msg::MARG_HISTORY;
+    let mut marg = node.input(node.marg()?, Wake::Waiter(waiter), history)?;
+    let mut proc = Processor::new(filter, &name);
+    proc.set_connected(now_ns());
+    let mut att = node.output(node.attitude(&name)?)?;
+
+    let mut st = Stages::new();
+    let mut next_report = now_ns() + (cli.report_every_s.max(0.0) * 1e9) as u64;
+    let mut last_wake: Option<u64> = None;
+    let mut published = 0u64;
     let (mut last_input_ns, mut last_stale_ns) = (now_ns(), 0u64);
     let mut last_att: Option<Attitude> = None;
     let mut stale_published = 0u64;
     let mut uncalibrated = 0u64;
-
-    loop {
-        if termination_requested() || end.is_some_and(|e| now_ns() >= e) {
-            break;
-        }
-        if let Some(late) = waiter.wait(&listener, || subscriber.has_samples().unwrap_or(true)) {
+    node.run(&mut marg, |marg, tick| {
+        if let Some(late) = tick.late_ns {
             st.wake_late.record(late);
         }
-        let wake = now_ns();
-        let mut got = false;
-        loop {
-            let sample = match subscriber.receive() {
-                Ok(Some(s)) => s,
-                Ok(None) => break,
-                Err(_) => {
-                    receive_errors += 1;
-                    break;
-                }
-            };
-            got = true;
-            let t_recv = now_ns();
-            let s = *sample.payload();
-            let writer = sample.header().publisher_id();
-            drop(sample);
-            let start = s.validity & margbus_msg::validity::STREAM_START != 0;
-            if !writers.check("margbus-estimator", &marg, writer, start) {
-                continue;
-            }
-            if start {
-                waiter.restart();
-            }
-            waiter.observe(s.t_publish_ns, s.seq);
+        let wake = tick.now_ns;
+        let got = marg.drain(|r| {
+            let (s, t_recv) = (r.sample, r.t_receive_ns);
             last_input_ns = t_recv;
-            if cli.require_calibrated && s.validity & margbus_msg::validity::CALIBRATED == 0 {
+            if cli.require_calibrated && s.validity & validity::CALIBRATED == 0 {
                 uncalibrated += 1;
-                continue;
+                return;
             }
-            let Some((mut a, compute)) = proc.process(&s, t_recv) else {
-                continue;
+            let Some((a, compute)) = proc.process(&s, r.restart, t_recv) else {
+                return;
             };
-            let loan = match publisher.loan_uninit() {
-                Ok(l) => l,
-                Err(_) => {
-                    send_errors += 1;
-                    continue;
-                }
+            let Some(t_pub) = att.send(|t_publish_ns| Attitude { t_publish_ns, ..a }) else {
+                return;
             };
-            let t_pub = now_ns();
-            a.t_publish_ns = t_pub;
-            if loan.write_payload(a).send().is_err() {
-                send_errors += 1;
-                continue;
-            }
-            let _ = notifier.notify_with_custom_event_id(margbus_msg::sample_event());
-            last_att = Some(a);
+            last_att = Some(Attitude {
+                t_publish_ns: t_pub,
+                ..a
+            });
             published += 1;
             st.receive.record(t_recv.saturating_sub(s.t_publish_ns));
             st.compute.record(compute);
@@ -448,22 +403,19 @@ pub fn run_with(
             if s.t_sample_ns <= t_pub && t_pub - s.t_sample_ns < 10_000_000_000 {
                 st.sample_to_publish.record(t_pub - s.t_sample_ns);
             }
-        }
+        }) > 0;
         // input deadline: say so rather than let the last attitude look fresh
         if input_timeout_ns > 0 && !got {
             let now = now_ns();
             if now - last_input_ns > input_timeout_ns && now - last_stale_ns > input_timeout_ns {
-                if let Some(mut a) = last_att {
-                    a.flags |= margbus_msg::attitude_flags::INPUT_STALE;
-                    if let Ok(loan) = publisher.loan_uninit() {
-                        a.seq = proc.next_seq();
-                        a.t_publish_ns = now_ns();
-                        if loan.write_payload(a).send().is_ok() {
-                            let _ =
-                                notifier.notify_with_custom_event_id(margbus_msg::sample_event());
-                            stale_published += 1;
-                        }
-                    }
+                if let Some(a) = last_att {
+                    let stale = |t_publish_ns| Attitude {
+                        seq: proc.next_seq(),
+                        t_publish_ns,
+                        flags: a.flags | attitude_flags::INPUT_STALE,
+                        ..a
+                    };
+                    stale_published += u64::from(att.send(stale).is_some());
                 }
                 last_stale_ns = now;
             }
@@ -477,15 +429,15 @@ pub fn run_with(
         if cli.report_every_s > 0.0 && wake >= next_report {
             next_report = wake + (cli.report_every_s * 1e9) as u64;
             eprintln!("{}", table_header());
-            for s in st.all() {
-                if s.count() > 0 {
-                    eprintln!("{}", s.table_row());
-                }
+            for s in st.all().into_iter().filter(|s| s.count() > 0) {
+                eprintln!("{}", s.table_row());
             }
         }
-    }
+        Ok::<_, Error>(ControlFlow::Continue(()))
+    })?;
 
-    let v = proc.validator();
+    let v = &marg.validator;
+    let waiter = marg.waiter();
     let summary = summary::Estimator {
         name: name.clone(),
         filter: label,
@@ -498,12 +450,12 @@ pub fn run_with(
         sequence_gaps: v.gaps,
         stream_restarts: v.restarts,
         rejected_samples: v.rejected(),
-        send_errors,
-        receive_errors,
-        foreign_writer_samples: writers.foreign,
-        deadline_misses: waiter.deadline_misses(),
-        wait: waiter.summary(),
-        cpu: Some(margbus_runtime::cpu_since(cpu0, start)),
+        send_errors: att.send_errors,
+        receive_errors: marg.receive_errors,
+        foreign_writer_samples: marg.foreign_writer_samples(),
+        deadline_misses: waiter.map_or(0, Waiter::deadline_misses),
+        wait: waiter.and_then(Waiter::summary),
+        cpu: Some(node.cpu()),
         realtime: rt,
         latency_ns: margbus_runtime::stats::latencies(st.all()),
     };
@@ -511,17 +463,7 @@ pub fn run_with(
         "margbus-estimator[{name}]: {} samples received, {published} attitudes published, {} gaps",
         v.received, v.gaps
     );
-    if let Some(dir) = &cli.out {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        for s in st.all().into_iter().chain(waiter.stages()) {
-            if s.count() > 0 {
-                let p = dir.join(format!("{name}_{}.hgrm", s.key()));
-                s.write_hgrm(&p)
-                    .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
-            }
-        }
-        summary.write(dir, &name).map_err(|e| e.to_string())?;
-    }
-    Ok(())
+    let waits = waiter.into_iter().flat_map(Waiter::stages);
+    node.histograms(&format!("{name}_"), st.all().into_iter().chain(waits))?;
+    node.summary(&summary, &name)
 }

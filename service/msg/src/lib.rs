@@ -350,6 +350,18 @@ impl Validator {
         Ok(r)
     }
 
+    /// An ActuatorCommand: a finite torque demand, increasing sequence.
+    pub fn actuator(&mut self, c: &ActuatorCommand) -> Result<bool, Reject> {
+        self.received += 1;
+        if !c.torque_cmd.iter().all(|v| v.is_finite()) {
+            self.rejected_non_finite += 1;
+            return Err(Reject::NonFinite);
+        }
+        let r = self.check_seq(c.seq, false)?;
+        self.accepted += 1;
+        Ok(r)
+    }
+
     /// Every payload rejected, for whatever reason.
     pub fn rejected(&self) -> u64 {
         self.rejected_non_finite + self.rejected_not_unit + self.rejected_seq

@@ -3,8 +3,8 @@
 //! argument, key or field and the value refused. `Display` is the one line a process prints
 //! before it exits 2.
 //!
-//! A process's `run` still reports a `String`; `From<Error> for String` lets it use `?` on
-//! these.
+//! A process's `run` returns this type too ([`crate::process::main`] prints it);
+//! `From<Error> for String` is for the callers that still report a `String`.
 
 use std::path::PathBuf;
 
@@ -33,6 +33,28 @@ pub enum Error {
         value: String,
         why: String,
     },
+    /// A topic or the domain could not be opened (the message names which, and why).
+    Service(margbus_msg::OpenError),
+    /// A summary file could not be read or written (it names the file).
+    Summary(crate::summary::SummaryError),
+    /// The process's work ended before it was done: `why` (interrupted, timed out, and
+    /// what was missing).
+    Unfinished(String),
+    /// The error of a layer below (a recording's reader, the flight log's), which names
+    /// its file itself.
+    Source(Box<dyn std::error::Error + Send + Sync>),
+}
+
+impl From<margbus_msg::OpenError> for Error {
+    fn from(e: margbus_msg::OpenError) -> Error {
+        Error::Service(e)
+    }
+}
+
+impl From<crate::summary::SummaryError> for Error {
+    fn from(e: crate::summary::SummaryError) -> Error {
+        Error::Summary(e)
+    }
 }
 
 impl Error {
@@ -78,6 +100,10 @@ impl std::fmt::Display for Error {
             Error::Content { path, why } => write!(f, "{}: {why}", path.display()),
             Error::Value { what, value, why } if value.is_empty() => write!(f, "{what}: {why}"),
             Error::Value { what, value, why } => write!(f, "{what} {value}: {why}"),
+            Error::Service(e) => write!(f, "{e}"),
+            Error::Summary(e) => write!(f, "{e}"),
+            Error::Unfinished(why) => write!(f, "{why}"),
+            Error::Source(e) => write!(f, "{e}"),
         }
     }
 }
@@ -86,6 +112,9 @@ impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Error::File { error, .. } => Some(error),
+            Error::Service(e) => Some(e),
+            Error::Summary(e) => Some(e),
+            Error::Source(e) => Some(&**e),
             _ => None,
         }
     }

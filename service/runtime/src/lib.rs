@@ -11,6 +11,8 @@
 //! * [`child`]: child processes started, made ready (`READY`), stopped and reaped.
 //! * Domain clean-up: [`domain_resources`] and [`cleanup_domain`], so nothing of a domain stays
 //!   in `/dev/shm` after its processes exit.
+//! * [`node`]: the node skeleton every process is built on: the common flags, its inputs
+//!   (one-writer check, validator, wait) and outputs, the loop, the summary and histograms.
 //! * [`process`]: every process's `main` (command line, run, exit code) and leaving the domain
 //!   (the last one out cleans it).
 //!
@@ -22,6 +24,7 @@ pub mod cli_config;
 pub mod docs;
 pub mod error;
 pub mod flightlog;
+pub mod node;
 pub mod process;
 pub mod rt;
 pub mod stats;
