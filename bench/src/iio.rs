@@ -38,8 +38,8 @@ pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, String> {
         domain.clone(),
         "--wait-subscribers".into(),
         "1".into(),
-        "--summary".into(),
-        summary.display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
     ];
     args.extend(tree.ingest_args());
     args.extend(["--rate-hz".into(), format!("{rate_hz}")]);

@@ -233,7 +233,7 @@ pub fn sock_ingest(
     let n = (seconds * rate_hz) as u64;
     for k in 0..n {
         let d = t0 + k * period;
-        let mut s = margbus_publisher::ingest::sim_sample(&mut sim, k, d, period);
+        let mut s = margbus_publisher::source::sim_sample(&mut sim, k, d, period);
         if k == 0 {
             s.validity |= margbus_msg::validity::STREAM_START;
         }

@@ -137,7 +137,7 @@ pub fn demo_graph(d: &Demo, domain: &str, out: &str) -> Vec<Spec> {
         node("margbus-ingest", 1)
             .args(rt_args(d.ingest_cpu, d))
             .arg("--wait-subscribers", wait)
-            .arg("--summary", format!("{out}/ingest.json"))
+            .arg("--out", out)
             .args(source.clone())
     };
     let mut ingest_spec = ingest(g.iter().filter(|s| s.waited_for).count());

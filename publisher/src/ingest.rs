@@ -1,28 +1,21 @@
-//! The ingest process: reads a sample source and publishes `MargSample`s on `margbus/marg`,
-//! notifying the sample event after each so subscribers can sleep.
+//! The ingest process: takes the samples of a [`SampleSource`] (the simulator, a replay, the
+//! calibration session, IIO) and publishes them on `margbus/marg`, notifying the sample
+//! event after each so subscribers can sleep.
 //!
-//! Pacing: an absolute `clock_nanosleep` deadline per sample (`next += period`), so the rate
-//! does not drift; lateness of each publish against its deadline is recorded.
+//! Pacing: a paced source's sample is published at its deadline (an absolute
+//! `clock_nanosleep`, so the rate does not drift), and its lateness is recorded; a device's
+//! sample is published as it arrives.
 
 use crate::calsim::{CalibrationSession, SensorErrors, SessionPlan};
-use crate::csv;
 use crate::sim::{Scenario, SimConfig, Simulator};
-use margbus_filters::calib::Face;
-
-/// `+X` … `-Z`.
-fn parse_face(s: &str) -> Result<Face, String> {
-    Face::ALL
-        .into_iter()
-        .find(|f| f.name().eq_ignore_ascii_case(s))
-        .ok_or_else(|| format!("face `{s}`: one of +X, -X, +Y, -Y, +Z, -Z"))
-}
+use crate::source::{self, SampleSource};
 use clap::{Parser, Subcommand};
-use margbus_filters::quat::Q_NED_TO_ENU;
+use margbus_filters::calib::Face;
 use margbus_msg::{validity, MargSample};
+use margbus_runtime::node::{Common, Node};
 use margbus_runtime::stats::Stage;
-use margbus_runtime::summary::{self, Summary};
-use margbus_runtime::{now_ns, sleep_until_ns, termination_requested};
-use std::path::PathBuf;
+use margbus_runtime::{now_ns, sleep_until_ns, summary, termination_requested, Error};
+use std::path::{Path, PathBuf};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -30,18 +23,12 @@ use std::path::PathBuf;
     about = "Publish MARG samples on margbus/marg"
 )]
 pub struct Cli {
-    /// iceoryx2 domain (processes of one domain share services).
-    #[arg(long, default_value = "margbus")]
-    pub domain: String,
-    /// Stop after this many seconds (default: run until SIGTERM / end of recording).
-    #[arg(long)]
-    pub seconds: Option<f64>,
+    /// (`--seconds`: or until the source ends.)
+    #[command(flatten)]
+    pub common: Common,
     /// Before the first sample, wait until this many subscribers are connected (at most 10 s).
     #[arg(long, default_value_t = 0)]
     pub wait_subscribers: usize,
-    /// Write a JSON summary here on exit.
-    #[arg(long)]
-    pub summary: Option<PathBuf>,
     #[command(flatten)]
     pub rt: margbus_runtime::rt::Request,
     /// Apply this calibration file (from `margbus calibrate`) to every sample before
@@ -54,7 +41,7 @@ pub struct Cli {
 
 impl margbus_runtime::process::ProcessArgs for Cli {
     fn domain(&self) -> &str {
-        &self.domain
+        &self.common.domain
     }
 }
 
@@ -114,61 +101,112 @@ pub enum Source {
     },
 }
 
-enum Feed {
-    /// The simulator, the next sample's index, and the field's rate relative to the samples'
-    /// (1 = every sample).
-    Sim(Simulator, u64, f64),
-    Cal(Box<CalibrationSession>, u64),
-    Replay(Vec<csv::Row>, usize),
-    /// A flight log's samples, and the next one's index.
-    Log(Vec<MargSample>, usize),
+/// `+X` … `-Z`.
+fn parse_face(flag: &str, s: &str) -> Result<Face, Error> {
+    Face::ALL
+        .into_iter()
+        .find(|f| f.name().eq_ignore_ascii_case(s))
+        .ok_or_else(|| Error::value(flag, s, "one of +X, -X, +Y, -Y, +Z, -Z"))
 }
 
-/// The simulator's next sample as the payload, stamped with `deadline` (CLOCK_MONOTONIC ns)
-/// as its sensor time; `t_publish_ns` is left for the publisher to fill in.
-pub fn sim_sample(sim: &mut Simulator, seq: u64, deadline: u64, period_ns: u64) -> MargSample {
-    let s = sim.next().expect("the simulator never ends");
-    with_truth(
-        seq,
-        deadline,
-        period_ns,
-        [s.gyro_rad_s, s.accel_m_s2, s.mag_ut],
-        &s.q_true,
-    )
-}
-
-/// Sample `k` carries a new field reading when the magnetometer's own clock (at `ratio` times
-/// the sample rate) ticked since sample `k − 1`; sample 0 always does.
-pub fn field_due(k: u64, ratio: f64) -> bool {
-    k == 0 || ratio >= 1.0 || (k as f64 * ratio).floor() != ((k - 1) as f64 * ratio).floor()
-}
-
-/// A simulated sample: all three sensors and ground truth present.
-fn with_truth(
-    seq: u64,
-    t_sample_ns: u64,
-    period_ns: u64,
-    [gyro, accel, mag]: [margbus_filters::Vec3; 3],
-    q_true: &margbus_filters::Quat,
-) -> MargSample {
-    MargSample {
-        seq,
-        t_sample_ns,
-        t_publish_ns: 0,
-        period_ns,
-        gyro_rad_s: gyro.into(),
-        specific_force_m_s2: accel.into(),
-        mag_ut: mag.into(),
-        truth_q_body_to_ned: q_true.to_array(),
-        validity: validity::GYRO | validity::ACCEL | validity::MAG | validity::TRUTH,
-        reserved: 0,
+fn rate_ok(rate_hz: f64) -> Result<f64, Error> {
+    if rate_hz > 0.0 && rate_hz <= 100_000.0 {
+        Ok(rate_hz)
+    } else {
+        Err(Error::value("--rate-hz", rate_hz, "must be in (0, 100000]"))
     }
+}
+
+/// The source the command line names, checked.
+pub fn open_source(cli: &Cli) -> Result<Box<dyn SampleSource>, Error> {
+    Ok(match &cli.source {
+        Source::Iio(args) => {
+            let iio = crate::iio::Iio::open((**args).clone()).map_err(|e| match e {
+                crate::iio::OpenError::Arg(e) => e,
+                crate::iio::OpenError::Device(e) => e.into(),
+            })?;
+            eprintln!("margbus-ingest: reading {}", iio.describe());
+            Box::new(iio)
+        }
+        Source::Sim {
+            rate_hz,
+            seed,
+            calibration_session: true,
+            speed,
+            turn_deg,
+            skip_face,
+            shake_face,
+            no_sensor_errors,
+            ..
+        } => {
+            let rate_hz = rate_ok(*rate_hz)?;
+            if !(*speed > 0.0 && speed.is_finite()) {
+                return Err(Error::value("--speed", speed, "must be > 0"));
+            }
+            if !(*turn_deg >= 0.0 && *turn_deg <= 3600.0) {
+                return Err(Error::value("--turn-deg", turn_deg, "must be in [0, 3600]"));
+            }
+            let face = |flag, f: &Option<String>| f.as_deref().map(|f| parse_face(flag, f));
+            let plan = SessionPlan {
+                rate_hz,
+                seed: *seed,
+                turn_deg: *turn_deg,
+                skip: face("--skip-face", skip_face).transpose()?,
+                shake: face("--shake-face", shake_face).transpose()?,
+                errors: if *no_sensor_errors {
+                    SensorErrors::none()
+                } else {
+                    SensorErrors::injected()
+                },
+                ..SessionPlan::default()
+            };
+            let session = CalibrationSession::new(plan);
+            Box::new(source::Calibration::new(session, rate_hz, *speed))
+        }
+        Source::Sim {
+            rate_hz,
+            seed,
+            disturbances,
+            rest,
+            mag_rate_hz,
+            ..
+        } => {
+            let rate_hz = rate_ok(*rate_hz)?;
+            let mag_ratio = match mag_rate_hz {
+                None => 1.0,
+                Some(m) if *m > 0.0 && *m <= rate_hz => m / rate_hz,
+                Some(m) => {
+                    let why = format!("must be in (0, --rate-hz {rate_hz}]");
+                    return Err(Error::value("--mag-rate-hz", m, why));
+                }
+            };
+            let cfg = SimConfig {
+                rate_hz,
+                seed: *seed,
+                disturbances: *disturbances,
+                scenario: if *rest {
+                    Scenario::Rest
+                } else {
+                    Scenario::Swing
+                },
+                ..SimConfig::default()
+            };
+            Box::new(source::Sim::new(Simulator::new(cfg), rate_hz, mag_ratio))
+        }
+        Source::Replay {
+            file,
+            speed,
+            start_at,
+        } => {
+            let calibrating = cli.calibration.is_some();
+            Box::new(source::Replay::open(file, *speed, *start_at, calibrating)?)
+        }
+    })
 }
 
 /// Where every source's samples go: `margbus/marg` and its event, with the calibration file
 /// applied, the sequence numbered and the first sample marked `STREAM_START`.
 struct Outlet {
-    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
     topic: margbus_msg::Topic<MargSample>,
     publisher:
         iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, MargSample, ()>,
@@ -194,21 +232,15 @@ impl PublishCost {
 }
 
 impl Outlet {
-    fn open(cli: &Cli) -> Result<Outlet, String> {
-        let calibration = cli
-            .calibration
-            .as_deref()
+    fn open(node: &Node, calibration: Option<&Path>) -> Result<Outlet, Error> {
+        let calibration = calibration
             .map(margbus_runtime::calfile::CalibrationFile::load)
             .transpose()?;
-        let node = margbus_msg::node(&cli.domain, "margbus-ingest").map_err(|e| e.to_string())?;
-        let topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-        let publisher = topic.publisher().map_err(|e| e.to_string())?;
-        let notifier = topic.notifier().map_err(|e| e.to_string())?;
+        let topic = node.marg()?;
         Ok(Outlet {
-            _node: node,
+            publisher: topic.publisher()?,
+            notifier: topic.notifier()?,
             topic,
-            publisher,
-            notifier,
             calibration,
             seq: 0,
             cost: PublishCost {
@@ -220,25 +252,23 @@ impl Outlet {
     }
 
     /// Waits until `n` subscribers are connected (at most 10 s), then says READY.
-    fn wait_subscribers(&self, n: usize) -> Result<(), String> {
+    fn wait_subscribers(&self, n: usize) -> Result<(), Error> {
         let t_wait = now_ns();
         while self.topic.subscribers() < n {
             if termination_requested() || now_ns() - t_wait > 10_000_000_000 {
-                return Err(format!(
-                    "only {} of {} subscribers connected to margbus/marg after 10 s",
-                    self.topic.subscribers(),
-                    n
-                ));
+                let got = self.topic.subscribers();
+                let why = format!("only {got} of {n} subscribers connected after 10 s");
+                return Err(Error::value(&self.topic.name, "", why));
             }
             std::thread::sleep(std::time::Duration::from_millis(2));
         }
-        println!("READY");
+        margbus_runtime::node::ready();
         Ok(())
     }
 
     /// Publishes one sample (its `seq` and `t_publish_ns` filled in here) and notifies;
     /// returns the publish time.
-    fn send(&mut self, mut sample: MargSample) -> Result<u64, String> {
+    fn send(&mut self, mut sample: MargSample) -> Result<u64, Error> {
         sample.seq = self.seq;
         if self.seq == 0 {
             sample.validity |= validity::STREAM_START;
@@ -248,16 +278,20 @@ impl Outlet {
             (sample.gyro_rad_s, sample.specific_force_m_s2, sample.mag_ut) = (g, a, m);
             sample.validity |= validity::CALIBRATED;
         }
+        let failed = |what: &str, e: String| {
+            let why = format!("{what} failed after {} samples: {e}", self.seq);
+            Error::value(&self.topic.name, "", why)
+        };
         let t_loan = now_ns();
         let loan = self
             .publisher
             .loan_uninit()
-            .map_err(|e| format!("loan failed after {} samples: {e:?}", self.seq))?;
+            .map_err(|e| failed("loan", format!("{e:?}")))?;
         let t_pub = now_ns();
         sample.t_publish_ns = t_pub;
         loan.write_payload(sample)
             .send()
-            .map_err(|e| format!("send failed after {} samples: {e:?}", self.seq))?;
+            .map_err(|e| failed("send", format!("{e:?}")))?;
         let t_sent = now_ns();
         let _ = self
             .notifier
@@ -271,337 +305,76 @@ impl Outlet {
     }
 }
 
-/// Writes the summary (with the stages' latencies, and their histograms beside it) when
-/// `--summary` asks for it.
-fn write_summary(cli: &Cli, mut summary: summary::Ingest, stages: &[&Stage]) -> Result<(), String> {
-    let Some(p) = &cli.summary else {
-        return Ok(());
-    };
-    summary.latency_ns = margbus_runtime::stats::latencies(stages.iter().copied());
-    summary.write_file(p).map_err(|e| e.to_string())?;
-    if let Some(dir) = p.parent() {
-        for s in stages {
-            let _ = s.write_hgrm(&dir.join(format!("{}.hgrm", s.key())));
-        }
-    }
-    Ok(())
-}
-
-/// The IIO source: samples as the devices deliver them.
-fn run_iio(cli: &Cli, args: &crate::iio::IioArgs) -> Result<(), String> {
-    let mut iio = crate::iio::Iio::open(args.clone())?;
-    eprintln!("margbus-ingest: reading {}", iio.describe());
-    let rt = margbus_runtime::rt::setup("margbus-ingest", cli.rt);
-    let mut out = Outlet::open(cli)?;
-    out.wait_subscribers(cli.wait_subscribers)?;
-    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
-    let end_ns = cli.seconds.map(|s| now_ns() + (s * 1e9) as u64);
-    let result = iio.run(end_ns, &mut |s| out.send(s));
-    let published = out.seq;
-    let c = &iio.counts;
-    eprintln!(
-        "margbus-ingest: published {published} samples from {} gyro scans ({} without the accelerometer, {} with a field)",
-        c.gyro_scans, c.accel_missing, c.magn_published
-    );
-    let summary = summary::Ingest {
-        source: "iio".into(),
-        samples_published: published,
-        cpu: Some(margbus_runtime::cpu_since(cpu0, wall0)),
-        realtime: rt,
-        calibrated: out.calibration.is_some(),
-        iio: Some(c.clone()),
-        rates_hz: iio
-            .rates
-            .iter()
-            .map(|(device, rate_hz)| summary::DeviceRate {
-                device: device.clone(),
-                rate_hz: *rate_hz,
-            })
-            .collect(),
-        ..Default::default()
-    };
-    write_summary(
-        cli,
-        summary,
-        &[&[&iio.added_latency][..], &out.cost.stages()].concat(),
-    )?;
-    result
-}
-
 /// Runs the ingest until the source ends, the time is up, or SIGINT/SIGTERM.
-pub fn run(cli: Cli) -> Result<(), String> {
-    if let Source::Iio(args) = &cli.source {
-        return run_iio(&cli, args);
-    }
-    let (mut feed, period_ns, speed) = match &cli.source {
-        Source::Iio(_) => return Err("the IIO source is run above".into()),
-        Source::Sim {
-            rate_hz,
-            seed,
-            calibration_session: true,
-            speed,
-            turn_deg,
-            skip_face,
-            shake_face,
-            no_sensor_errors,
-            ..
-        } => {
-            if !(*rate_hz > 0.0 && *rate_hz <= 100_000.0) {
-                return Err(format!("--rate-hz {rate_hz}: must be in (0, 100000]"));
-            }
-            if !(*speed > 0.0 && speed.is_finite()) {
-                return Err(format!("--speed {speed}: must be > 0"));
-            }
-            if !(*turn_deg >= 0.0 && *turn_deg <= 3600.0) {
-                return Err(format!("--turn-deg {turn_deg}: must be in [0, 3600]"));
-            }
-            let plan = SessionPlan {
-                rate_hz: *rate_hz,
-                seed: *seed,
-                turn_deg: *turn_deg,
-                skip: skip_face.as_deref().map(parse_face).transpose()?,
-                shake: shake_face.as_deref().map(parse_face).transpose()?,
-                errors: if *no_sensor_errors {
-                    SensorErrors::none()
-                } else {
-                    SensorErrors::injected()
-                },
-                ..SessionPlan::default()
-            };
-            (
-                Feed::Cal(Box::new(CalibrationSession::new(plan)), 0),
-                (1e9 / rate_hz).round() as u64,
-                *speed,
-            )
-        }
-        Source::Sim {
-            rate_hz,
-            seed,
-            disturbances,
-            rest,
-            mag_rate_hz,
-            ..
-        } => {
-            if !(*rate_hz > 0.0 && *rate_hz <= 100_000.0) {
-                return Err(format!("--rate-hz {rate_hz}: must be in (0, 100000]"));
-            }
-            let mag_ratio = match mag_rate_hz {
-                None => 1.0,
-                Some(m) if *m > 0.0 && *m <= *rate_hz => m / rate_hz,
-                Some(m) => {
-                    return Err(format!(
-                        "--mag-rate-hz {m}: must be in (0, --rate-hz {rate_hz}]"
-                    ))
-                }
-            };
-            let cfg = SimConfig {
-                rate_hz: *rate_hz,
-                seed: *seed,
-                disturbances: *disturbances,
-                scenario: if *rest {
-                    Scenario::Rest
-                } else {
-                    Scenario::Swing
-                },
-                ..SimConfig::default()
-            };
-            (
-                Feed::Sim(Simulator::new(cfg), 0, mag_ratio),
-                (1e9 / rate_hz).round() as u64,
-                1.0,
-            )
-        }
-        Source::Replay {
-            file,
-            speed,
-            start_at,
-        } => {
-            if !(*speed > 0.0 && speed.is_finite()) {
-                return Err(format!("--speed {speed}: must be > 0"));
-            }
-            if !(*start_at >= 0.0 && start_at.is_finite()) {
-                return Err(format!("--start-at {start_at}: must be a time >= 0 s"));
-            }
-            if file.extension().is_some_and(|e| e == "mcap") {
-                let log =
-                    margbus_runtime::flightlog::read_samples(file).map_err(|e| e.to_string())?;
-                if log.truncated {
-                    eprintln!(
-                        "margbus-ingest: {} was cut short (a crash or a full disk): replaying \
-                         its {} samples up to its last whole chunk",
-                        file.display(),
-                        log.samples.len()
-                    );
-                }
-                let s = log.samples;
-                if s.is_empty() {
-                    return Err(format!(
-                        "{}: no samples ({})",
-                        file.display(),
-                        margbus_msg::MARG_SERVICE
-                    ));
-                }
-                if cli.calibration.is_some()
-                    && s.iter().any(|x| x.validity & validity::CALIBRATED != 0)
-                {
-                    return Err(format!(
-                        "{}: its samples are calibrated already; replay it without --calibration",
-                        file.display()
-                    ));
-                }
-                let p = s.first().map_or(0, |x| x.period_ns).max(1);
-                let t0 = s.first().map_or(0, |x| x.t_sample_ns);
-                let k = s.partition_point(|x| x.t_sample_ns < t0 + (start_at * 1e9) as u64);
-                if k >= s.len() {
-                    return Err(format!(
-                        "--start-at {start_at}: {} is shorter",
-                        file.display()
-                    ));
-                }
-                (Feed::Log(s, k), p, *speed)
-            } else {
-                let rec = csv::read_recording(file).map_err(|e| e.to_string())?;
-                let p = if rec.rows.len() > 1 {
-                    rec.rows[1].t_s - rec.rows[0].t_s
-                } else {
-                    0.01
-                };
-                let t0 = rec.rows.first().map_or(0.0, |r| r.t_s);
-                let k = rec.rows.partition_point(|r| r.t_s < t0 + start_at);
-                if k >= rec.rows.len() {
-                    return Err(format!(
-                        "--start-at {start_at}: {} ends at {:.3} s",
-                        file.display(),
-                        rec.rows.last().map_or(0.0, |r| r.t_s - t0)
-                    ));
-                }
-                (Feed::Replay(rec.rows, k), (p * 1e9).round() as u64, *speed)
-            }
-        }
-    };
+pub fn run(cli: Cli) -> Result<(), Error> {
+    let mut source = open_source(&cli)?;
     let rt = margbus_runtime::rt::setup("margbus-ingest", cli.rt);
-    let mut out = Outlet::open(&cli)?;
+    let node = Node::open("margbus-ingest", &cli.common)?;
+    let mut out = Outlet::open(&node, cli.calibration.as_deref())?;
     out.wait_subscribers(cli.wait_subscribers)?;
 
-    let mut lateness = Stage::new("ingest deadline -> publish");
-    let source = match feed {
-        Feed::Sim(..) => "sim",
-        Feed::Cal(..) => "calibration",
-        Feed::Replay(..) | Feed::Log(..) => "replay",
-    };
-    let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let t0 = now_ns() + 2_000_000;
-    let end_ns = cli.seconds.map(|s| t0 + (s * 1e9) as u64);
-    let mut published = 0u64;
-    let mut deadline_misses = 0u64;
-    let first_t = match &feed {
-        Feed::Replay(rows, k) => rows.get(*k).map_or(0.0, |r| r.t_s),
-        Feed::Sim(..) | Feed::Cal(..) | Feed::Log(..) => 0.0,
-    };
-    let first_log_ns = match &feed {
-        Feed::Log(s, k) => s.get(*k).map_or(0, |x| x.t_sample_ns),
-        _ => 0,
-    };
-    loop {
+    let end_ns = cli.common.seconds.map(|s| t0 + (s * 1e9) as u64);
+    let running = || !(termination_requested() || end_ns.is_some_and(|e| now_ns() >= e));
+    source.start(t0, &running)?;
+    let period_ns = source.period_ns();
+    let mut lateness = Stage::new("ingest deadline -> publish");
+    let (mut published, mut deadline_misses) = (0u64, 0u64);
+    let result = loop {
         if termination_requested() {
-            break;
+            break Ok(());
         }
-        // next sample and its deadline
-        let seq = out.seq;
-        let (deadline, sample) = match &mut feed {
-            Feed::Sim(sim, k, mag_ratio) => {
-                let d = t0 + *k * period_ns;
-                let mut s = sim_sample(sim, seq, d, period_ns);
-                if !field_due(*k, *mag_ratio) {
-                    s.mag_ut = [f64::NAN; 3];
-                    s.validity &= !validity::MAG;
-                }
-                *k += 1;
-                (d, s)
-            }
-            Feed::Cal(session, k) => {
-                let Some(r) = session.next() else { break };
-                // paced at `speed`, stamped with the session's own clock
-                let d = t0 + ((*k * period_ns) as f64 / speed) as u64;
-                let t = t0 + *k * period_ns;
-                *k += 1;
-                let v = [r.gyro_rad_s, r.accel_m_s2, r.mag_ut];
-                (d, with_truth(seq, t, period_ns, v, &r.q_true))
-            }
-            Feed::Log(samples, i) => {
-                let Some(x) = samples.get(*i) else { break };
-                *i += 1;
-                let d = t0 + (x.t_sample_ns.saturating_sub(first_log_ns) as f64 / speed) as u64;
-                // as logged, a restart's STREAM_START included; the outlet numbers it
-                (d, *x)
-            }
-            Feed::Replay(rows, i) => {
-                let Some(r) = rows.get(*i) else { break };
-                *i += 1;
-                let d = t0 + ((r.t_s - first_t) / speed * 1e9) as u64;
-                let fin = |v: &margbus_filters::Vec3| v.iter().all(|x| x.is_finite());
-                let mut bits = 0;
-                if fin(&r.gyro_rad_s) {
-                    bits |= validity::GYRO;
-                }
-                if fin(&r.accel_m_s2) {
-                    bits |= validity::ACCEL;
-                }
-                if fin(&r.mag_ut) {
-                    bits |= validity::MAG;
-                }
-                let truth = match r.q_sensor_to_enu {
-                    Some(q) => {
-                        bits |= validity::TRUTH;
-                        Q_NED_TO_ENU.conj().mul(&q).to_array()
-                    }
-                    None => [f64::NAN; 4],
-                };
-                (
-                    d,
-                    MargSample {
-                        seq,
-                        t_sample_ns: (r.t_s * 1e9).round() as u64,
-                        t_publish_ns: 0,
-                        period_ns,
-                        gyro_rad_s: r.gyro_rad_s.into(),
-                        specific_force_m_s2: r.accel_m_s2.into(),
-                        mag_ut: r.mag_ut.into(),
-                        truth_q_body_to_ned: truth,
-                        validity: bits,
-                        reserved: 0,
-                    },
-                )
-            }
+        let next = match source.next(&running) {
+            Ok(Some(n)) => n,
+            Ok(None) => break Ok(()),
+            Err(e) => break Err(e),
         };
-        if end_ns.is_some_and(|e| deadline >= e) {
-            break;
+        if let (Some(due), Some(p)) = (next.due_ns, period_ns) {
+            if end_ns.is_some_and(|e| due >= e) {
+                break Ok(());
+            }
+            let now = now_ns();
+            if now < due {
+                sleep_until_ns(due);
+            } else if now > due + p {
+                deadline_misses += 1;
+            }
         }
-        let now = now_ns();
-        if now < deadline {
-            sleep_until_ns(deadline);
-        } else if now > deadline + period_ns {
-            deadline_misses += 1;
+        let t_pub = match out.send(next.sample) {
+            Ok(t) => t,
+            Err(e) => break Err(e),
+        };
+        if let Some(due) = next.due_ns {
+            lateness.record(t_pub.saturating_sub(due));
         }
-        let t_pub = out.send(sample)?;
-        lateness.record(t_pub.saturating_sub(deadline));
+        source.published(t_pub);
         published += 1;
-    }
-    let summary = summary::Ingest {
-        source: source.into(),
+    };
+    let mut summary = summary::Ingest {
+        source: source.kind().into(),
         samples_published: published,
         deadline_misses,
-        period_ns: Some(period_ns),
-        cpu: Some(margbus_runtime::cpu_since(cpu0, wall0)),
+        period_ns,
+        cpu: Some(node.cpu()),
         realtime: rt,
         calibrated: out.calibration.is_some(),
         ..Default::default()
     };
-    eprintln!("margbus-ingest: published {published} samples, {deadline_misses} deadlines missed by more than a period");
-    write_summary(
-        &cli,
-        summary,
-        &[&[&lateness][..], &out.cost.stages()].concat(),
-    )?;
-    Ok(())
+    source.report(&mut summary);
+    match &summary.iio {
+        Some(c) => eprintln!(
+            "margbus-ingest: published {published} samples from {} gyro scans ({} without the accelerometer, {} with a field)",
+            c.gyro_scans, c.accel_missing, c.magn_published
+        ),
+        None => eprintln!("margbus-ingest: published {published} samples, {deadline_misses} deadlines missed by more than a period"),
+    }
+    let paced = period_ns.map(|_| &lateness);
+    let stages: Vec<&Stage> = (paced.into_iter())
+        .chain(source.stages())
+        .chain(out.cost.stages())
+        .collect();
+    summary.latency_ns = margbus_runtime::stats::latencies(stages.iter().copied());
+    node.summary(&summary, "")?;
+    node.histograms("", stages)?;
+    result
 }

@@ -33,10 +33,11 @@ pub mod device;
 pub mod fake;
 pub mod scan;
 
+use crate::source::{Next, SampleSource};
 use device::{Capture, Decoded, HrTimer, IioError, Kind, Setup};
 use margbus_msg::{validity, MargSample};
 use margbus_runtime::stats::Stage;
-use margbus_runtime::{now_ns, termination_requested};
+use margbus_runtime::{now_ns, summary, Error};
 use std::collections::VecDeque;
 use std::io::Read;
 use std::os::fd::AsRawFd;
@@ -220,6 +221,11 @@ pub struct Iio {
     /// CLOCK_MONOTONIC ns; read only on wakes without one, off the hot path.
     gyro_quiet_since: Option<u64>,
     restart: bool,
+    /// The stream ended: a device went away and, with `--reopen`, did not come back before
+    /// the ingest was told to stop.
+    stopped: bool,
+    /// The IIO timestamp of the sample last handed out, ns.
+    last_t_ns: i64,
     pub counts: Counts,
     /// IIO timestamp → publish, ns (the ingest's added latency when the timestamps are
     /// CLOCK_MONOTONIC).
@@ -229,8 +235,8 @@ pub struct Iio {
 }
 
 impl Iio {
-    /// Creates the hrtimer triggers asked for and sets every device up; [`Iio::run`]
-    /// enables them.
+    /// Creates the hrtimer triggers asked for and sets every device up; the source's
+    /// `start` enables them.
     pub fn open(args: IioArgs) -> Result<Iio, OpenError> {
         let body = parse_board_to_body(&args.board_to_body)?;
         if let Some(t) = args.pair_tolerance_us {
@@ -264,6 +270,8 @@ impl Iio {
             last_gyro_t: None,
             gyro_quiet_since: None,
             restart: false,
+            stopped: false,
+            last_t_ns: 0,
             counts: Counts::default(),
             added_latency: Stage::new("iio timestamp -> publish"),
             rates: Vec::new(),
@@ -384,13 +392,9 @@ impl Iio {
         }
     }
 
-    /// Waits up to `timeout_ms` for data, reads every device, and hands each sample that is
-    /// ready to `publish`. `Err` when a device went away (with `missing` set) or failed.
-    fn pump(
-        &mut self,
-        timeout_ms: i32,
-        publish: &mut dyn FnMut(MargSample) -> Result<u64, String>,
-    ) -> Result<(), IioError> {
+    /// Waits up to `timeout_ms` for data and reads every device into the queues. `Err`
+    /// when a device went away (with `missing` set) or failed.
+    fn pump(&mut self, timeout_ms: i32) -> Result<(), IioError> {
         // at most three devices (accelerometer, gyro, magnetometer): on the stack, so a wake at
         // 2 kHz allocates nothing
         let mut all = [libc::pollfd {
@@ -470,8 +474,7 @@ impl Iio {
                 }
             }
         }
-        self.drain(publish)
-            .map_err(|e| IioError::new("margbus/marg", e))
+        Ok(())
     }
 
     fn read_dev(&mut self, i: usize) -> Result<(), IioError> {
@@ -544,12 +547,10 @@ impl Iio {
         Ok(())
     }
 
-    /// The samples that are ready, in gyro order.
-    fn drain(
-        &mut self,
-        publish: &mut dyn FnMut(MargSample) -> Result<u64, String>,
-    ) -> Result<(), String> {
-        while let Some(&g) = self.gyro_q.front() {
+    /// The next sample that is ready, in gyro order, and its IIO timestamp; `None` while
+    /// the queue is empty or its first gyro scan still waits for its accelerometer scan.
+    fn pop_ready(&mut self) -> Option<(MargSample, i64)> {
+        if let Some(&g) = self.gyro_q.front() {
             let tol = self.tolerance_ns();
             let accel = if !self.accel_separate {
                 g.scan.accel
@@ -570,7 +571,7 @@ impl Iio {
                     None => {
                         let wait = self.period_ns.unwrap_or(1_000_000) + 1_000_000;
                         if now_ns().saturating_sub(g.arrived_ns) < wait {
-                            return Ok(());
+                            return None;
                         }
                         self.counts.accel_missing += 1;
                         None
@@ -607,13 +608,9 @@ impl Iio {
                 }
             }
             self.last_gyro_t = Some(g.t_ns);
-            let s = self.sample(&g, accel, magn);
-            let t_pub = publish(s)?;
-            if t_pub >= g.t_ns.max(0) as u64 {
-                self.added_latency.record(t_pub - g.t_ns as u64);
-            }
+            return Some((self.sample(&g, accel, magn), g.t_ns));
         }
-        Ok(())
+        None
     }
 
     fn sample(
@@ -664,44 +661,9 @@ impl Iio {
         }
     }
 
-    /// Runs until SIGINT/SIGTERM or `end_ns`, publishing every sample. A device that goes
-    /// away ends the run with its error, or with `--reopen` is waited for.
-    pub fn run(
-        &mut self,
-        end_ns: Option<u64>,
-        publish: &mut dyn FnMut(MargSample) -> Result<u64, String>,
-    ) -> Result<(), String> {
-        // the buffers are enabled here, once the subscribers are there: nothing captured
-        // before anyone listens
-        if let Err(e) = self.start_devices() {
-            if !(e.missing && self.args.reopen) {
-                return Err(e.to_string());
-            }
-            if !self.reopen(&e, end_ns) {
-                return Ok(());
-            }
-        }
-        loop {
-            if termination_requested() || end_ns.is_some_and(|e| now_ns() >= e) {
-                return Ok(());
-            }
-            // short while a gyro scan waits for its accelerometer scan
-            let timeout = if self.gyro_q.is_empty() { 50 } else { 1 };
-            match self.pump(timeout, publish) {
-                Ok(()) => {}
-                Err(e) if e.missing && self.args.reopen => {
-                    if !self.reopen(&e, end_ns) {
-                        return Ok(());
-                    }
-                }
-                Err(e) => return Err(e.to_string()),
-            }
-        }
-    }
-
     /// `--reopen`: the devices closed (their settings put back), then set up and started
     /// again once they are back. False when told to stop first.
-    fn reopen(&mut self, e: &IioError, end_ns: Option<u64>) -> bool {
+    fn reopen(&mut self, e: &IioError, running: &dyn Fn() -> bool) -> bool {
         eprintln!("margbus-ingest: {e}; waiting for it to come back (--reopen)");
         self.devs.clear();
         self.gyro_q.clear();
@@ -709,7 +671,7 @@ impl Iio {
         self.magn_q.clear();
         self.last_gyro_t = None;
         loop {
-            if termination_requested() || end_ns.is_some_and(|e| now_ns() >= e) {
+            if !running() {
                 return false;
             }
             std::thread::sleep(std::time::Duration::from_millis(100));
@@ -726,6 +688,84 @@ impl Iio {
         self.restart = true;
         eprintln!("margbus-ingest: back: {}", self.describe());
         true
+    }
+}
+
+/// The gyro drives the stream: each sample is due as it is assembled. The buffers are
+/// enabled in `start`, once the subscribers are there, so nothing is captured before anyone
+/// listens. A device that goes away ends the stream with its error, or with `--reopen` is
+/// waited for.
+impl SampleSource for Iio {
+    fn kind(&self) -> &'static str {
+        "iio"
+    }
+
+    fn period_ns(&self) -> Option<u64> {
+        None
+    }
+
+    fn start(&mut self, _: u64, running: &dyn Fn() -> bool) -> Result<(), Error> {
+        match self.start_devices() {
+            Ok(()) => Ok(()),
+            Err(e) if e.missing && self.args.reopen => {
+                self.stopped = !self.reopen(&e, running);
+                Ok(())
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    fn next(&mut self, running: &dyn Fn() -> bool) -> Result<Option<Next>, Error> {
+        while !self.stopped {
+            if let Some((sample, t_ns)) = self.pop_ready() {
+                self.last_t_ns = t_ns;
+                return Ok(Some(Next {
+                    sample,
+                    due_ns: None,
+                }));
+            }
+            if !running() {
+                break;
+            }
+            // short while a gyro scan waits for its accelerometer scan
+            let timeout = if self.gyro_q.is_empty() { 50 } else { 1 };
+            match self.pump(timeout) {
+                Ok(()) => {}
+                Err(e) if e.missing && self.args.reopen => self.stopped = !self.reopen(&e, running),
+                Err(e) => return Err(e.into()),
+            }
+        }
+        Ok(None)
+    }
+
+    fn published(&mut self, t_publish_ns: u64) {
+        if t_publish_ns >= self.last_t_ns.max(0) as u64 {
+            self.added_latency
+                .record(t_publish_ns - self.last_t_ns as u64);
+        }
+    }
+
+    fn report(&self, summary: &mut summary::Ingest) {
+        summary.iio = Some(self.counts.clone());
+        summary.rates_hz = self
+            .rates
+            .iter()
+            .map(|(device, rate_hz)| summary::DeviceRate {
+                device: device.clone(),
+                rate_hz: *rate_hz,
+            })
+            .collect();
+    }
+
+    fn stages(&self) -> Vec<&Stage> {
+        vec![&self.added_latency]
+    }
+}
+
+/// A device's error as the process reports it: the file and what went wrong there.
+impl From<IioError> for Error {
+    fn from(e: IioError) -> Error {
+        Error::content(e.file, e.message)
     }
 }
 

@@ -69,9 +69,8 @@ fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f
         &["--domain", &dom, "--report-every-s", "0"],
     );
     let mut args = vec!["--domain", &dom, "--wait-subscribers", "2"];
-    args.push("--summary");
-    let ingest_json = out.join("ingest.json");
-    args.push(ingest_json.to_str().unwrap());
+    args.push("--out");
+    args.push(out.to_str().unwrap());
     args.extend_from_slice(ingest_args);
     let ingest = start("margbus-ingest", &args);
     sleep_ms(700);
@@ -234,8 +233,8 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
             &dom,
             "--wait-subscribers",
             "2",
-            "--summary",
-            ingest_json.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
             "sim",
         ],
     );

@@ -66,8 +66,8 @@ fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
             "2",
             "--seconds",
             "2",
-            "--summary",
-            &format!("{o}/ingest.json"),
+            "--out",
+            o,
             "sim",
         ],
     );
@@ -155,8 +155,8 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
             "2",
             "--seconds",
             "6",
-            "--summary",
-            &format!("{o}/ingest.json"),
+            "--out",
+            o,
             "sim",
         ],
     );

@@ -49,8 +49,8 @@ fn fmt_row(t: f64, g: [f64; 3], a: [f64; 3], m: [f64; 3], r: &margbus_publisher:
 /// `out`, with `extra` iio options.
 fn start_ingest(dom: &str, out: &str, tree: &FakeTree, extra: &[&str]) -> Proc {
     let mut c = Command::new(bin("margbus-ingest"));
-    c.args(["--domain", dom, "--wait-subscribers", "2", "--summary"])
-        .arg(format!("{out}/ingest.json"))
+    c.args(["--domain", dom, "--wait-subscribers", "2", "--out"])
+        .arg(out)
         .args(tree.ingest_args())
         .args(extra);
     start_cmd("margbus-ingest", c)
