@@ -1,12 +1,13 @@
-//! The filters a margbus estimator can run: the registry. Adding a filter is its module in
-//! `margbus-filters` and one entry in [`REGISTRY`]; the estimator's `--filter`, the
-//! parameters file, `margbus-eval` and the benchmarks all take their names from here.
+//! The filters a margbus estimator can run: the registry, made from the filter crate's list
+//! (`margbus_filters::with_filters!`). Adding a filter is its module in `margbus-filters`
+//! and one line in that list; the estimator's `--filter`, the parameters file,
+//! `margbus-eval` and the benchmarks all take their names from here.
 //!
 //! The parameters file has one table per filter (`[<table>]`, keys as the filter's
 //! `Params`, missing keys at their defaults); each table is checked by building its filter,
 //! so a filter validates its own parameters, and a table no filter reads is refused.
 
-use margbus_filters::{afcf, plus, Afcf, AttitudeFilter, Ekf, ParamError};
+use margbus_filters::{AttitudeFilter, ParamError};
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
@@ -25,34 +26,20 @@ pub struct Entry {
     pub build: fn(Option<&toml::Value>) -> Result<BoxedFilter, TableError>,
 }
 
-/// Every filter, the default first.
-pub static REGISTRY: &[Entry] = &[
-    Entry {
-        name: "afcf-plus",
-        about: "the default: AFCF's first-sample start with a non-starving tilt correction, \
-                tracked-field heading and online gyro bias (docs/accuracy.md)",
-        table: "afcf-plus",
-        build: |t| boxed(plus::AfcfPlus::new(params(t)?)),
-    },
-    Entry {
-        name: "afcf",
-        about: "AFCF (Li et al. 2017) with margbus's real-data defaults",
-        table: "afcf",
-        build: |t| boxed(Afcf::new(params(t)?)),
-    },
-    Entry {
-        name: "fcf",
-        about: "plain FCF (Wu et al. 2016): AFCF without switching and adaptation, same gains",
-        table: "afcf",
-        build: |t| boxed(Afcf::new(params::<afcf::Params>(t)?.fcf())),
-    },
-    Entry {
-        name: "ekf",
-        about: "the comparison EKF (SPEC §9), gated, two-vector init",
-        table: "ekf",
-        build: |t| boxed(Ekf::new(params(t)?)),
-    },
-];
+/// One [`Entry`] per filter of `margbus_filters::with_filters!`.
+macro_rules! entries {
+    ($($name:literal, $about:literal, $table:literal, $params:ty, $build:expr;)*) => {
+        &[$(Entry {
+            name: $name,
+            about: $about,
+            table: $table,
+            build: |t| boxed(($build)(params::<$params>(t)?)),
+        },)*]
+    };
+}
+
+/// Every filter, the default first (the filter crate's list).
+pub static REGISTRY: &[Entry] = margbus_filters::with_filters!(entries);
 
 /// A table's keys as the filter's parameters (defaults without a table).
 fn params<P: DeserializeOwned + Default>(table: Option<&toml::Value>) -> Result<P, TableError> {

@@ -72,6 +72,29 @@ pub mod metrics;
 pub mod plus;
 pub mod quat;
 
+/// Every filter margbus runs, in one place, the default first: `name, about, table,
+/// Params, build;` per filter. `table` is its table in the parameters file (filters may
+/// share one), `build` makes it from its `Params`. Adding a filter is its module above and
+/// one line here: `with_filters!(m)` hands the whole list to the macro `m`, which is how
+/// the estimator's registry (and through it `--filter`, the parameters file, `margbus-eval`,
+/// the benchmarks and the tuner) is made.
+#[macro_export]
+macro_rules! with_filters {
+    ($m:ident) => {
+        $m! {
+            "afcf-plus", "the default: AFCF's first-sample start with a non-starving tilt \
+        correction, tracked-field heading and online gyro bias (docs/accuracy.md)",
+                "afcf-plus", $crate::plus::Params, $crate::AfcfPlus::new;
+            "afcf", "AFCF (Li et al. 2017) with margbus's real-data defaults",
+                "afcf", $crate::afcf::Params, $crate::Afcf::new;
+            "fcf", "plain FCF (Wu et al. 2016): AFCF without switching and adaptation, same gains",
+                "afcf", $crate::afcf::Params, |p: $crate::afcf::Params| $crate::Afcf::new(p.fcf());
+            "ekf", "the comparison EKF (SPEC §9), gated, two-vector init",
+                "ekf", $crate::ekf::Params, $crate::Ekf::new;
+        }
+    };
+}
+
 pub use afcf::{Afcf, Params as AfcfParams};
 pub use ekf::{Ekf, Params as EkfParams};
 pub use flags::Flags;
