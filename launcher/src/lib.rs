@@ -13,8 +13,12 @@
 mod graph;
 mod supervisor;
 
+pub mod error;
 use clap::{Parser, Subcommand};
+pub use error::Error;
 use graph::demo_graph;
+use margbus_runtime::child::ChildError;
+use margbus_runtime::error::{Action, Error as Refused};
 use margbus_runtime::summary::{self, Summary};
 use margbus_runtime::wait::Mode;
 use std::path::{Path, PathBuf};
@@ -106,11 +110,11 @@ pub fn full_command() -> clap::Command {
 
 /// `margbus generate-docs DIR`: a manual page for `margbus` and one for each command it
 /// ships (the bridges are separate executables with pages of their own), and completions.
-pub fn generate_docs(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, String> {
+pub fn generate_docs(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, Error> {
     margbus_runtime::docs::write(full_command(), dir, |c| {
         OWN_EXECUTABLES.contains(&c.get_name())
     })
-    .map_err(|e| e.to_string())
+    .map_err(Error::Docs)
 }
 
 #[derive(clap::Subcommand, Debug)]
@@ -148,12 +152,12 @@ pub struct Replay {
 
 impl Replay {
     /// The demo that runs it.
-    pub fn demo(&self) -> Result<Demo, String> {
+    pub fn demo(&self) -> Result<Demo, Error> {
         if !(self.speed > 0.0 && self.speed.is_finite()) {
-            return Err(format!("--speed {}: must be > 0", self.speed));
+            return Err(Refused::value("--speed", self.speed, "must be > 0").into());
         }
         if !self.log.is_file() {
-            return Err(format!("{}: no such file", self.log.display()));
+            return Err(Refused::content(&self.log, "no such file").into());
         }
         let mut argv: Vec<String> = ["demo", "--out"].map(String::from).to_vec();
         argv.push(self.out.display().to_string());
@@ -164,7 +168,8 @@ impl Replay {
         if self.no_csv {
             argv.push("--no-csv".into());
         }
-        let mut d = Demo::try_parse_from(argv).map_err(|e| e.to_string())?;
+        let mut d = Demo::try_parse_from(argv)
+            .map_err(|e| Refused::value("margbus replay", "", e.to_string().trim_end()))?;
         // until the log ends (the ingest's exit ends the run); a bound for Duration
         d.seconds = 1e9;
         d.replay = Some((self.log.clone(), self.speed));
@@ -250,20 +255,20 @@ pub struct Demo {
 }
 
 /// One `--kill NAME@SECONDS`.
-fn parse_kill(s: &str) -> Result<(String, f64), String> {
+fn parse_kill(s: &str) -> Result<(String, f64), Refused> {
+    let bad = |why: String| Refused::value("--kill", format!("`{s}`"), why);
     let (name, t) = s
         .split_once('@')
-        .ok_or_else(|| format!("--kill `{s}`: expected NAME@SECONDS, e.g. estimator@3"))?;
+        .ok_or_else(|| bad("expected NAME@SECONDS, e.g. estimator@3".into()))?;
     let t: f64 = t
         .parse()
-        .map_err(|_| format!("--kill `{s}`: `{t}` is not a number of seconds"))?;
+        .map_err(|_| bad(format!("`{t}` is not a number of seconds")))?;
     if !["ingest", "estimator", "logger", "controller"].contains(&name) {
-        return Err(format!(
-            "--kill `{s}`: `{name}` is not one of ingest, estimator, logger, controller"
-        ));
+        let why = format!("`{name}` is not one of ingest, estimator, logger, controller");
+        return Err(bad(why));
     }
     if !(t >= 0.0 && t.is_finite()) {
-        return Err(format!("--kill `{s}`: the time must be >= 0"));
+        return Err(bad("the time must be >= 0".into()));
     }
     Ok((format!("margbus-{name}"), t))
 }
@@ -282,18 +287,19 @@ fn controller_mode(d: &Demo) -> Mode {
 pub const OWN_EXECUTABLES: [&str; 3] = ["mavlink", "bridge", "viz"];
 
 /// `margbus-<name>` beside this executable, or why not.
-pub fn own_executable(name: &str) -> Result<PathBuf, String> {
-    let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable: {e}"))?;
-    let p = exe.with_file_name(format!("margbus-{name}"));
-    if p.exists() {
-        Ok(p)
+pub fn own_executable(name: &str) -> Result<PathBuf, Error> {
+    let exe = this_executable()?;
+    let path = exe.with_file_name(format!("margbus-{name}"));
+    if path.exists() {
+        Ok(path)
     } else {
-        Err(format!(
-            "{} is not installed beside {} (build it: cargo build --release -p margbus-{name})",
-            p.display(),
-            exe.display()
-        ))
+        Err(Error::NotInstalled { path, beside: exe })
     }
+}
+
+/// The executable of this process.
+fn this_executable() -> Result<PathBuf, Refused> {
+    std::env::current_exe().map_err(|e| Refused::file("/proc/self/exe", Action::Read, e))
 }
 
 /// `--cpu N --rt-priority P --mlockall` for a hot-path process.
@@ -368,17 +374,18 @@ fn python_plugin(name: &str) -> Option<&'static str> {
 
 /// Every name is a registered filter or a Python plug-in, checked before anything starts:
 /// the error lists the names there are.
-fn check_filters(names: &[String]) -> Result<(), String> {
+fn check_filters(names: &[String]) -> Result<(), Refused> {
     for f in names {
         if python_plugin(f).is_none() && margbus_estimator::FilterKind::named(f).is_none() {
             let known: Vec<&str> = margbus_estimator::FilterKind::all()
                 .map(|k| k.name())
                 .chain(PYTHON_PLUGINS.iter().map(|p| p.0))
                 .collect();
-            return Err(format!(
-                "--filters: no estimator `{f}`; the estimators are {}",
+            let why = format!(
+                "no estimator `{f}`; the estimators are {}",
                 known.join(", ")
-            ));
+            );
+            return Err(Refused::value("--filters", "", why));
         }
     }
     Ok(())
@@ -392,21 +399,26 @@ fn plugins_dir() -> PathBuf {
 }
 
 /// The plug-ins' Python (plugins/python/setup.sh creates the pinned venv once).
-pub fn plugin_python() -> Result<PathBuf, String> {
+pub fn plugin_python() -> Result<PathBuf, Error> {
     let setup = plugins_dir().join("setup.sh");
+    let name = setup.display().to_string();
     let out = Command::new(&setup)
         .stderr(Stdio::inherit())
         .output()
-        .map_err(|e| format!("cannot run {}: {e}", setup.display()))?;
+        .map_err(|source| ChildError::Spawn {
+            name: name.clone(),
+            source,
+        })?;
     if !out.status.success() {
-        return Err(format!("{} failed ({})", setup.display(), out.status));
+        let status = out.status;
+        return Err(ChildError::Failed { name, status }.into());
     }
     Ok(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
 }
 
 /// `margbus <process>`: this executable runs every process (see main.rs); a Python plug-in
 /// name runs its script with the plug-ins' venv.
-fn command(name: &str) -> Result<Command, String> {
+fn command(name: &str) -> Result<Command, Error> {
     if let Some(script) = python_plugin(name) {
         let mut c = Command::new(plugin_python()?);
         c.arg(plugins_dir().join(script));
@@ -416,18 +428,17 @@ fn command(name: &str) -> Result<Command, String> {
     if OWN_EXECUTABLES.contains(&short) {
         return Ok(Command::new(own_executable(short)?));
     }
-    let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable: {e}"))?;
-    let mut c = Command::new(exe);
+    let mut c = Command::new(this_executable()?);
     c.arg(short);
     Ok(c)
 }
 
-pub fn demo(d: Demo) -> Result<summary::Demo, String> {
+pub fn demo(d: Demo) -> Result<summary::Demo, Error> {
     if !(d.seconds > 0.0 && d.seconds.is_finite()) {
-        return Err(format!("--seconds {}: must be > 0", d.seconds));
+        return Err(Refused::value("--seconds", d.seconds, "must be > 0").into());
     }
     if d.filters.is_empty() {
-        return Err("--filters: name at least one estimator".into());
+        return Err(Refused::value("--filters", "", "name at least one estimator").into());
     }
     check_filters(&d.filters)?;
     let mut kills: Vec<(String, f64)> = d
@@ -436,8 +447,7 @@ pub fn demo(d: Demo) -> Result<summary::Demo, String> {
         .map(|k| parse_kill(k))
         .collect::<Result<_, _>>()?;
     kills.sort_by(|a, b| a.1.total_cmp(&b.1));
-    std::fs::create_dir_all(&d.out)
-        .map_err(|e| format!("cannot create {}: {e}", d.out.display()))?;
+    std::fs::create_dir_all(&d.out).map_err(|e| Refused::file(&d.out, Action::Create, e))?;
     let out = d.out.display().to_string();
     let domain = d
         .domain
@@ -445,15 +455,13 @@ pub fn demo(d: Demo) -> Result<summary::Demo, String> {
         .unwrap_or_else(|| format!("demo{}", std::process::id()));
     // iceoryx2's own tools see this demo from its output directory:
     // `cd OUT && iox2 service list`
-    let cfg_dir = d.out.join("config");
-    std::fs::create_dir_all(&cfg_dir)
+    let cfg = d.out.join("config").join("iceoryx2.toml");
+    std::fs::create_dir_all(d.out.join("config"))
         .and_then(|_| {
-            std::fs::write(
-                cfg_dir.join("iceoryx2.toml"),
-                margbus_msg::iceoryx2_toml(&domain).map_err(std::io::Error::other)?,
-            )
+            let toml = margbus_msg::iceoryx2_toml(&domain).map_err(std::io::Error::other)?;
+            std::fs::write(&cfg, toml)
         })
-        .map_err(|e| format!("cannot write {}/iceoryx2.toml: {e}", cfg_dir.display()))?;
+        .map_err(|e| Refused::file(&cfg, Action::Write, e))?;
     eprintln!(
         "margbus demo: domain `{domain}`; its services: cd {} && iox2 service list",
         d.out.display()
@@ -489,26 +497,24 @@ pub fn demo(d: Demo) -> Result<summary::Demo, String> {
         }
         Ok(())
     });
-    let mut errors: Vec<String> = result.err().into_iter().collect();
-    errors.extend(sup.stop());
+    let mut errors: Vec<Error> = result.err().into_iter().collect();
+    errors.extend(sup.stop().into_iter().map(Error::Child));
     let restarts = sup.restarts();
     // every child has exited: remove what the killed ones left and the domain's persistent
     // segment, so the demo leaves nothing in /dev/shm
-    let left = margbus_runtime::cleanup_domain(&domain).map_err(|e| e.to_string())?;
-    if !left.is_empty() {
-        errors.push(format!(
-            "iceoryx2 resources left behind: {}",
-            left.iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
+    match margbus_runtime::cleanup_domain(&domain) {
+        Ok(left) if left.is_empty() => {}
+        Ok(left) => errors.push(Error::LeftBehind(left)),
+        Err(e) => errors.push(Refused::from(e).into()),
     }
-    if !errors.is_empty() {
-        return Err(errors.join("; "));
+    if errors.len() > 1 {
+        return Err(Error::Several(errors));
     }
-    let s = demo_summary(&d, restarts, stopped_by).map_err(|e| e.to_string())?;
-    s.write(&d.out, "").map_err(|e| e.to_string())?;
+    if let Some(e) = errors.pop() {
+        return Err(e);
+    }
+    let s = demo_summary(&d, restarts, stopped_by)?;
+    s.write(&d.out, "")?;
     Ok(s)
 }
 

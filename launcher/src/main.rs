@@ -39,7 +39,7 @@ fn main() -> ExitCode {
                     .args(&args[2..])
                     .exec()
                     .to_string(),
-                Err(e) => e,
+                Err(e) => e.to_string(),
             };
             eprintln!("margbus {name}: {err}");
             return ExitCode::from(2);

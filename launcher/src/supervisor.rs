@@ -4,7 +4,7 @@
 //! when the launcher dies; one still alive when the supervisor is dropped is killed.
 
 use crate::graph::Spec;
-use crate::{command, stop_signal, supervise};
+use crate::{command, stop_signal, supervise, Error};
 use margbus_runtime::child::{AfterReady, Child, ChildError};
 use std::process::{ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -40,7 +40,7 @@ pub struct Supervisor {
 /// Spawns `name args…` as a supervised child and waits for its `READY` line
 /// (10 s at most, less if the demo is asked to stop); what it prints after that is the
 /// demo's output too, if the spec says so.
-fn spawn(spec: &Spec, args: &[String]) -> Result<Child, String> {
+fn spawn(spec: &Spec, args: &[String]) -> Result<Child, Error> {
     let name = &spec.name;
     let mut c = command(name)?;
     supervise(&mut c);
@@ -53,10 +53,11 @@ fn spawn(spec: &Spec, args: &[String]) -> Result<Child, String> {
     };
     Child::start(name, &mut c, after, limit, &|| stop_signal().is_some()).map_err(|e| {
         match (e, stop_signal()) {
-            (ChildError::Cancelled { .. }, Some(sig)) => {
-                format!("stopped by signal {sig} while starting {name}")
-            }
-            (e, _) => e.to_string(),
+            (ChildError::Cancelled { .. }, Some(signal)) => Error::Signalled {
+                signal,
+                starting: name.clone(),
+            },
+            (e, _) => Error::Child(e),
         }
     })
 }
@@ -64,7 +65,7 @@ fn spawn(spec: &Spec, args: &[String]) -> Result<Child, String> {
 impl Supervisor {
     /// Starts every process of `graph` in its order, each ready before the next. On an
     /// error, the ones already started keep running until [`Supervisor::stop`].
-    pub fn start(&mut self, graph: Vec<Spec>) -> Result<(), String> {
+    pub fn start(&mut self, graph: Vec<Spec>) -> Result<(), Error> {
         for spec in graph {
             let child = spawn(&spec, &spec.args)?;
             self.procs.push(Proc {
@@ -91,10 +92,10 @@ impl Supervisor {
     /// One round of supervision: a child that died is respawned (after its back-off) under
     /// `policy.restart`, and is an error otherwise. `Ok(true)` once the run is over by
     /// itself (the replayed log has ended).
-    pub fn watch(&mut self, policy: &Policy) -> Result<bool, String> {
+    pub fn watch(&mut self, policy: &Policy) -> Result<bool, Error> {
         for p in self.procs.iter_mut() {
             if p.respawn_at.is_none() && !p.finished {
-                if let Some(st) = p.child.try_wait().map_err(|e| e.to_string())? {
+                if let Some(st) = p.child.try_wait()? {
                     if policy.ingest_may_finish && p.spec.name == "margbus-ingest" && st.success() {
                         p.finished = true;
                         return Ok(true);
@@ -119,7 +120,7 @@ impl Supervisor {
 
     /// Stops every running child by rank (SIGTERM, 5 s each; 100 ms between ranks so that
     /// what a rank published drains to the next). Returns what went wrong.
-    pub fn stop(&mut self) -> Vec<String> {
+    pub fn stop(&mut self) -> Vec<ChildError> {
         let mut errors = Vec::new();
         let mut ranks: Vec<u8> = self.procs.iter().map(|p| p.spec.stop_rank).collect();
         ranks.sort_unstable();
@@ -130,7 +131,7 @@ impl Supervisor {
                     continue; // dead and not yet respawned, or ended by itself
                 }
                 if let Err(e) = p.child.terminate(Duration::from_secs(5)) {
-                    errors.push(e.to_string());
+                    errors.push(e);
                 }
             }
             std::thread::sleep(Duration::from_millis(100));
@@ -150,9 +151,13 @@ impl Supervisor {
 
 /// A child died: scheduled for a respawn with back-off (reset after 5 s of good running),
 /// or the run's error.
-fn died(p: &mut Proc, st: ExitStatus, restart: bool) -> Result<(), String> {
+fn died(p: &mut Proc, st: ExitStatus, restart: bool) -> Result<(), Error> {
     if !restart {
-        return Err(format!("{} exited early with {st}", p.spec.name));
+        let process = p.spec.name.clone();
+        return Err(Error::Died {
+            process,
+            status: st,
+        });
     }
     if p.started.elapsed() > Duration::from_secs(5) {
         p.backoff = Duration::from_millis(100);
