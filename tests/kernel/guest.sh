@@ -71,7 +71,7 @@ consumers() {  # domain out extra-estimator-args…
 
 ingest() {  # domain out extra…
     local dom=$1 o=$2; shift 2
-    bg "$B/margbus-ingest" --domain "$dom" --wait-subscribers 3 --summary "$o/ingest.json" \
+    bg "$B/margbus-ingest" --domain "$dom" --wait-subscribers 3 --out "$o" \
         iio --accel bmi160 --gyro bmi160 --magn ak8975 \
         --hrtimer "imu@$IMU_HZ,magn@$MAG_HZ" --accel-trigger imu --magn-trigger magn "$@"
     ing=$!
