@@ -82,8 +82,8 @@ pub mod quat;
 macro_rules! with_filters {
     ($m:ident) => {
         $m! {
-            "afcf-plus", "the default: AFCF's first-sample start with a non-starving tilt \
-        correction, tracked-field heading and online gyro bias (docs/accuracy.md)",
+            "afcf-plus",
+                "the default: AFCF's first-sample start with a non-starving tilt correction, tracked-field heading and online gyro bias (docs/accuracy.md)",
                 "afcf-plus", $crate::plus::Params, $crate::AfcfPlus::new;
             "afcf", "AFCF (Li et al. 2017) with margbus's real-data defaults",
                 "afcf", $crate::afcf::Params, $crate::Afcf::new;
