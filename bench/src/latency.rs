@@ -225,7 +225,7 @@ pub fn sock_ingest(
         scenario: Scenario::Swing,
         ..SimConfig::default()
     });
-    println!("READY");
+    margbus_runtime::node::ready();
     let period = (1e9 / rate_hz).round() as u64;
     let mut late = Stage::new("ingest deadline -> publish");
     let (mut published, mut misses, mut send_errors) = (0u64, 0u64, 0u64);
@@ -297,7 +297,7 @@ pub fn sock_estimator(
     let mut sample_to_pub = Stage::new("sample -> attitude publish");
     let (mut received, mut published, mut malformed, mut send_errors) = (0u64, 0u64, 0u64, 0u64);
     let mut v = margbus_msg::Validator::default();
-    println!("READY");
+    margbus_runtime::node::ready();
     let mut buf = [0u8; 512];
     loop {
         let n = match rx.recv(&mut buf) {
@@ -373,7 +373,7 @@ pub fn sock_consumer(
     let mut e2e = Stage::new("end to end");
     let (mut received, mut gaps, mut malformed) = (0u64, 0u64, 0u64);
     let mut last: Option<u64> = None;
-    println!("READY");
+    margbus_runtime::node::ready();
     let mut buf = [0u8; 512];
     loop {
         let n = rx

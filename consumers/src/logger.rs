@@ -211,10 +211,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
     let mut marg_rows = 0u64;
     let mut t0: Option<u64> = None;
     let mut last_flush = now_ns();
-    let io = |path: &str| {
-        let p = out.join(path);
-        move |e| Error::file(p, Action::Write, e)
-    };
+    let io = |file: &str, e| Error::file(out.join(file), Action::Write, e);
     node.run(&mut marg, |marg, tick| {
         let now = tick.now_ns;
         marg.try_drain(|r| {
@@ -235,7 +232,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
                     "{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{},0",
                     g[0], g[1], g[2], f[0], f[1], f[2], m[0], m[1], m[2], q[0], q[1], q[2], q[3]
                 )
-                .map_err(io("marg.csv"))?;
+                .map_err(|e| io("marg.csv", e))?;
             }
             if let Some(log) = &mut log {
                 if marg_rows.is_multiple_of(cli.marg_every) {
@@ -257,7 +254,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
                         "{},{},{t_s},{},{},{},{},{}",
                         a.seq, a.source_seq, q[0], q[1], q[2], q[3], a.flags
                     )
-                    .map_err(io(&format!("attitude_{name}.csv")))?;
+                    .map_err(|e| io(&format!("attitude_{name}.csv"), e))?;
                 }
                 if let Some(log) = &mut log {
                     if rows.is_multiple_of(cli.attitude_every) {
@@ -276,11 +273,12 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         }
         if tick.last || now - last_flush >= cli.flush_ms * 1_000_000 {
             if let Some(csv) = &mut marg_csv {
-                csv.commit().map_err(io("marg.csv"))?;
+                csv.commit().map_err(|e| io("marg.csv", e))?;
             }
             for (name, _, w, _) in atts.iter_mut() {
                 if let Some(w) = w {
-                    w.commit().map_err(io(&format!("attitude_{name}.csv")))?;
+                    w.commit()
+                        .map_err(|e| io(&format!("attitude_{name}.csv"), e))?;
                 }
             }
             last_flush = now;

@@ -228,10 +228,10 @@ impl Processor {
         self.seq - 1
     }
 
-    /// Runs the filter on `s`, a sample the [`Validator`](margbus_msg::Validator) passed (`restart`: its verdict
-    /// that `s` starts a new stream); `None` for a sample published before this process
-    /// subscribed, kept for the warm start. Returns the attitude (without its publish time)
-    /// and the compute time.
+    /// Runs the filter on `s`, a sample the [`Validator`](margbus_msg::Validator) passed
+    /// (`restart`: its verdict that `s` starts a new stream); `None` for a sample published
+    /// before this process subscribed, kept for the warm start. Returns the attitude
+    /// (without its publish time) and the compute time.
     #[inline]
     pub fn process(
         &mut self,
@@ -310,7 +310,7 @@ impl Processor {
 /// Runs the estimator until SIGINT/SIGTERM or `--seconds`.
 pub fn run(cli: Cli) -> Result<(), Error> {
     let filter = build_filter(cli.filter, cli.filter_params.as_deref())
-        .map_err(|e| Error::Unfinished(e.to_string()))?;
+        .map_err(|e| Error::Source(Box::new(e)))?;
     run_with(cli, filter, None)
 }
 
@@ -360,7 +360,7 @@ pub fn run_with(
     let history = margbus_msg::MARG_HISTORY;
     let mut marg = node.input(node.marg()?, Wake::Waiter(waiter), history)?;
     let mut proc = Processor::new(filter, &name);
-    proc.set_connected(now_ns());
+    proc.set_connected(marg.connected_ns());
     let mut att = node.output(node.attitude(&name)?)?;
 
     let mut st = Stages::new();

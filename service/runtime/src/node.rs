@@ -46,20 +46,6 @@ pub struct Common {
     pub seconds: Option<f64>,
 }
 
-impl Common {
-    /// The same flags for a child process.
-    pub fn to_args(&self) -> Vec<String> {
-        let mut v = vec!["--domain".to_string(), self.domain.clone()];
-        if let Some(o) = &self.out {
-            v.extend(["--out".to_string(), o.display().to_string()]);
-        }
-        if let Some(s) = self.seconds {
-            v.extend(["--seconds".to_string(), s.to_string()]);
-        }
-        v
-    }
-}
-
 /// A payload an [`Input`] hands on: how the validator checks it and what the waiter and the
 /// writer check read from it.
 pub trait Payload: Copy + core::fmt::Debug + ZeroCopySend + 'static {
@@ -71,50 +57,39 @@ pub trait Payload: Copy + core::fmt::Debug + ZeroCopySend + 'static {
     fn t_publish_ns(&self) -> u64;
 }
 
-impl Payload for MargSample {
-    fn validate(&self, v: &mut Validator) -> Result<bool, margbus_msg::Reject> {
-        v.marg(self)
-    }
-    fn stream_start(&self) -> bool {
-        self.validity & validity::STREAM_START != 0
-    }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn t_publish_ns(&self) -> u64 {
-        self.t_publish_ns
-    }
+/// `Payload` for a type whose validator check is `$check` and whose stream start is
+/// `$start(&self)`.
+macro_rules! payload {
+    ($t:ty, $check:ident, $start:expr) => {
+        impl Payload for $t {
+            fn validate(&self, v: &mut Validator) -> Result<bool, margbus_msg::Reject> {
+                v.$check(self)
+            }
+            fn stream_start(&self) -> bool {
+                $start(self)
+            }
+            fn seq(&self) -> u64 {
+                self.seq
+            }
+            fn t_publish_ns(&self) -> u64 {
+                self.t_publish_ns
+            }
+        }
+    };
 }
 
-impl Payload for Attitude {
-    fn validate(&self, v: &mut Validator) -> Result<bool, margbus_msg::Reject> {
-        v.attitude(self)
-    }
-    fn stream_start(&self) -> bool {
-        false
-    }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn t_publish_ns(&self) -> u64 {
-        self.t_publish_ns
-    }
+/// The ingest says where its stream starts; attitudes and commands do not.
+fn marg_starts(s: &MargSample) -> bool {
+    s.validity & validity::STREAM_START != 0
 }
 
-impl Payload for ActuatorCommand {
-    fn validate(&self, v: &mut Validator) -> Result<bool, margbus_msg::Reject> {
-        v.actuator(self)
-    }
-    fn stream_start(&self) -> bool {
-        false
-    }
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn t_publish_ns(&self) -> u64 {
-        self.t_publish_ns
-    }
+fn never<T>(_: &T) -> bool {
+    false
 }
+
+payload!(MargSample, marg, marg_starts);
+payload!(Attitude, attitude, never);
+payload!(ActuatorCommand, actuator, never);
 
 /// How [`Node::run`] waits for an input before each step.
 // (the waiter is large, and held in place once per input: boxing it would only add a
@@ -205,6 +180,7 @@ pub struct Input<T: Payload> {
     pub validator: Validator,
     /// Receives that failed (the subscriber's error; the batch ends there).
     pub receive_errors: u64,
+    connected_ns: u64,
     who: String,
 }
 
@@ -215,6 +191,12 @@ impl<T: Payload> Input<T> {
             Waiting::Waiter(w, _) => Some(w),
             _ => None,
         }
+    }
+
+    /// CLOCK_MONOTONIC when the subscriber connected, ns: a sample published before it
+    /// came from the topic's history.
+    pub fn connected_ns(&self) -> u64 {
+        self.connected_ns
     }
 
     /// Samples of another writer than the stream's, skipped.
@@ -381,16 +363,6 @@ impl Node {
         Node::open(name, &common)
     }
 
-    /// The process's name.
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    /// `--out`, if given.
-    pub fn out(&self) -> Option<&std::path::Path> {
-        self.out.as_deref()
-    }
-
     /// CLOCK_MONOTONIC when the node opened, ns.
     pub fn started_ns(&self) -> u64 {
         self.started_ns
@@ -420,6 +392,7 @@ impl Node {
         history: usize,
     ) -> Result<Input<T>, Error> {
         let subscriber = topic.subscriber_with_history(history)?;
+        let connected_ns = now_ns();
         let waiting = match wake {
             Wake::Waiter(w) => Waiting::Waiter(w, topic.listener()?),
             Wake::Event(d) => Waiting::Event(d, topic.listener()?),
@@ -433,6 +406,7 @@ impl Node {
             writers: WriterCheck::default(),
             validator: Validator::default(),
             receive_errors: 0,
+            connected_ns,
             who: self.name.clone(),
         })
     }
@@ -522,6 +496,6 @@ impl Node {
 /// Says `READY` on stdout, flushed: what a supervisor waits for once the ports are open.
 pub fn ready() {
     let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "READY");
+    let _ = writeln!(out, "{}", crate::child::READY);
     let _ = out.flush();
 }
