@@ -56,7 +56,18 @@ fn run_as_other(name: &str, args: &[&str], uid: u32, gid: u32) -> (bool, String)
     let mut c = Command::new(&exe);
     c.current_dir(&dir);
     c.args(args).uid(uid).gid(gid);
-    let o = c.output().expect("spawn as the other user");
+    // ETXTBSY: a test on another thread forked while the copy was open for writing, and
+    // that child holds the descriptor until it execs, a moment later
+    let mut tries = 0;
+    let o = loop {
+        match c.output() {
+            Err(e) if e.raw_os_error() == Some(libc::ETXTBSY) && tries < 100 => {
+                tries += 1;
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            r => break r.expect("spawn as the other user"),
+        }
+    };
     (
         o.status.success(),
         String::from_utf8_lossy(&o.stderr).to_string(),
@@ -76,6 +87,7 @@ fn another_user_can_neither_subscribe_nor_publish() {
     let (uid, gid) = other_user();
     assert_ne!(uid, 0);
     let dom = domain("other");
+    let _clean = DomainGuard(dom.clone());
     let est = start(
         "margbus-estimator",
         &["--domain", &dom, "--report-every-s", "0"],
