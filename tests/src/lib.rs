@@ -219,6 +219,33 @@ pub fn assert_domain_clean(dom: &str) {
     assert!(left.is_empty(), "left behind by domain {dom}: {left:#?}");
 }
 
+/// [`read_csv_strict`] for a CSV whose writer was SIGKILLed. Its lines are whole, with one
+/// exception the kernel makes: a kill that lands inside a `write()` that spans pages ends
+/// the file at a page boundary (Linux checks for fatal signals between the pages of one
+/// write). A file cut so is a multiple of 4096 bytes long (every page size is), and its
+/// cut last line is left out; a file cut anywhere else fails.
+pub fn read_csv_after_kill(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    if text.is_empty() || text.ends_with('\n') {
+        return read_csv_strict(p);
+    }
+    assert_eq!(
+        text.len() % 4096,
+        0,
+        "{}: the last line is torn, and not at a page boundary: {:?}",
+        p.display(),
+        text.lines().last()
+    );
+    eprintln!(
+        "{}: cut at a page boundary by the kill, at {} bytes",
+        p.display(),
+        text.len()
+    );
+    let whole = p.with_extension("whole.csv");
+    std::fs::write(&whole, &text[..text.rfind('\n').map_or(0, |i| i + 1)]).unwrap();
+    read_csv_strict(&whole)
+}
+
 /// Numeric CSV that must be whole: every line has the header's column count and parses.
 pub fn read_csv_strict(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
@@ -261,4 +288,37 @@ pub fn same_rotation(a: &margbus_filters::Quat, b: &margbus_filters::Quat) -> f6
     let s = if a.dot(b) < 0.0 { -1.0 } else { 1.0 };
     let (a, b) = (a.to_array(), b.scale(s).to_array());
     (0..4).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `a,b` rows up to exactly `len` bytes, the last one cut where `len` ends.
+    fn cut_csv(name: &str, len: usize) -> PathBuf {
+        let mut text = String::from("a,b\n");
+        let mut k = 0;
+        while text.len() < len {
+            text.push_str(&format!("{k},{}\n", k * 7));
+            k += 1;
+        }
+        text.truncate(len);
+        assert!(!text.ends_with('\n'), "a cut inside a line");
+        let p = scratch(name).join("cut.csv");
+        std::fs::write(&p, &text).unwrap();
+        p
+    }
+
+    #[test]
+    fn a_csv_cut_at_a_page_boundary_by_a_kill_reads_without_its_cut_line() {
+        let (_, rows) = read_csv_after_kill(&cut_csv("cutpage", 8192));
+        assert!(rows.len() > 500, "{} rows", rows.len());
+        assert!(rows.iter().all(|r| r.len() == 2 && r[1] == r[0] * 7.0));
+    }
+
+    #[test]
+    #[should_panic(expected = "not at a page boundary")]
+    fn a_csv_cut_anywhere_else_is_refused() {
+        read_csv_after_kill(&cut_csv("cutother", 8190));
+    }
 }

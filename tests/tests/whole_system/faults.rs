@@ -313,14 +313,14 @@ fn a_logger_killed_at_random_moments_leaves_whole_lines() {
         );
         sleep_ms(*ms);
         log.kill9();
-        let (_, rows) = read_csv_strict(&d.join("marg.csv"));
+        let (_, rows) = read_csv_after_kill(&d.join("marg.csv"));
         // at most one flush interval (plus scheduling) lost
         assert!(
             rows.len() as u64 > (ms - 60) * 2,
             "{} rows after {ms} ms",
             rows.len()
         );
-        read_csv_strict(&d.join(format!("attitude_{DEFAULT_FILTER}.csv")));
+        read_csv_after_kill(&d.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     }
     ingest.stop();
     est.stop();
