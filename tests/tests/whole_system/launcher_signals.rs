@@ -55,7 +55,11 @@ fn demo_then(signal: i32, tag: &str) {
             .filter(|(_, pp, _)| *pp == lpid)
             .map(|(p, ..)| p)
             .collect();
-        if c.len() == 5 && !domain_resources(&dom).is_empty() {
+        // every child has its node (so the last, the ingest, is past its start-up: under
+        // emulation that takes longer than the 500 ms below, and a signal while a child
+        // starts is a failed start, not this test's stop mid-run)
+        let nodes = margbus_runtime::alive_nodes(&dom).unwrap_or(0);
+        if c.len() == 5 && nodes >= 5 && !domain_resources(&dom).is_empty() {
             break c;
         }
         assert!(
