@@ -316,7 +316,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
     let t0 = now_ns() + 2_000_000;
     let end_ns = cli.common.seconds.map(|s| t0 + (s * 1e9) as u64);
     let running = || !(termination_requested() || end_ns.is_some_and(|e| now_ns() >= e));
-    source.start(t0, &running)?;
+    source.start(&running)?;
     let period_ns = source.period_ns();
     let mut lateness = Stage::new("ingest deadline -> publish");
     let (mut published, mut deadline_misses) = (0u64, 0u64);
@@ -324,7 +324,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         if termination_requested() {
             break Ok(());
         }
-        let next = match source.next(&running) {
+        let next = match source.next(t0, &running) {
             Ok(Some(n)) => n,
             Ok(None) => break Ok(()),
             Err(e) => break Err(e),

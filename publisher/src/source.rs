@@ -32,13 +32,16 @@ pub trait SampleSource {
     fn kind(&self) -> &'static str;
     /// The interval of a paced source, ns; `None` for a device.
     fn period_ns(&self) -> Option<u64>;
-    /// The stream starts at `t0_ns` (CLOCK_MONOTONIC): the subscribers are there. A paced
-    /// source counts its deadlines from it; a device enables its buffers (and, when it
-    /// waits for one that is missing, stops waiting once `running` turns false).
-    fn start(&mut self, t0_ns: u64, running: &dyn Fn() -> bool) -> Result<(), Error>;
+    /// The subscribers are there: a device enables its buffers (and, when it waits for one
+    /// that is missing, stops waiting once `running` turns false). A paced source has
+    /// nothing to do.
+    fn start(&mut self, _running: &dyn Fn() -> bool) -> Result<(), Error> {
+        Ok(())
+    }
     /// The next sample; `None` at the source's end, or when `running` turned false while
-    /// it waited.
-    fn next(&mut self, running: &dyn Fn() -> bool) -> Result<Option<Next>, Error>;
+    /// it waited. A paced source counts its deadlines from `t0_ns`, the stream's start
+    /// (CLOCK_MONOTONIC).
+    fn next(&mut self, t0_ns: u64, running: &dyn Fn() -> bool) -> Result<Option<Next>, Error>;
     /// The sample `next` gave went out at `t_publish_ns`.
     fn published(&mut self, _t_publish_ns: u64) {}
     /// What the source adds to the summary (a device's counts and rates).
@@ -97,7 +100,6 @@ pub struct Sim {
     /// The field's rate relative to the samples' (1: on every sample).
     mag_ratio: f64,
     period_ns: u64,
-    t0_ns: u64,
 }
 
 impl Sim {
@@ -107,7 +109,6 @@ impl Sim {
             k: 0,
             mag_ratio,
             period_ns: (1e9 / rate_hz).round() as u64,
-            t0_ns: 0,
         }
     }
 }
@@ -119,12 +120,8 @@ impl SampleSource for Sim {
     fn period_ns(&self) -> Option<u64> {
         Some(self.period_ns)
     }
-    fn start(&mut self, t0_ns: u64, _: &dyn Fn() -> bool) -> Result<(), Error> {
-        self.t0_ns = t0_ns;
-        Ok(())
-    }
-    fn next(&mut self, _: &dyn Fn() -> bool) -> Result<Option<Next>, Error> {
-        let d = self.t0_ns + self.k * self.period_ns;
+    fn next(&mut self, t0_ns: u64, _: &dyn Fn() -> bool) -> Result<Option<Next>, Error> {
+        let d = t0_ns + self.k * self.period_ns;
         let mut s = sim_sample(&mut self.sim, 0, d, self.period_ns);
         if !field_due(self.k, self.mag_ratio) {
             s.mag_ut = [f64::NAN; 3];
@@ -145,7 +142,6 @@ pub struct Calibration {
     k: u64,
     period_ns: u64,
     speed: f64,
-    t0_ns: u64,
 }
 
 impl Calibration {
@@ -155,7 +151,6 @@ impl Calibration {
             k: 0,
             period_ns: (1e9 / rate_hz).round() as u64,
             speed,
-            t0_ns: 0,
         }
     }
 }
@@ -167,15 +162,11 @@ impl SampleSource for Calibration {
     fn period_ns(&self) -> Option<u64> {
         Some(self.period_ns)
     }
-    fn start(&mut self, t0_ns: u64, _: &dyn Fn() -> bool) -> Result<(), Error> {
-        self.t0_ns = t0_ns;
-        Ok(())
-    }
-    fn next(&mut self, _: &dyn Fn() -> bool) -> Result<Option<Next>, Error> {
+    fn next(&mut self, t0: u64, _: &dyn Fn() -> bool) -> Result<Option<Next>, Error> {
         let Some(r) = self.session.next() else {
             return Ok(None);
         };
-        let (t0, k, p) = (self.t0_ns, self.k, self.period_ns);
+        let (k, p) = (self.k, self.period_ns);
         let due = t0 + ((k * p) as f64 / self.speed) as u64;
         self.k += 1;
         let v = [r.gyro_rad_s, r.accel_m_s2, r.mag_ut];
@@ -195,7 +186,6 @@ pub struct Replay {
     first_ns: u64,
     period_ns: u64,
     speed: f64,
-    t0_ns: u64,
 }
 
 impl Replay {
@@ -264,7 +254,6 @@ impl Replay {
             next,
             period_ns,
             speed,
-            t0_ns: 0,
         })
     }
 }
@@ -310,16 +299,12 @@ impl SampleSource for Replay {
     fn period_ns(&self) -> Option<u64> {
         Some(self.period_ns)
     }
-    fn start(&mut self, t0_ns: u64, _: &dyn Fn() -> bool) -> Result<(), Error> {
-        self.t0_ns = t0_ns;
-        Ok(())
-    }
-    fn next(&mut self, _: &dyn Fn() -> bool) -> Result<Option<Next>, Error> {
+    fn next(&mut self, t0_ns: u64, _: &dyn Fn() -> bool) -> Result<Option<Next>, Error> {
         let Some(x) = self.samples.get(self.next) else {
             return Ok(None);
         };
         let since = x.t_sample_ns.saturating_sub(self.first_ns);
-        let due = self.t0_ns + (since as f64 / self.speed) as u64;
+        let due = t0_ns + (since as f64 / self.speed) as u64;
         self.next += 1;
         // as recorded, a restart's STREAM_START included; the publisher numbers it
         Ok(Some(Next {

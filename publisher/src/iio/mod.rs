@@ -704,7 +704,7 @@ impl SampleSource for Iio {
         None
     }
 
-    fn start(&mut self, _: u64, running: &dyn Fn() -> bool) -> Result<(), Error> {
+    fn start(&mut self, running: &dyn Fn() -> bool) -> Result<(), Error> {
         match self.start_devices() {
             Ok(()) => Ok(()),
             Err(e) if e.missing && self.args.reopen => {
@@ -715,7 +715,7 @@ impl SampleSource for Iio {
         }
     }
 
-    fn next(&mut self, running: &dyn Fn() -> bool) -> Result<Option<Next>, Error> {
+    fn next(&mut self, _: u64, running: &dyn Fn() -> bool) -> Result<Option<Next>, Error> {
         while !self.stopped {
             if let Some((sample, t_ns)) = self.pop_ready() {
                 self.last_t_ns = t_ns;
