@@ -1,6 +1,7 @@
 //! `margbus-bench accuracy`: every BROAD recording through margbus's filters and the peer
 //! crates, with BROAD's metrics, beside the dataset authors' published Madgwick figures.
 
+use crate::Error;
 use crate::{eval, peers, FilterKind};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -24,9 +25,9 @@ pub fn all_filters() -> Vec<String> {
 
 /// The BROAD recordings in `dir` (`NN_*.csv`), sorted, whose stem contains one of `select`
 /// (all when `select` is empty).
-pub fn recordings(dir: &Path, select: &[String]) -> Result<Vec<PathBuf>, String> {
+pub fn recordings(dir: &Path, select: &[String]) -> Result<Vec<PathBuf>, Error> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| format!("cannot list {}: {e}", dir.display()))?
+        .map_err(Error::reading(dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "csv"))
         .filter(|p| {
@@ -36,9 +37,9 @@ pub fn recordings(dir: &Path, select: &[String]) -> Result<Vec<PathBuf>, String>
         .collect();
     v.sort();
     if v.is_empty() {
-        return Err(format!(
-            "no recording in {} matches {select:?}",
-            dir.display()
+        return Err(Error::content(
+            dir,
+            format!("no recording matches {select:?}"),
         ));
     }
     Ok(v)
@@ -48,17 +49,24 @@ pub fn recordings(dir: &Path, select: &[String]) -> Result<Vec<PathBuf>, String>
 pub fn build(
     filter: &str,
     dt: f64,
-) -> Result<Box<dyn margbus_filters::AttitudeFilter + Send>, String> {
+) -> Result<Box<dyn margbus_filters::AttitudeFilter + Send>, Error> {
     if let Some(name) = filter.strip_suffix(crate::single::SUFFIX) {
-        return crate::single::build(name)
-            .ok_or_else(|| format!("`{filter}`: only afcf-plus, afcf, fcf and ekf run in f32"));
+        return crate::single::build(name).ok_or_else(|| {
+            Error::value(
+                "--filters",
+                filter,
+                "only afcf-plus, afcf, fcf and ekf run in f32",
+            )
+        });
     }
     match FilterKind::named(filter) {
         Some(k) => Ok(k.build()),
         None => peers::build(filter, dt).ok_or_else(|| {
-            format!(
-                "unknown filter `{filter}`; known: {}",
-                all_filters().join(", ")
+            let known = all_filters().join(", ");
+            Error::value(
+                "--filters",
+                filter,
+                format!("unknown filter; known: {known}"),
             )
         }),
     }
@@ -74,7 +82,7 @@ pub fn period(rec: &margbus_publisher::Recording) -> f64 {
 }
 
 /// Runs `filter` (a margbus filter or a peer name) over `rec`.
-pub fn run_one(filter: &str, rec: &margbus_publisher::Recording) -> Result<eval::Report, String> {
+pub fn run_one(filter: &str, rec: &margbus_publisher::Recording) -> Result<eval::Report, Error> {
     run_from(filter, rec, &eval::Start::default())
 }
 
@@ -83,16 +91,16 @@ pub fn run_from(
     filter: &str,
     rec: &margbus_publisher::Recording,
     start: &eval::Start,
-) -> Result<eval::Report, String> {
+) -> Result<eval::Report, Error> {
     let mut f = build(filter, period(rec))?;
     Ok(eval::evaluate_from(f.as_mut(), rec, start)?.0)
 }
 
 /// `margbus-bench loop`: `updates` updates of `filter` over BROAD trial 07 (looped), the
 /// same samples as the criterion bench; prints a checksum so nothing is optimised away.
-pub fn run_loop(filter: &str, updates: usize) -> Result<(), String> {
+pub fn run_loop(filter: &str, updates: usize) -> Result<(), Error> {
     let path = crate::data_dir().join("broad/07_undisturbed_fast_rotation_B.csv");
-    let rec = margbus_publisher::read_recording(&path).map_err(|e| e.to_string())?;
+    let rec = margbus_publisher::read_recording(&path).map_err(Error::source)?;
     let rows = &rec.rows[..20_000.min(rec.rows.len())];
     let dt = period(&rec);
     let mut f = build(filter, dt)?;
@@ -283,7 +291,7 @@ pub fn run(
     filters: &[String],
     out: &Path,
     start: &eval::Start,
-) -> Result<String, String> {
+) -> Result<String, Error> {
     start.validate()?;
     let files = recordings(data, select)?;
     let published = published_madgwick(data);
@@ -294,14 +302,14 @@ pub fn run(
             .unwrap_or_default()
             .to_string_lossy()
             .to_string();
-        let rec = margbus_publisher::read_recording(path).map_err(|e| e.to_string())?;
+        let rec = margbus_publisher::read_recording(path).map_err(Error::source)?;
         for f in filters {
-            let report = run_from(f, &rec, start).map_err(|e| format!("{f} on {trial}: {e}"))?;
+            let report = run_from(f, &rec, start)?;
             if report.bad_outputs > 0 {
-                return Err(format!(
+                return Err(Error::unfinished(format!(
                     "{f} on {trial}: {} non-finite or non-unit estimates",
                     report.bad_outputs
-                ));
+                )));
             }
             rows.push(Row {
                 trial: trial.clone(),
@@ -311,7 +319,7 @@ pub fn run(
         }
     }
     let md = markdown_for(&rows, filters, &published, start);
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(Error::creating(out))?;
     let j = json!({
         "data": data.display().to_string(),
         "metrics": "BROAD: total / heading / inclination RMSE over movement == 1, sensor -> ENU",
@@ -321,7 +329,7 @@ pub fn run(
     });
     let write = |name: &str, text: String| {
         let p = out.join(name);
-        std::fs::write(&p, text).map_err(|e| format!("cannot write {}: {e}", p.display()))
+        std::fs::write(&p, text).map_err(Error::writing(&p))
     };
     write(
         "accuracy.json",

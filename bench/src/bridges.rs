@@ -21,6 +21,7 @@
 //! reorderings. Each bridge or tunnel process's CPU comes from `/proc/<pid>/stat` over the
 //! measured window.
 
+use crate::Error;
 use margbus_msg::{config_for_domain, Attitude};
 use margbus_runtime::child::{AfterReady, Child};
 use margbus_runtime::now_ns;
@@ -45,7 +46,7 @@ const TUNNEL: &str = "iox2-link-tunnel-zenoh";
 const TUNNEL_VERSION: &str = "0.10.0";
 
 /// iceoryx2's tunnel CLI: on PATH, in `target/tools`, or installed there now.
-fn tunnel_exe() -> Result<PathBuf, String> {
+fn tunnel_exe() -> Result<PathBuf, Error> {
     if let Some(p) = std::env::var_os("PATH").and_then(|path| {
         std::env::split_paths(&path)
             .map(|d| d.join(TUNNEL))
@@ -70,26 +71,28 @@ fn tunnel_exe() -> Result<PathBuf, String> {
                 TUNNEL_VERSION,
             ])
             .status()
-            .map_err(|e| format!("cannot run cargo install: {e}"))?;
+            .map_err(Error::reading("cargo"))?;
         if !st.success() {
-            return Err(format!("cargo install of {TUNNEL} failed ({st})"));
+            return Err(Error::unfinished(format!(
+                "cargo install of {TUNNEL} failed ({st})"
+            )));
         }
     }
     Ok(p)
 }
 
-fn free_port() -> Result<u16, String> {
+fn free_port() -> Result<u16, Error> {
     std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
-        .map_err(|e| format!("no free port: {e}"))
+        .map_err(Error::creating("a TCP socket on 127.0.0.1"))
 }
 
 /// A child that is killed if the bench fails half-way.
 struct Kid(Child);
 
 impl Kid {
-    fn start(name: &str, mut c: Command, ready_line: bool, err: Stdio) -> Result<Kid, String> {
+    fn start(name: &str, mut c: Command, ready_line: bool, err: Stdio) -> Result<Kid, Error> {
         c.stderr(err);
         let child = if ready_line {
             Child::start(
@@ -102,7 +105,7 @@ impl Kid {
         } else {
             Child::spawn(name, c.stdout(Stdio::null()))
         };
-        child.map(Kid).map_err(|e| e.to_string())
+        Ok(child.map(Kid)?)
     }
 
     fn pid(&self) -> u32 {
@@ -110,9 +113,9 @@ impl Kid {
     }
 
     /// SIGTERM and wait; a non-zero exit is reported with its stderr.
-    fn stop(mut self) -> Result<(), String> {
+    fn stop(mut self) -> Result<(), Error> {
         let r = self.0.terminate(Duration::from_secs(10));
-        r.map_err(|e| format!("{e}: {}", self.0.stderr_text()))
+        r.map_err(|e| Error::unfinished(format!("{e}: {}", self.0.stderr_text())))
     }
 }
 
@@ -140,14 +143,14 @@ struct Seen {
 
 /// Receives `margbus/attitude/afcf-plus` in `domain` until `stop`, as a plain iceoryx2
 /// subscriber (no attribute requirements, as the tunnel may create the service without).
-fn receive(domain: &str, service: &str, stop: &AtomicBool) -> Result<Seen, String> {
+fn receive(domain: &str, service: &str, stop: &AtomicBool) -> Result<Seen, Error> {
     use iceoryx2::prelude::*;
-    let cfg = config_for_domain(domain).map_err(|e| e.to_string())?;
+    let cfg = config_for_domain(domain)?;
     let node = NodeBuilder::new()
         .config(&cfg)
         .create::<ipc::Service>()
-        .map_err(|e| format!("{e:?}"))?;
-    let name: ServiceName = service.try_into().map_err(|e| format!("{e:?}"))?;
+        .map_err(Error::source)?;
+    let name: ServiceName = service.try_into().map_err(Error::source)?;
     let t = Instant::now();
     let service = loop {
         match node
@@ -157,9 +160,9 @@ fn receive(domain: &str, service: &str, stop: &AtomicBool) -> Result<Seen, Strin
         {
             Ok(s) => break s,
             Err(e) if t.elapsed() > Duration::from_secs(20) || stop.load(Ordering::Relaxed) => {
-                return Err(format!(
-                    "{domain}: the bridged service never appeared: {e:?}"
-                ))
+                return Err(Error::unfinished(format!(
+                    "{domain}: the bridged service never appeared: {e}"
+                )))
             }
             Err(_) => std::thread::sleep(Duration::from_millis(20)),
         }
@@ -167,7 +170,7 @@ fn receive(domain: &str, service: &str, stop: &AtomicBool) -> Result<Seen, Strin
     let sub = service
         .subscriber_builder()
         .create()
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(Error::source)?;
     let mut seen = Seen {
         latency: Stage::new("estimator publish -> ground arrival"),
         received: 0,
@@ -196,12 +199,12 @@ fn receive(domain: &str, service: &str, stop: &AtomicBool) -> Result<Seen, Strin
 
 /// Republishes the board's attitudes on `bench/attitude` (default iceoryx2 settings, so the
 /// tunnel can open it), restamped and notified, until `stop`.
-fn relay(domain: &str, stop: &AtomicBool) -> Result<u64, String> {
+fn relay(domain: &str, stop: &AtomicBool) -> Result<u64, Error> {
     use iceoryx2::prelude::*;
-    let node = margbus_msg::node(domain, "bench-relay").map_err(|e| e.to_string())?;
-    let src = margbus_msg::open_attitude(&node, "afcf-plus").map_err(|e| e.to_string())?;
-    let sub = src.subscriber().map_err(|e| e.to_string())?;
-    let name: ServiceName = "bench/attitude".try_into().map_err(|e| format!("{e:?}"))?;
+    let node = margbus_msg::node(domain, "bench-relay")?;
+    let src = margbus_msg::open_attitude(&node, "afcf-plus")?;
+    let sub = src.subscriber()?;
+    let name: ServiceName = "bench/attitude".try_into().map_err(Error::source)?;
     let mirror = node
         .service_builder(&name)
         .publish_subscribe::<Attitude>()
@@ -210,21 +213,15 @@ fn relay(domain: &str, stop: &AtomicBool) -> Result<u64, String> {
         .subscriber_max_buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
         .max_publishers(4)
         .open_or_create()
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(Error::source)?;
     let event = node
         .service_builder(&name)
         .event()
         .max_notifiers(4)
         .open_or_create()
-        .map_err(|e| format!("{e:?}"))?;
-    let publisher = mirror
-        .publisher_builder()
-        .create()
-        .map_err(|e| format!("{e:?}"))?;
-    let notifier = event
-        .notifier_builder()
-        .create()
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(Error::source)?;
+    let publisher = mirror.publisher_builder().create().map_err(Error::source)?;
+    let notifier = event.notifier_builder().create().map_err(Error::source)?;
     let mut n = 0;
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_micros(20));
@@ -243,11 +240,11 @@ fn relay(domain: &str, stop: &AtomicBool) -> Result<u64, String> {
     Ok(n)
 }
 
-fn write(p: &Path, text: &str) -> Result<(), String> {
+fn write(p: &Path, text: &str) -> Result<(), Error> {
     if let Some(d) = p.parent() {
-        std::fs::create_dir_all(d).map_err(|e| e.to_string())?;
+        std::fs::create_dir_all(d).map_err(Error::creating(d))?;
     }
-    std::fs::write(p, text).map_err(|e| format!("{}: {e}", p.display()))
+    std::fs::write(p, text).map_err(Error::writing(p))
 }
 
 /// A tunnel in `domain`, in a directory of its own whose `config/iceoryx2.toml` names the
@@ -258,13 +255,14 @@ fn tunnel(
     domain: &str,
     zenoh: Value,
     wake: &[String],
-) -> Result<Kid, String> {
+) -> Result<Kid, Error> {
     write(
         &dir.join("config/iceoryx2.toml"),
-        &margbus_msg::iceoryx2_toml(domain).map_err(|e| e.to_string())?,
+        &margbus_msg::iceoryx2_toml(domain)?,
     )?;
     write(&dir.join("zenoh.json5"), &zenoh.to_string())?;
-    let log = std::fs::File::create(dir.join("tunnel.log")).map_err(|e| e.to_string())?;
+    let log_path = dir.join("tunnel.log");
+    let log = std::fs::File::create(&log_path).map_err(Error::creating(&log_path))?;
     let mut c = Command::new(exe);
     c.current_dir(dir)
         .env("IOX2_LOG_LEVEL", "Info")
@@ -275,16 +273,16 @@ fn tunnel(
     Kid::start(&format!("{TUNNEL} ({domain})"), c, false, Stdio::from(log))
 }
 
-pub fn run(o: &Opts) -> Result<Value, String> {
+pub fn run(o: &Opts) -> Result<Value, Error> {
     let tunnel_bin = tunnel_exe()?;
     let pid = std::process::id();
     let (board, ground_m, ground_t) = (format!("bb{pid}"), format!("bm{pid}"), format!("bt{pid}"));
     let _ = std::fs::remove_dir_all(&o.out);
-    std::fs::create_dir_all(&o.out).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&o.out).map_err(Error::creating(&o.out))?;
     // set on every way out, so no receiver or relay thread still holds a node when the
     // domains are cleaned
     let stop = Arc::new(AtomicBool::new(false));
-    let result = (|| -> Result<Value, String> {
+    let result = (|| -> Result<Value, Error> {
         let dir = |d: &str| o.out.join(d).display().to_string();
         let est = {
             let mut c = Command::new(sibling("margbus-estimator")?);
@@ -376,14 +374,15 @@ pub fn run(o: &Opts) -> Result<Value, String> {
             .map(|(k, c0)| ((proc_cpu_ns(k.pid()) - c0) as f64 / wall * 1000.0).round() / 10.0)
             .collect();
         stop.store(true, Ordering::Relaxed);
-        let seen_m = rx_m.join().map_err(|_| "receiver panicked")??;
-        let seen_t = rx_t.join().map_err(|_| "receiver panicked")??;
-        let relayed = relay_t.join().map_err(|_| "relay panicked")??;
+        let panicked = |_| Error::unfinished("a receiver or relay thread panicked");
+        let seen_m = rx_m.join().map_err(panicked)??;
+        let seen_t = rx_t.join().map_err(panicked)??;
+        let relayed = relay_t.join().map_err(panicked)??;
         for k in [t_ground, t_board, m_ground, m_board, est] {
             k.stop()?;
         }
         use margbus_runtime::summary::{Estimator, Summary};
-        let est = Estimator::read(&o.out.join("board"), "afcf-plus").map_err(|e| e.to_string())?;
+        let est = Estimator::read(&o.out.join("board"), "afcf-plus")?;
         // every attitude, the stale republications after the ingest stopped included
         let published = est.attitudes_published + est.stale_published;
         let row = |engine: &str, s: &Seen, published: u64, cpu_board: f64, cpu_ground: f64| {
@@ -399,14 +398,13 @@ pub fn run(o: &Opts) -> Result<Value, String> {
                 "cpu_pct": {"board": cpu_board, "ground": cpu_ground},
             })
         };
-        seen_m
-            .latency
-            .write_hgrm(&o.out.join("margbus_bridge.hgrm"))
-            .map_err(|e| e.to_string())?;
-        seen_t
-            .latency
-            .write_hgrm(&o.out.join("iceoryx2_tunnel.hgrm"))
-            .map_err(|e| e.to_string())?;
+        for (st, file) in [
+            (&seen_m.latency, "margbus_bridge.hgrm"),
+            (&seen_t.latency, "iceoryx2_tunnel.hgrm"),
+        ] {
+            let p = o.out.join(file);
+            st.write_hgrm(&p).map_err(Error::writing(p))?;
+        }
         Ok(json!({
             "seconds": o.seconds,
             "tunnel_wake": o.tunnel_wake,
@@ -430,7 +428,8 @@ pub fn run(o: &Opts) -> Result<Value, String> {
         }
     }
     let r = result?;
-    write_json(&o.out.join("results.json"), &r).map_err(|e| e.to_string())?;
+    let p = o.out.join("results.json");
+    write_json(&p, &r).map_err(Error::writing(p))?;
     Ok(r)
 }
 
@@ -509,19 +508,19 @@ const LOAD_STAGES: [(&str, &str); 4] = [
     ("end_to_end", "end to end"),
 ];
 
-fn clients_python() -> Result<PathBuf, String> {
+fn clients_python() -> Result<PathBuf, Error> {
     let setup = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/clients/setup.sh");
     let o = Command::new(&setup)
         .stderr(Stdio::inherit())
         .output()
-        .map_err(|e| format!("{}: {e}", setup.display()))?;
+        .map_err(Error::reading(&setup))?;
     if !o.status.success() {
-        return Err(format!("{} failed", setup.display()));
+        return Err(Error::unfinished(format!("{} failed", setup.display())));
     }
     Ok(PathBuf::from(String::from_utf8_lossy(&o.stdout).trim()))
 }
 
-fn one_demo(dir: &Path, seconds: f64, network: bool, python: &Path) -> Result<Value, String> {
+fn one_demo(dir: &Path, seconds: f64, network: bool, python: &Path) -> Result<Value, Error> {
     let margbus = sibling("margbus")?;
     let _ = std::fs::remove_dir_all(dir);
     let domain = format!(
@@ -550,7 +549,7 @@ fn one_demo(dir: &Path, seconds: f64, network: bool, python: &Path) -> Result<Va
     .arg("--out")
     .arg(dir);
     let clients_dir = dir.with_extension("clients");
-    std::fs::create_dir_all(&clients_dir).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&clients_dir).map_err(Error::creating(&clients_dir))?;
     let (zp, wp, mp) = (free_port()?, free_port()?, free_port()?);
     if network {
         c.args(["--bridge", &format!("tcp/127.0.0.1:{zp}")])
@@ -558,7 +557,7 @@ fn one_demo(dir: &Path, seconds: f64, network: bool, python: &Path) -> Result<Va
             .args(["--mavlink", &format!("udpout:127.0.0.1:{mp}")]);
     }
     let demo = Kid::start("margbus demo", c, false, Stdio::null())?;
-    let clients = |script: &str, args: Vec<String>| -> Result<Kid, String> {
+    let clients = |script: &str, args: Vec<String>| -> Result<Kid, Error> {
         let mut c = Command::new(python);
         c.arg(
             PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -609,7 +608,7 @@ fn one_demo(dir: &Path, seconds: f64, network: bool, python: &Path) -> Result<Va
     for k in kids {
         k.stop()?;
     }
-    demo_done.map_err(|e| e.to_string())?;
+    demo_done?;
     let lines = |f: &str| {
         std::fs::read_to_string(clients_dir.join(f))
             .map(|t| t.lines().count())
@@ -622,10 +621,10 @@ fn one_demo(dir: &Path, seconds: f64, network: bool, python: &Path) -> Result<Va
     }))
 }
 
-pub fn network_load(o: &LoadOpts) -> Result<Value, String> {
+pub fn network_load(o: &LoadOpts) -> Result<Value, Error> {
     let python = clients_python()?;
     let _ = std::fs::remove_dir_all(&o.out);
-    std::fs::create_dir_all(&o.out).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&o.out).map_err(Error::creating(&o.out))?;
     let mut merged: Vec<[Stage; 2]> = LOAD_STAGES
         .iter()
         .map(|(_, n)| [Stage::new(n), Stage::new(n)])
@@ -637,8 +636,8 @@ pub fn network_load(o: &LoadOpts) -> Result<Value, String> {
             let clients = one_demo(&dir, o.seconds, network, &python)?;
             let mut row = json!({"round": r, "network": network, "clients": clients});
             for (k, (file, _)) in LOAD_STAGES.iter().enumerate() {
-                let s = Stage::read_counts("stage", &dir.join(format!("{file}.counts")))
-                    .map_err(|e| e.to_string())?;
+                let p = dir.join(format!("{file}.counts"));
+                let s = Stage::read_counts("stage", &p).map_err(Error::reading(p))?;
                 row[file] = json!({"p50": s.quantile(0.5), "p99": s.quantile(0.99)});
                 merged[k][i].merge(&s);
             }
@@ -654,7 +653,8 @@ pub fn network_load(o: &LoadOpts) -> Result<Value, String> {
         })
         .collect();
     let r = json!({"seconds_per_run": o.seconds, "rounds": o.rounds, "stages": stages, "runs": per_round});
-    write_json(&o.out.join("results.json"), &r).map_err(|e| e.to_string())?;
+    let p = o.out.join("results.json");
+    write_json(&p, &r).map_err(Error::writing(p))?;
     Ok(r)
 }
 

@@ -8,6 +8,7 @@
 //! rest, 2, 5 and 10 s into the motion, and reset every 4 s. VQF (`vqf-rs`, defaults) runs
 //! on the same crops and is the yardstick.
 
+use crate::Error;
 use crate::{accuracy, eval};
 use margbus_filters::plus::{AfcfPlus, Params};
 use margbus_filters::AttitudeFilter;
@@ -84,7 +85,7 @@ pub struct Run {
 pub type Table = Vec<Vec<Run>>;
 
 /// The 15 trials in `dir`, in [`ORDER`]'s order.
-pub fn load_trials(dir: &std::path::Path) -> Result<Vec<Recording>, String> {
+pub fn load_trials(dir: &std::path::Path) -> Result<Vec<Recording>, Error> {
     let paths = accuracy::recordings(dir, &[])?;
     ORDER
         .iter()
@@ -95,8 +96,8 @@ pub fn load_trials(dir: &std::path::Path) -> Result<Vec<Recording>, String> {
                     p.file_name()
                         .is_some_and(|f| f.to_string_lossy().starts_with(&format!("{n}_")))
                 })
-                .ok_or_else(|| format!("trial {n}_ is not in {}", dir.display()))?;
-            margbus_publisher::read_recording(p).map_err(|e| e.to_string())
+                .ok_or_else(|| Error::content(dir, format!("trial {n}_ is not there")))?;
+            margbus_publisher::read_recording(p).map_err(Error::source)
         })
         .collect()
 }

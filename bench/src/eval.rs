@@ -8,6 +8,7 @@
 //! report then says how long the heading and the inclination took to converge after the
 //! filter's first sample, and the error at 1, 2, 5 and 10 s.
 
+use crate::Error;
 use margbus_filters::math::DEG;
 use margbus_filters::metrics::{broad_errors, convergence_time, ned_to_enu, Rms};
 use margbus_filters::{AttitudeFilter, Flags, Quat};
@@ -82,9 +83,13 @@ impl Start {
     }
 
     /// Checks the values and that the two crops are not both given.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Error> {
         if self.at_s.is_some() && self.after_motion_s.is_some() {
-            return Err("--start-at and --start-after-motion exclude each other".into());
+            return Err(Error::value(
+                "--start-at",
+                "",
+                "--start-at and --start-after-motion exclude each other",
+            ));
         }
         for (v, name) in [
             (self.at_s, "--start-at"),
@@ -92,24 +97,28 @@ impl Start {
         ] {
             if let Some(v) = v {
                 if !(v.is_finite() && v >= 0.0) {
-                    return Err(format!("{name} {v}: must be a finite time >= 0 s"));
+                    return Err(Error::value(name, v, "must be a finite time >= 0 s"));
                 }
             }
         }
         if let Some(v) = self.restart_every_s {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("--restart-every {v}: must be a finite time > 0 s"));
+                return Err(Error::value(
+                    "--restart-every",
+                    v,
+                    "must be a finite time > 0 s",
+                ));
             }
         }
         if self.mag_every == Some(0) {
-            return Err("--mag-every 0: must be at least 1".into());
+            return Err(Error::value("--mag-every", 0, "must be at least 1"));
         }
         Ok(())
     }
 
     /// The recording as the filter sees it: cropped at the start time and re-zeroed. An
     /// error if the crop leaves fewer than two rows or the recording never moves with truth.
-    pub fn apply(&self, rec: &Recording) -> Result<Recording, String> {
+    pub fn apply(&self, rec: &Recording) -> Result<Recording, Error> {
         self.validate()?;
         let t0 = rec.rows.first().map_or(0.0, |r| r.t_s);
         let from = match (self.at_s, self.after_motion_s) {
@@ -120,10 +129,7 @@ impl Start {
                     .iter()
                     .find(|r| r.movement && r.q_sensor_to_enu.is_some())
                     .ok_or_else(|| {
-                        format!(
-                            "{}: no row with movement = 1 and ground truth",
-                            rec.path.display()
-                        )
+                        Error::content(&rec.path, "no row with movement = 1 and ground truth")
                     })?;
                 m.t_s + s
             }
@@ -132,11 +138,13 @@ impl Start {
         let k = rec.rows.partition_point(|r| r.t_s < from);
         let cropped = self.at_s.is_some() || self.after_motion_s.is_some();
         if cropped && rec.rows.len() - k < 2 {
-            return Err(format!(
-                "{}: the start at {:.3} s leaves fewer than two rows (the recording ends at {:.3} s)",
-                rec.path.display(),
-                from - t0,
-                rec.rows.last().map_or(0.0, |r| r.t_s - t0)
+            return Err(Error::content(
+                &rec.path,
+                format!(
+                    "the start at {:.3} s leaves fewer than two rows (the recording ends at {:.3} s)",
+                    from - t0,
+                    rec.rows.last().map_or(0.0, |r| r.t_s - t0)
+                ),
             ));
         }
         // no crop: the recording's own times
@@ -221,7 +229,7 @@ pub fn evaluate_from(
     filter: &mut dyn AttitudeFilter,
     rec: &Recording,
     start: &Start,
-) -> Result<(Report, Vec<Quat>, Recording), String> {
+) -> Result<(Report, Vec<Quat>, Recording), Error> {
     let cropped = start.apply(rec)?;
     let (r, q) = evaluate_restarting(filter, &cropped, start.restart_every_s);
     Ok((r, q, cropped))

@@ -9,6 +9,7 @@
 //! published) p50/p99, from the ingest's own histogram.
 
 use crate::latency::sibling;
+use crate::Error;
 use margbus_msg::Validator;
 use margbus_publisher::iio::device::Kind;
 use margbus_publisher::iio::fake::{FakeTree, Family, Writer};
@@ -21,16 +22,20 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Runs the benchmark; the JSON report (also written to `out/iio.json`).
-pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, String> {
+pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, Error> {
     if !(seconds > 0.0 && rate_hz > 0.0 && rate_hz <= 8000.0) {
-        return Err("--seconds must be > 0 and --rate-hz in (0, 8000]".into());
+        return Err(Error::value(
+            "--seconds and --rate-hz",
+            format!("{seconds} and {rate_hz}"),
+            "the time must be > 0 s and the rate in (0, 8000] Hz",
+        ));
     }
     use margbus_msg::iceoryx2::prelude::{set_log_level_from_env_or, LogLevel};
     set_log_level_from_env_or(LogLevel::Error);
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let tree = FakeTree::build(&out.join("tree"), Family::Icm42688)
-        .map_err(|e| format!("fake tree: {e}"))?;
-    tree.add_triggers().map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(Error::creating(out))?;
+    let root = out.join("tree");
+    let tree = FakeTree::build(&root, Family::Icm42688).map_err(Error::creating(&root))?;
+    tree.add_triggers().map_err(Error::creating(&root))?;
     let domain = format!("bench_iio_{}", std::process::id());
     let summary = out.join("ingest.json");
     let mut args = vec![
@@ -43,23 +48,25 @@ pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, String> {
     ];
     args.extend(tree.ingest_args());
     args.extend(["--rate-hz".into(), format!("{rate_hz}")]);
-    let node = margbus_msg::node(&domain, "bench-iio").map_err(|e| e.to_string())?;
-    let topic = margbus_msg::open_marg(&node).map_err(|e| e.to_string())?;
-    let sub = topic.subscriber().map_err(|e| e.to_string())?;
-    let mut child = Command::new(sibling("margbus-ingest")?)
+    let node = margbus_msg::node(&domain, "bench-iio")?;
+    let topic = margbus_msg::open_marg(&node)?;
+    let sub = topic.subscriber()?;
+    let ingest = sibling("margbus-ingest")?;
+    let mut child = Command::new(&ingest)
         .args(&args)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
-        .map_err(|e| format!("margbus-ingest: {e}"))?;
+        .map_err(Error::reading(&ingest))?;
     let result = (|| {
-        let mut w = Writer::open(&tree, Duration::from_secs(10)).map_err(|e| e.to_string())?;
+        let mut w = Writer::open(&tree, Duration::from_secs(10)).map_err(Error::writing(&root))?;
+        let fifo = root.clone();
         let stop = Arc::new(AtomicBool::new(false));
         let n_scans = (seconds * rate_hz).round() as u64;
         let period = (1e9 / rate_hz).round() as u64;
         let (ia, ig, im) = (0, 1, 2);
         let writer_stop = stop.clone();
-        let writer = std::thread::spawn(move || -> Result<(u64, u64, Writer), String> {
+        let writer = std::thread::spawn(move || -> Result<(u64, u64, Writer), Error> {
             let a = [0, 0, 2048]; // ~1 g on z at ±16 g
             let g = [3, -2, 1];
             let m = [130, -20, 300];
@@ -73,13 +80,13 @@ pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, String> {
                 let t = now_ns() as i64;
                 if k % (rate_hz / 100.0).round().max(1.0) as u64 == 0 {
                     let s = w.scan(im, &[(Kind::Magn, m)], t);
-                    w.write(im, &s).map_err(|e| e.to_string())?;
+                    w.write(im, &s).map_err(Error::writing(&fifo))?;
                     magn += 1;
                 }
                 let s = w.scan(ia, &[(Kind::Accel, a)], t);
-                w.write(ia, &s).map_err(|e| e.to_string())?;
+                w.write(ia, &s).map_err(Error::writing(&fifo))?;
                 let s = w.scan(ig, &[(Kind::AnglVel, g)], t);
-                w.write(ig, &s).map_err(|e| e.to_string())?;
+                w.write(ig, &s).map_err(Error::writing(&fifo))?;
             }
             // the FIFOs stay open until the ingest has stopped: a closed one is an unplug
             Ok((n_scans, magn, w))
@@ -125,14 +132,14 @@ pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, String> {
         }
         let (written, magn, w) = writer
             .join()
-            .map_err(|_| "the writer thread panicked".to_string())??;
-        Ok::<_, String>((
+            .map_err(|_| Error::unfinished("the writer thread panicked"))??;
+        Ok::<_, Error>((
             written, magn, received, v.gaps, duplicates, no_accel, with_field, w,
         ))
     })();
     // SAFETY: signalling our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    let status = child.wait().map_err(|e| e.to_string())?;
+    let status = child.wait().map_err(Error::reading(&ingest))?;
     let result = result.map(|(a, b, c, d, e, f, g, w)| {
         drop(w);
         (a, b, c, d, e, f, g)
@@ -148,10 +155,12 @@ pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, String> {
     let _ = margbus_runtime::cleanup_domain(&domain);
     let (written, magn, received, gaps, duplicates, no_accel, with_field) = result?;
     if !status.success() {
-        return Err(format!("margbus-ingest exited with {status}: {err}"));
+        return Err(Error::unfinished(format!(
+            "margbus-ingest exited with {status}: {err}"
+        )));
     }
     use margbus_runtime::summary::{Ingest, Summary};
-    let s = Ingest::read_file(&summary).map_err(|e| e.to_string())?;
+    let s = Ingest::read_file(&summary)?;
     let lat = s.latency_ns.get("iio_timestamp_to_publish");
     let us = |f: fn(&margbus_runtime::summary::Latency) -> u64| lat.map(|l| f(l) as f64 / 1e3);
     let report = json!({
@@ -173,11 +182,8 @@ pub fn run(seconds: f64, rate_hz: f64, out: &Path) -> Result<Value, String> {
         },
         "ingest": s,
     });
-    std::fs::write(
-        out.join("iio.json"),
-        serde_json::to_string_pretty(&report).unwrap_or_default(),
-    )
-    .map_err(|e| e.to_string())?;
+    let p = out.join("iio.json");
+    margbus_runtime::stats::write_json(&p, &report).map_err(Error::writing(&p))?;
     let _ = std::fs::remove_dir_all(out.join("tree"));
     Ok(report)
 }

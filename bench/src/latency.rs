@@ -8,6 +8,7 @@
 //! Every figure is measured in this run; ratios are taken between runs of this one command
 //! because the shared 2-core VM's absolute times drift from minute to minute.
 
+use crate::Error;
 use margbus_estimator::Processor;
 use margbus_msg::{Attitude, MargSample};
 use margbus_publisher::sim::{Scenario, SimConfig, Simulator};
@@ -117,29 +118,34 @@ fn cpu_busy(a: &[(u64, u64)], b: &[(u64, u64)]) -> Vec<f64> {
 // ---------------------------------------------------------------- child processes
 
 /// The workspace binary `name` beside this executable (`target/<profile>/`).
-pub(crate) fn sibling(name: &str) -> Result<PathBuf, String> {
-    let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable: {e}"))?;
+pub(crate) fn sibling(name: &str) -> Result<PathBuf, Error> {
+    let exe = std::env::current_exe().map_err(Error::reading("/proc/self/exe"))?;
     let p = exe.with_file_name(name);
     if p.exists() {
         Ok(p)
     } else {
-        Err(format!(
+        Err(Error::unfinished(format!(
             "{} not found beside {}: build it first (`cargo build --release --workspace`)",
             p.display(),
             exe.display()
-        ))
+        )))
     }
 }
 
+/// Writes `st`'s histogram to `path`.
+fn hgrm(st: &Stage, path: PathBuf) -> Result<(), Error> {
+    st.write_hgrm(&path).map_err(Error::writing(path))
+}
+
 /// Waits up to `limit` for a child to end by itself, successfully.
-fn finish(mut child: Child, limit: Duration) -> Result<(), String> {
-    child.finish(limit).map_err(|e| e.to_string())
+fn finish(mut child: Child, limit: Duration) -> Result<(), Error> {
+    Ok(child.finish(limit)?)
 }
 
 /// A JSON file, or why not.
-pub(crate) fn read_json(p: &Path) -> Result<Value, String> {
-    let t = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-    serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
+pub(crate) fn read_json(p: &Path) -> Result<Value, Error> {
+    let t = std::fs::read_to_string(p).map_err(Error::reading(p))?;
+    serde_json::from_str(&t).map_err(|e| Error::content(p, e))
 }
 
 /// The ingest's or estimator's RT flags for a child process.
@@ -161,7 +167,7 @@ pub fn floor(
     rate_hz: f64,
     rt: margbus_runtime::rt::Request,
     out: &Path,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     let granted = margbus_runtime::rt::setup("margbus-bench floor", rt);
     let period = (1e9 / rate_hz) as u64;
     let mut late = Stage::new("timer wake lateness");
@@ -178,16 +184,16 @@ pub fn floor(
         }
         next += period;
     }
-    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
-    late.write_hgrm(&out.join("timer_wake_lateness.hgrm"))
-        .map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(Error::creating(out))?;
+    hgrm(&late, out.join("timer_wake_lateness.hgrm"))?;
     let v = json!({
         "process": "floor",
         "deadline_misses": misses,
         "realtime": granted,
         "latency_ns": { "timer_wake_lateness": late.summary() },
     });
-    write_json(&out.join("floor.json"), &v).map_err(|e| e.to_string())
+    let p = out.join("floor.json");
+    write_json(&p, &v).map_err(Error::writing(p))
 }
 
 // ---------------------------------------------------------------- the socket transport
@@ -214,12 +220,11 @@ pub fn sock_ingest(
     rate_hz: f64,
     rt: margbus_runtime::rt::Request,
     out: &Path,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     let granted = margbus_runtime::rt::setup("margbus-bench sock-ingest", rt);
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
-    let tx = UnixDatagram::unbound().map_err(|e| e.to_string())?;
-    tx.connect(socket)
-        .map_err(|e| format!("cannot connect to {}: {e}", socket.display()))?;
+    let tx = UnixDatagram::unbound().map_err(Error::creating(socket))?;
+    tx.connect(socket).map_err(Error::writing(socket))?;
     let mut sim = Simulator::new(SimConfig {
         rate_hz,
         scenario: Scenario::Swing,
@@ -253,9 +258,8 @@ pub fn sock_ingest(
         published += 1;
     }
     let _ = tx.send(&[]);
-    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
-    late.write_hgrm(&out.join("ingest_deadline_to_publish.hgrm"))
-        .map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(Error::creating(out))?;
+    hgrm(&late, out.join("ingest_deadline_to_publish.hgrm"))?;
     summary::Ingest {
         source: "sim".into(),
         samples_published: published,
@@ -267,7 +271,7 @@ pub fn sock_ingest(
         ..Default::default()
     }
     .write(out, "")
-    .map_err(|e| e.to_string())
+    .map_err(Error::from)
 }
 
 /// `margbus-bench sock-estimator`: blocks on `listen`, runs AFCF on each sample (the same
@@ -277,17 +281,15 @@ pub fn sock_estimator(
     forward: &Path,
     rt: margbus_runtime::rt::Request,
     out: &Path,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     let granted = margbus_runtime::rt::setup("margbus-bench sock-estimator", rt);
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let _ = std::fs::remove_file(listen);
-    let rx =
-        UnixDatagram::bind(listen).map_err(|e| format!("cannot bind {}: {e}", listen.display()))?;
+    let rx = UnixDatagram::bind(listen).map_err(Error::creating(listen))?;
     rx.set_read_timeout(Some(Duration::from_secs(10)))
-        .map_err(|e| e.to_string())?;
-    let tx = UnixDatagram::unbound().map_err(|e| e.to_string())?;
-    tx.connect(forward)
-        .map_err(|e| format!("cannot connect to {}: {e}", forward.display()))?;
+        .map_err(Error::creating(listen))?;
+    let tx = UnixDatagram::unbound().map_err(Error::creating(forward))?;
+    tx.connect(forward).map_err(Error::writing(forward))?;
     // the estimator's default filter, as in the iceoryx2 runs
     let kind = margbus_estimator::FilterKind::default();
     let mut proc = Processor::new(kind.build(), &format!("{}-sock", kind.name()));
@@ -302,7 +304,11 @@ pub fn sock_estimator(
     loop {
         let n = match rx.recv(&mut buf) {
             Ok(n) => n,
-            Err(e) => return Err(format!("no sample for 10 s ({e}); the ingest died?")),
+            Err(e) => {
+                return Err(Error::unfinished(format!(
+                    "no sample for 10 s ({e}); the ingest died?"
+                )))
+            }
         };
         let t_recv = now_ns();
         if n == 0 {
@@ -332,11 +338,10 @@ pub fn sock_estimator(
         sample_to_pub.record(t_pub.saturating_sub(s.t_sample_ns));
     }
     let _ = tx.send(&[]);
-    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(Error::creating(out))?;
     let stages = [&hop, &compute, &to_pub, &sample_to_pub];
     for st in stages {
-        st.write_hgrm(&out.join(format!("{}_{}.hgrm", kind.name(), st.key())))
-            .map_err(|e| e.to_string())?;
+        hgrm(st, out.join(format!("{}_{}.hgrm", kind.name(), st.key())))?;
     }
     summary::Estimator {
         name: kind.name().into(),
@@ -353,7 +358,7 @@ pub fn sock_estimator(
         ..Default::default()
     }
     .write(out, kind.name())
-    .map_err(|e| e.to_string())
+    .map_err(Error::from)
 }
 
 /// `margbus-bench sock-consumer`: the controller's receive side over a socket.
@@ -361,14 +366,13 @@ pub fn sock_consumer(
     listen: &Path,
     rt: margbus_runtime::rt::Request,
     out: &Path,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     margbus_runtime::rt::setup("margbus-bench sock-consumer", rt);
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let _ = std::fs::remove_file(listen);
-    let rx =
-        UnixDatagram::bind(listen).map_err(|e| format!("cannot bind {}: {e}", listen.display()))?;
+    let rx = UnixDatagram::bind(listen).map_err(Error::creating(listen))?;
     rx.set_read_timeout(Some(Duration::from_secs(10)))
-        .map_err(|e| e.to_string())?;
+        .map_err(Error::creating(listen))?;
     let mut hop = Stage::new("attitude publish -> controller");
     let mut e2e = Stage::new("end to end");
     let (mut received, mut gaps, mut malformed) = (0u64, 0u64, 0u64);
@@ -376,9 +380,9 @@ pub fn sock_consumer(
     margbus_runtime::node::ready();
     let mut buf = [0u8; 512];
     loop {
-        let n = rx
-            .recv(&mut buf)
-            .map_err(|e| format!("no attitude for 10 s ({e}); the estimator died?"))?;
+        let n = rx.recv(&mut buf).map_err(|e| {
+            Error::unfinished(format!("no attitude for 10 s ({e}); the estimator died?"))
+        })?;
         let t = now_ns();
         if n == 0 {
             break;
@@ -395,10 +399,9 @@ pub fn sock_consumer(
         hop.record(t.saturating_sub(a.t_publish_ns));
         e2e.record(t.saturating_sub(a.t_sample_ns));
     }
-    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(Error::creating(out))?;
     for st in [&hop, &e2e] {
-        st.write_hgrm(&out.join(format!("{}.hgrm", st.key())))
-            .map_err(|e| e.to_string())?;
+        hgrm(st, out.join(format!("{}.hgrm", st.key())))?;
     }
     summary::Controller {
         attitudes_received: received,
@@ -410,7 +413,7 @@ pub fn sock_consumer(
         ..Default::default()
     }
     .write(out, "")
-    .map_err(|e| e.to_string())
+    .map_err(Error::from)
 }
 
 // ---------------------------------------------------------------- the harness
@@ -423,13 +426,11 @@ struct Run {
 }
 
 impl Run {
-    fn read(dir: &Path) -> Result<Run, String> {
-        let e = |e: summary::SummaryError| e.to_string();
+    fn read(dir: &Path) -> Result<Run, Error> {
         Ok(Run {
-            ingest: summary::Ingest::read(dir, "").map_err(e)?,
-            est: summary::Estimator::read(dir, margbus_estimator::FilterKind::default().name())
-                .map_err(e)?,
-            ctl: summary::Controller::read(dir, "").map_err(e)?,
+            ingest: summary::Ingest::read(dir, "")?,
+            est: summary::Estimator::read(dir, margbus_estimator::FilterKind::default().name())?,
+            ctl: summary::Controller::read(dir, "")?,
         })
     }
 
@@ -451,7 +452,7 @@ impl Run {
     }
 }
 
-fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, String> {
+fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, Error> {
     let dir = o.out.join(rel);
     let mut c = Command::new(exe);
     c.arg("floor")
@@ -461,8 +462,7 @@ fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, Str
         .arg("--out")
         .arg(&dir);
     let t0 = cpu_times();
-    let child =
-        Child::spawn("the floor probe", c.stdout(Stdio::null())).map_err(|e| e.to_string())?;
+    let child = Child::spawn("the floor probe", c.stdout(Stdio::null()))?;
     finish(child, Duration::from_secs_f64(seconds + 30.0))?;
     let busy = cpu_busy(&t0, &cpu_times());
     let v = read_json(&dir.join("floor.json"))?;
@@ -477,7 +477,7 @@ fn run_floor(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, Str
     }))
 }
 
-fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, String> {
+fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, Error> {
     let margbus = sibling("margbus")?;
     let dir = o.out.join(rel);
     let _ = std::fs::remove_dir_all(&dir);
@@ -512,10 +512,10 @@ fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, 
     }
     let t0 = cpu_times();
     let what = format!("margbus demo --mode {mode}");
-    let child = Child::spawn(&what, c.stdout(Stdio::null())).map_err(|e| e.to_string())?;
+    let child = Child::spawn(&what, c.stdout(Stdio::null()))?;
     finish(child, Duration::from_secs_f64(seconds + 60.0))?;
     let busy = cpu_busy(&t0, &cpu_times());
-    let summary = summary::Demo::read(&dir, "").map_err(|e| e.to_string())?;
+    let summary = summary::Demo::read(&dir, "")?;
     let r = Run::read(&dir)?;
     Ok(json!({
         "transport": "iceoryx2",
@@ -538,14 +538,14 @@ fn run_iceoryx2(o: &Opts, mode: &str, seconds: f64, rel: &str) -> Result<Value, 
     }))
 }
 
-fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, String> {
+fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, Error> {
     let dir = o.out.join(rel);
     let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&dir).map_err(Error::creating(&dir))?;
     let sock_dir = std::env::temp_dir().join(format!("margbus-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&sock_dir).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&sock_dir).map_err(Error::creating(&sock_dir))?;
     let (marg, att) = (sock_dir.join("marg.sock"), sock_dir.join("att.sock"));
-    let spawn = |args: Vec<String>, what: &str| -> Result<Child, String> {
+    let spawn = |args: Vec<String>, what: &str| -> Result<Child, Error> {
         let limit = Duration::from_secs(10);
         Child::start(
             what,
@@ -554,7 +554,7 @@ fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, St
             limit,
             &|| false,
         )
-        .map_err(|e| e.to_string())
+        .map_err(Error::from)
     };
     let s = |v: &Path| v.display().to_string();
     let t0 = cpu_times();
@@ -632,14 +632,14 @@ fn run_socket(o: &Opts, exe: &Path, seconds: f64, rel: &str) -> Result<Value, St
 
 /// Asks for a CPU wake-up latency of 0 (PM QoS, /dev/cpu_dma_latency), as cyclictest
 /// does; the request lasts while the returned file is open.
-fn hold_pm_qos() -> Result<std::fs::File, String> {
+fn hold_pm_qos() -> Result<std::fs::File, Error> {
     use std::io::Write;
     let mut f = std::fs::OpenOptions::new()
         .write(true)
         .open("/dev/cpu_dma_latency")
-        .map_err(|e| format!("--pm-qos: cannot open /dev/cpu_dma_latency: {e} (root?)"))?;
+        .map_err(Error::writing("/dev/cpu_dma_latency (--pm-qos: root?)"))?;
     f.write_all(&0i32.to_ne_bytes())
-        .map_err(|e| format!("--pm-qos: cannot write /dev/cpu_dma_latency: {e}"))?;
+        .map_err(Error::writing("/dev/cpu_dma_latency (--pm-qos)"))?;
     Ok(f)
 }
 
@@ -652,12 +652,12 @@ fn stage_key(stem: &str) -> String {
 /// One run from its rounds: every stage merged exactly from the rounds' `.counts` files
 /// (and written as `.hgrm` into the run's own directory, for the plot), counts summed,
 /// CPU averaged.
-fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, String> {
+fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, Error> {
     let dir = out.join(kind);
     let mut merged: std::collections::BTreeMap<String, Stage> = Default::default();
     for r in &rounds {
         let rd = out.join(r["dir"].as_str().unwrap_or(""));
-        let entries = std::fs::read_dir(&rd).map_err(|e| format!("{}: {e}", rd.display()))?;
+        let entries = std::fs::read_dir(&rd).map_err(Error::reading(&rd))?;
         for e in entries.flatten() {
             let p = e.path();
             if p.extension().and_then(|x| x.to_str()) != Some("counts") {
@@ -668,7 +668,7 @@ fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, Str
                 .and_then(|x| x.to_str())
                 .unwrap_or("")
                 .to_string();
-            let st = Stage::read_counts("merged", &p).map_err(|e| e.to_string())?;
+            let st = Stage::read_counts("merged", &p).map_err(Error::reading(&p))?;
             merged
                 .entry(stem)
                 .or_insert_with(|| Stage::new("merged"))
@@ -677,8 +677,7 @@ fn merge_rounds(out: &Path, kind: &str, rounds: Vec<Value>) -> Result<Value, Str
     }
     let mut stages = Map::new();
     for (stem, st) in &merged {
-        st.write_hgrm(&dir.join(format!("{stem}.hgrm")))
-            .map_err(|e| e.to_string())?;
+        hgrm(st, dir.join(format!("{stem}.hgrm")))?;
         stages.insert(stage_key(stem), json!(st.summary()));
     }
     let first = &rounds[0];
@@ -889,20 +888,21 @@ pub fn table(results: &Value) -> String {
 
 /// Runs everything `o` asks for, writes `results.json`, `latency.png` and the `.hgrm` files
 /// into `o.out`, and returns the results.
-pub fn run(o: &Opts) -> Result<Value, String> {
+pub fn run(o: &Opts) -> Result<Value, Error> {
     if !(o.seconds > 0.0 && o.seconds.is_finite()) {
-        return Err(format!("--seconds {}: must be > 0", o.seconds));
+        return Err(Error::value("--seconds", o.seconds, "must be > 0"));
     }
     for m in &o.modes {
         if !["event", "timer", "poll", "hybrid"].contains(&m.as_str()) {
-            return Err(format!(
-                "--modes: `{m}` is not one of event, timer, poll, hybrid"
+            return Err(Error::value(
+                "--modes",
+                m,
+                "not one of event, timer, poll, hybrid",
             ));
         }
     }
-    std::fs::create_dir_all(&o.out)
-        .map_err(|e| format!("cannot create {}: {e}", o.out.display()))?;
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&o.out).map_err(Error::creating(&o.out))?;
+    let exe = std::env::current_exe().map_err(Error::reading("/proc/self/exe"))?;
     let _qos = if o.pm_qos { Some(hold_pm_qos()?) } else { None };
     let rounds = o.rounds.max(1);
     let seg = o.seconds / rounds as f64;
@@ -1010,7 +1010,8 @@ pub fn run(o: &Opts) -> Result<Value, String> {
             "hybrid CPU busy per core": "<= 25 %",
         },
     });
-    write_json(&o.out.join("results.json"), &results).map_err(|e| e.to_string())?;
+    let p = o.out.join("results.json");
+    write_json(&p, &results).map_err(Error::writing(p))?;
     if let Err(e) = crate::plot::percentile_plot(&o.out, &results, &o.out.join("latency.png")) {
         eprintln!("margbus-bench latency: no plot: {e}");
     }

@@ -16,6 +16,9 @@ pub mod soak;
 use std::path::PathBuf;
 
 pub use margbus_estimator::FilterKind;
+/// Every harness's error: margbus's own (it names the file, topic, option or process it is
+/// about), or a run that could not be finished and why.
+pub use margbus_runtime::Error;
 
 /// `../shared/data` beside the project root, or `MARGBUS_DATA`.
 pub fn data_dir() -> PathBuf {

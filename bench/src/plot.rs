@@ -2,6 +2,7 @@
 //! view, latency against `1/(1-percentile)` on log axes, one curve per stage and run, read
 //! back from the `.hgrm` files the processes wrote.
 
+use crate::Error;
 use plotters::prelude::*;
 use serde_json::Value;
 use std::path::Path;
@@ -23,7 +24,7 @@ pub fn read_hgrm(path: &Path) -> std::io::Result<Vec<(f64, f64)>> {
 }
 
 /// A font for the labels: DejaVu Sans from the system (Debian's fonts-dejavu-core).
-fn register_font() -> Result<(), String> {
+fn register_font() -> Result<(), Error> {
     for p in [
         "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
         "/usr/share/fonts/TTF/DejaVuSans.ttf",
@@ -31,14 +32,21 @@ fn register_font() -> Result<(), String> {
         if let Ok(b) = std::fs::read(p) {
             let b: &'static [u8] = Box::leak(b.into_boxed_slice());
             return plotters::style::register_font("sans-serif", FontStyle::Normal, b)
-                .map_err(|_| format!("{p} is not a usable font"));
+                .map_err(|_| Error::content(p, "not a usable font"));
         }
     }
-    Err("no DejaVuSans.ttf found (install fonts-dejavu-core)".into())
+    Err(Error::unfinished(
+        "no DejaVuSans.ttf found (install fonts-dejavu-core)",
+    ))
+}
+
+/// For `map_err`: drawing into `png` failed.
+fn drawing<E: std::fmt::Display>(png: &Path) -> impl Fn(E) -> Error + '_ {
+    move |e| Error::writing(png)(std::io::Error::other(e.to_string()))
 }
 
 /// Draws every run's hop, wake and end-to-end curves into `png`.
-pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), String> {
+pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), Error> {
     register_font()?;
     let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     for run in results["runs"].as_array().into_iter().flatten() {
@@ -79,7 +87,7 @@ pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), St
         }
     }
     if series.is_empty() {
-        return Err("no .hgrm files to plot".into());
+        return Err(Error::content(dir, "no .hgrm files to plot"));
     }
     let xmax = series
         .iter()
@@ -90,26 +98,26 @@ pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), St
         .flat_map(|(_, p)| p.iter().map(|q| q.1))
         .fold(1.0, f64::max);
     let root = BitMapBackend::new(png, (1400, 900)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE).map_err(drawing(png))?;
     let mut chart = ChartBuilder::on(&root)
         .caption("margbus latency by percentile (2 kHz)", ("sans-serif", 28))
         .margin(20)
         .x_label_area_size(50)
         .y_label_area_size(70)
         .build_cartesian_2d((1.0..xmax * 1.5).log_scale(), (0.1..ymax * 2.0).log_scale())
-        .map_err(|e| e.to_string())?;
+        .map_err(drawing(png))?;
     chart
         .configure_mesh()
         .x_desc("1/(1-percentile)   (10 = p90, 100 = p99, 1000 = p99.9)")
         .y_desc("latency, µs")
         .label_style(("sans-serif", 16))
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(drawing(png))?;
     for (i, (name, pts)) in series.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-            .map_err(|e| e.to_string())?
+            .map_err(drawing(png))?
             .label(name.clone())
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
@@ -122,6 +130,6 @@ pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), St
         .border_style(BLACK)
         .label_font(("sans-serif", 15))
         .draw()
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+        .map_err(drawing(png))?;
+    root.present().map_err(drawing(png))
 }

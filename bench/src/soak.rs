@@ -5,18 +5,19 @@
 //! logger runs as deployed (the flight log only, no CSV): the report has its bytes per hour
 //! and its CPU.
 
+use crate::Error;
 use margbus_runtime::summary::{self, Summary};
 use serde_json::{json, Value};
 use std::path::Path;
 use std::process::Command;
 
 /// Runs the soak; returns the report and whether the accounting closed.
-pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), String> {
+pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), Error> {
     let margbus = crate::latency::sibling("margbus")?;
     // an earlier soak's segments would be counted (and the logger would number on)
     for e in std::fs::read_dir(out).into_iter().flatten().flatten() {
         if e.path().extension().is_some_and(|x| x == "mcap") {
-            std::fs::remove_file(e.path()).map_err(|e| e.to_string())?;
+            std::fs::remove_file(e.path()).map_err(Error::writing(e.path()))?;
         }
     }
     let mut c = Command::new(&margbus);
@@ -29,22 +30,20 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
         c.arg("--restart").args(["--kill", &kills.join(",")]);
     }
     let t = std::time::Instant::now();
-    let o = c
-        .output()
-        .map_err(|e| format!("cannot start {}: {e}", margbus.display()))?;
+    let o = c.output().map_err(Error::reading(&margbus))?;
     if !o.status.success() {
-        return Err(format!(
+        return Err(Error::unfinished(format!(
             "margbus demo failed ({}): {}",
             o.status,
             String::from_utf8_lossy(&o.stderr)
-        ));
+        )));
     }
-    let s = summary::Demo::read(out, "").map_err(|e| e.to_string())?;
-    let logger = summary::Logger::read(out, "").map_err(|e| e.to_string())?;
+    let s = summary::Demo::read(out, "")?;
+    let logger = summary::Logger::read(out, "")?;
     let est = s
         .estimators
         .get(margbus_estimator::FilterKind::default().name())
-        .ok_or("the demo's summary has no default estimator")?;
+        .ok_or_else(|| Error::content(summary::Demo::path(out, ""), "no default estimator"))?;
     let published = s.samples_published;
     let attitudes = est.attitudes_published;
     let stale = est.stale_published;
@@ -52,10 +51,10 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
     let logger_rows = s.logger_rows;
     let crashes = s.restarts.len();
     let mut log_bytes = 0u64;
-    for e in std::fs::read_dir(out).map_err(|e| format!("{}: {e}", out.display()))? {
-        let p = e.map_err(|e| e.to_string())?.path();
+    for e in std::fs::read_dir(out).map_err(Error::reading(out))? {
+        let p = e.map_err(Error::reading(out))?.path();
         if p.extension().is_some_and(|x| x == "mcap") {
-            log_bytes += std::fs::metadata(&p).map_err(|e| e.to_string())?.len();
+            log_bytes += std::fs::metadata(&p).map_err(Error::reading(&p))?.len();
         }
     }
     let per_s = log_bytes as f64 / seconds;
@@ -99,10 +98,7 @@ pub fn run(seconds: f64, kills: &[String], out: &Path) -> Result<(Value, bool), 
         "accounting_closed": closed,
         "flight_log": flight_log,
     });
-    std::fs::write(
-        out.join("soak.json"),
-        serde_json::to_string_pretty(&report).expect("json") + "\n",
-    )
-    .map_err(|e| e.to_string())?;
+    let p = out.join("soak.json");
+    margbus_runtime::stats::write_json(&p, &report).map_err(Error::writing(&p))?;
     Ok((report, closed))
 }

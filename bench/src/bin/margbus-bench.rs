@@ -3,7 +3,7 @@
 //! `sock-*` subcommands are the processes `latency` starts.
 
 use clap::{Parser, Subcommand};
-use margbus_bench::{accuracy, data_dir, latency};
+use margbus_bench::{accuracy, data_dir, latency, Error};
 use margbus_runtime::rt::Request;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -196,11 +196,17 @@ enum Cmd {
 }
 
 /// `--cpus INGEST,ESTIMATOR[,CONTROLLER]` or `none`.
-fn parse_cpus(s: &str) -> Result<[Option<usize>; 3], String> {
+fn parse_cpus(s: &str) -> Result<[Option<usize>; 3], Error> {
     if s == "none" {
         return Ok([None; 3]);
     }
-    let err = || format!("--cpus `{s}`: expected INGEST,ESTIMATOR[,CONTROLLER] CPU ids or `none`");
+    let err = || {
+        Error::value(
+            "--cpus",
+            s,
+            "expected INGEST,ESTIMATOR[,CONTROLLER] CPU ids or `none`",
+        )
+    };
     let v: Vec<usize> = s
         .split(',')
         .map(|x| x.trim().parse::<usize>().map_err(|_| err()))
@@ -228,7 +234,11 @@ fn main() -> ExitCode {
             out,
         } => parse_cpus(&cpus).and_then(|[ingest_cpu, estimator_cpu, controller_cpu]| {
             if !(0..=99).contains(&rt_priority) {
-                return Err(format!("--rt-priority {rt_priority}: must be in 0..=99"));
+                return Err(Error::value(
+                    "--rt-priority",
+                    rt_priority,
+                    "must be in 0..=99",
+                ));
             }
             let o = latency::Opts {
                 seconds: if smoke { 3.0 } else { seconds },
@@ -268,7 +278,7 @@ fn main() -> ExitCode {
                             serde_json::to_string_pretty(&json).expect("json"),
                         )
                     })
-                    .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+                    .map_err(Error::writing(&out))?;
                 println!("{md}");
                 println!("cv.md and cv.json in {}", out.display());
                 Ok(())
@@ -303,7 +313,9 @@ fn main() -> ExitCode {
             if r["exactly_once"] == true {
                 Ok(())
             } else {
-                Err("not every scan was published exactly once".into())
+                Err(Error::unfinished(
+                    "not every scan was published exactly once",
+                ))
             }
         }),
         Cmd::Bridges {
@@ -354,8 +366,10 @@ fn main() -> ExitCode {
                 .and_then(|_| std::fs::write(out.join("drift.json"), json))
                 .and_then(|_| std::fs::write(out.join("drift.md"), &md));
             match (written, ok) {
-                (Err(e), _) => Err(format!("{}: {e}", out.display())),
-                (Ok(()), false) => Err("an error grew over the run (see the table)".into()),
+                (Err(e), _) => Err(Error::writing(&out)(e)),
+                (Ok(()), false) => Err(Error::unfinished(
+                    "an error grew over the run (see the table)",
+                )),
                 (Ok(()), true) => Ok(()),
             }
         }

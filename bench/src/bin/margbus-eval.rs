@@ -80,7 +80,7 @@ fn main() -> ExitCode {
     // the profile and the gain options are AFCF's (and FCF's) parameters
     let built = match FilterKind::named(&cli.filter) {
         Some(kind) if kind.entry().table == "afcf" => {
-            kind.build_with(&ap).map_err(|e| e.to_string())
+            kind.build_with(&ap).map_err(margbus_bench::Error::source)
         }
         Some(kind) => Ok(kind.build()),
         None => accuracy::build(&cli.filter, accuracy::period(&rec)),

@@ -54,7 +54,7 @@ fn a_crop_past_the_end_or_two_crops_at_once_are_refused_with_a_reason() {
         at_s: Some(1e4),
         ..Default::default()
     };
-    let e = late.apply(&rec).unwrap_err();
+    let e = late.apply(&rec).unwrap_err().to_string();
     assert!(
         e.contains("fewer than two rows") && e.contains("ends at"),
         "{e}"
@@ -65,7 +65,7 @@ fn a_crop_past_the_end_or_two_crops_at_once_are_refused_with_a_reason() {
         restart_every_s: None,
         mag_every: None,
     };
-    assert!(both.validate().unwrap_err().contains("exclude"));
+    assert!(both.validate().unwrap_err().to_string().contains("exclude"));
     for bad in [-1.0, f64::NAN] {
         assert!(eval::Start {
             restart_every_s: Some(bad),

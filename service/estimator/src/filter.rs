@@ -67,6 +67,8 @@ pub enum TableError {
     Value(ParamError),
 }
 
+impl std::error::Error for TableError {}
+
 impl std::fmt::Display for TableError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {

@@ -40,9 +40,17 @@ pub enum Error {
     /// The process's work ended before it was done: `why` (interrupted, timed out, and
     /// what was missing).
     Unfinished(String),
+    /// A child process could not start, did not get ready, failed or would not stop.
+    Child(crate::child::ChildError),
     /// The error of a layer below (a recording's reader, the flight log's), which names
     /// its file itself.
     Source(Box<dyn std::error::Error + Send + Sync>),
+}
+
+impl From<crate::child::ChildError> for Error {
+    fn from(e: crate::child::ChildError) -> Error {
+        Error::Child(e)
+    }
 }
 
 impl From<margbus_msg::OpenError> for Error {
@@ -71,6 +79,34 @@ impl Error {
             path: path.into(),
             why: why.to_string(),
         }
+    }
+
+    /// For `map_err`: reading `path` failed.
+    pub fn reading(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Error {
+        let path = path.into();
+        move |e| Error::file(path, Action::Read, e)
+    }
+
+    /// For `map_err`: writing `path` failed.
+    pub fn writing(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Error {
+        let path = path.into();
+        move |e| Error::file(path, Action::Write, e)
+    }
+
+    /// For `map_err`: creating `path` (a directory, a socket, a file) failed.
+    pub fn creating(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Error {
+        let path = path.into();
+        move |e| Error::file(path, Action::Create, e)
+    }
+
+    /// The work ended before it was done: `why`.
+    pub fn unfinished(why: impl ToString) -> Error {
+        Error::Unfinished(why.to_string())
+    }
+
+    /// A layer below's error, which names what it is about itself.
+    pub fn source(e: impl std::error::Error + Send + Sync + 'static) -> Error {
+        Error::Source(Box::new(e))
     }
 
     pub fn value(what: impl ToString, value: impl ToString, why: impl ToString) -> Error {
@@ -103,6 +139,7 @@ impl std::fmt::Display for Error {
             Error::Service(e) => write!(f, "{e}"),
             Error::Summary(e) => write!(f, "{e}"),
             Error::Unfinished(why) => write!(f, "{why}"),
+            Error::Child(e) => write!(f, "{e}"),
             Error::Source(e) => write!(f, "{e}"),
         }
     }
@@ -114,6 +151,7 @@ impl std::error::Error for Error {
             Error::File { error, .. } => Some(error),
             Error::Service(e) => Some(e),
             Error::Summary(e) => Some(e),
+            Error::Child(e) => Some(e),
             Error::Source(e) => Some(&**e),
             _ => None,
         }
