@@ -65,6 +65,23 @@ pub fn start(name: &str, args: &[&str]) -> Proc {
     start_cmd(name, c)
 }
 
+/// [`start`] with `--domain dom` first.
+pub fn start_on(dom: &str, name: &str, args: &[&str]) -> Proc {
+    let mut c = Command::new(bin(name));
+    c.args(["--domain", dom]).args(args);
+    start_cmd(name, c)
+}
+
+/// [`start_on`] with a command line, `name args…`, split at whitespace: the tests' paths
+/// have no spaces (a path that might goes through [`start_on`]).
+pub fn start_line(dom: &str, line: &str) -> Proc {
+    let mut words = line.split_whitespace();
+    let name = words
+        .next()
+        .expect("a command line starts with the executable's name");
+    start_on(dom, name, &words.collect::<Vec<_>>())
+}
+
 /// Runs a set-up script (relative to this crate) that installs what a test needs on first
 /// use and prints its path: this is how `cargo test` sets up a test's Python side (a pinned
 /// venv's python) and iceoryx2's tools.
@@ -101,18 +118,17 @@ pub fn plugin_script(script: &str) -> PathBuf {
         .join(script)
 }
 
-/// Starts a prepared command and waits for its `READY` line (15 s at most); its stderr is
-/// kept for [`Proc::stop`] and [`Proc::wait_clean`].
+/// How long a process may take to say `READY`: a guard against a hang, not a timing. A
+/// healthy start takes well under a second here, but under qemu-user, beside the other test
+/// thread's emulated processes, a logger once needed more than 15 s.
+pub const READY_LIMIT: Duration = Duration::from_secs(60);
+
+/// Starts a prepared command and waits for its `READY` line ([`READY_LIMIT`] at most); its
+/// stderr is kept for [`Proc::stop`] and [`Proc::wait_clean`].
 pub fn start_cmd(name: &str, mut c: Command) -> Proc {
     c.stderr(Stdio::piped());
-    let child = Child::start(
-        name,
-        &mut c,
-        AfterReady::Discard,
-        Duration::from_secs(15),
-        &|| false,
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let child = Child::start(name, &mut c, AfterReady::Discard, READY_LIMIT, &|| false)
+        .unwrap_or_else(|e| panic!("{e}"));
     Proc {
         name: name.into(),
         child,
@@ -150,23 +166,25 @@ impl Proc {
 /// A logger of the samples and afcf-plus's attitude, and an afcf-plus estimator (with
 /// `estimator_args` too), on `dom`, both writing into `out`.
 pub fn logger_and_afcf_plus(dom: &str, out: &str, estimator_args: &[&str]) -> (Proc, Proc) {
-    let logger = start(
-        "margbus-logger",
-        &[
-            "--csv",
-            "--domain",
-            dom,
-            "--attitude",
-            "afcf-plus",
-            "--out",
-            out,
-            "--no-mcap",
-        ],
-    );
-    let mut args = vec!["--domain", dom, "--filter", "afcf-plus", "--out", out];
-    args.extend(["--report-every-s", "0"]);
+    let logger_args = [
+        "--csv",
+        "--attitude",
+        "afcf-plus",
+        "--out",
+        out,
+        "--no-mcap",
+    ];
+    let logger = start_on(dom, "margbus-logger", &logger_args);
+    let mut args = vec![
+        "--filter",
+        "afcf-plus",
+        "--out",
+        out,
+        "--report-every-s",
+        "0",
+    ];
     args.extend(estimator_args);
-    (logger, start("margbus-estimator", &args))
+    (logger, start_on(dom, "margbus-estimator", &args))
 }
 
 /// The name of the estimator's default filter (its service, log and summary names).

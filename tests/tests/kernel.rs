@@ -300,11 +300,10 @@ fn afcf_plus_on_the_real_kernels_stream_equals_the_replay_of_its_samples() {
     let (dom, os) = (domain("kreplay"), out.to_str().unwrap().to_string());
     let _guard = DomainGuard(dom.clone());
     let (logger, est) = logger_and_afcf_plus(&dom, &os, &[]);
-    let replay = start(
+    let replay = start_on(
+        &dom,
         "margbus-ingest",
         &[
-            "--domain",
-            &dom,
             "--wait-subscribers",
             "2",
             "replay",

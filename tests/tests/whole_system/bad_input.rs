@@ -85,18 +85,12 @@ fn garbage(seq0: u64, t0: u64) -> Vec<MargSample> {
 #[test]
 fn garbage_samples_never_produce_a_bad_attitude_and_the_estimator_recovers() {
     let (dom, out) = (domain("bad"), scratch("bad"));
-    let est = start(
-        "margbus-estimator",
-        &[
-            "--domain",
-            &dom,
-            "--report-every-s",
-            "0",
-            "--out",
-            out.to_str().unwrap(),
-            "--input-timeout-ms",
-            "0",
-        ],
+    let est = start_line(
+        &dom,
+        &format!(
+            "margbus-estimator --report-every-s 0 --out {} --input-timeout-ms 0",
+            out.display()
+        ),
     );
     let node = margbus_msg::node(&dom, "bad-input-test").unwrap();
     let marg = margbus_msg::open_marg(&node).unwrap();

@@ -59,15 +59,12 @@ fn error_deg(row: &Row, truth: &HashMap<u64, Quat>) -> f64 {
 fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f64) {
     let (dom, out) = (domain(test), scratch(test));
     let o = out.to_str().unwrap();
-    let ctl = start(
-        "margbus-controller",
-        &["--domain", &dom, "--engage", "valid", "--out", o],
+    let ctl = start_line(
+        &dom,
+        &format!("margbus-controller --engage valid --out {o}"),
     );
-    let log = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o]);
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
+    let log = start_line(&dom, &format!("margbus-logger --csv --out {o}"));
+    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
     let mut args = vec!["--domain", &dom, "--wait-subscribers", "2"];
     args.push("--out");
     args.push(out.to_str().unwrap());
@@ -77,9 +74,9 @@ fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f
     est.kill9();
     sleep_ms(300);
     // the new estimator cleans up the dead one's node and reopens the services
-    let est2 = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0", "--out", o],
+    let est2 = start_line(
+        &dom,
+        &format!("margbus-estimator --report-every-s 0 --out {o}"),
     );
     sleep_ms(700);
     let ctl_err = ctl.stop();
@@ -149,23 +146,20 @@ fn a_restarted_estimator_is_within_6_degrees_at_its_first_sample_while_swinging(
 fn a_dead_ingest_is_flagged_stale_and_a_new_ingest_restarts_the_filter() {
     let (dom, out) = (domain("kingest"), scratch("kingest"));
     let o = out.to_str().unwrap();
-    let ctl = start(
-        "margbus-controller",
-        &["--domain", &dom, "--engage", "valid", "--out", o],
+    let ctl = start_line(
+        &dom,
+        &format!("margbus-controller --engage valid --out {o}"),
     );
-    let log = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o]);
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0", "--out", o],
+    let log = start_line(&dom, &format!("margbus-logger --csv --out {o}"));
+    let est = start_line(
+        &dom,
+        &format!("margbus-estimator --report-every-s 0 --out {o}"),
     );
-    let ingest = start(
-        "margbus-ingest",
-        &["--domain", &dom, "--wait-subscribers", "2", "sim"],
-    );
+    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 2 sim");
     sleep_ms(500);
     ingest.kill9();
     sleep_ms(300);
-    let ingest2 = start("margbus-ingest", &["--domain", &dom, "sim", "--seed", "7"]);
+    let ingest2 = start_line(&dom, "margbus-ingest sim --seed 7");
     sleep_ms(500);
     let ctl_err = ctl.stop();
     ingest2.stop();
@@ -216,27 +210,22 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
     let (dom, out) = (domain("kcons"), scratch("kcons"));
     let (out1, out2) = (out.join("1"), out.join("2"));
     let (o1, o2) = (out1.to_str().unwrap(), out2.to_str().unwrap());
-    let ctl = start(
-        "margbus-controller",
-        &["--domain", &dom, "--engage", "valid", "--out", o1],
+    let ctl = start_line(
+        &dom,
+        &format!("margbus-controller --engage valid --out {o1}"),
     );
-    let log = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o1]);
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0", "--out", o1],
+    let log = start_line(&dom, &format!("margbus-logger --csv --out {o1}"));
+    let est = start_line(
+        &dom,
+        &format!("margbus-estimator --report-every-s 0 --out {o1}"),
     );
     let ingest_json = out.join("ingest.json");
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--wait-subscribers",
-            "2",
-            "--out",
-            out.to_str().unwrap(),
-            "sim",
-        ],
+    let ingest = start_line(
+        &dom,
+        &format!(
+            "margbus-ingest --wait-subscribers 2 --out {} sim",
+            out.display()
+        ),
     );
     // killed mid-stream, once it has flushed a few hundred rows (by the file, not a fixed
     // time: under qemu-user 600 ms gave 461 rows, natively about 1100)
@@ -254,11 +243,11 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
     log.kill9();
     ctl.kill9();
     sleep_ms(200);
-    let ctl2 = start(
-        "margbus-controller",
-        &["--domain", &dom, "--engage", "valid", "--out", o2],
+    let ctl2 = start_line(
+        &dom,
+        &format!("margbus-controller --engage valid --out {o2}"),
     );
-    let log2 = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o2]);
+    let log2 = start_line(&dom, &format!("margbus-logger --csv --out {o2}"));
     sleep_ms(600);
     let ctl_err = ctl2.stop();
     ingest.stop();
@@ -289,27 +278,18 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
 #[test]
 fn a_logger_killed_at_random_moments_leaves_whole_lines() {
     let (dom, out) = (domain("ktorn"), scratch("ktorn"));
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
-    let ingest = start("margbus-ingest", &["--domain", &dom, "sim"]);
+    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
+    let ingest = start_line(&dom, "margbus-ingest sim");
     // five loggers, each SIGKILLed after a different, odd time (not on a flush boundary);
     // a short flush interval makes kills near a write likely
     for (k, ms) in [137u64, 251, 389, 433, 577].iter().enumerate() {
         let d = out.join(k.to_string());
-        let log = start(
-            "margbus-logger",
-            &[
-                "--csv",
-                "--domain",
-                &dom,
-                "--out",
-                d.to_str().unwrap(),
-                "--flush-ms",
-                "7",
-                "--no-mcap",
-            ],
+        let log = start_line(
+            &dom,
+            &format!(
+                "margbus-logger --csv --out {} --flush-ms 7 --no-mcap",
+                d.display()
+            ),
         );
         sleep_ms(*ms);
         log.kill9();

@@ -42,34 +42,14 @@ fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
     let out = scratch("flkill");
     let o = out.to_str().unwrap();
     let chunk_ms = 250;
-    let log = start(
-        "margbus-logger",
-        &[
-            "--domain",
-            &dom,
-            "--out",
-            o,
-            "--chunk-ms",
-            &chunk_ms.to_string(),
-        ],
+    let log = start_line(
+        &dom,
+        &format!("margbus-logger --out {o} --chunk-ms {chunk_ms}"),
     );
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--wait-subscribers",
-            "2",
-            "--seconds",
-            "2",
-            "--out",
-            o,
-            "sim",
-        ],
+    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
+    let ingest = start_line(
+        &dom,
+        &format!("margbus-ingest --wait-subscribers 2 --seconds 2 --out {o} sim"),
     );
     ingest.wait_clean(Duration::from_secs(60));
     let published = summary::<Ingest>(&out, "").samples_published;
@@ -80,7 +60,7 @@ fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
     // a logger started again continues the numbering and leaves the crashed file alone
     let first = out.join("margbus-0001.mcap");
     let len = std::fs::metadata(&first).unwrap().len();
-    let log2 = start("margbus-logger", &["--domain", &dom, "--out", o]);
+    let log2 = start_line(&dom, &format!("margbus-logger --out {o}"));
     sleep_ms(300);
     log2.stop();
     est.stop();
@@ -134,31 +114,18 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
     let o = out.to_str().unwrap();
     let disk = SmallDisk::mount("flfull", "4m");
     let d = disk.0.to_str().unwrap();
-    let ctl = start(
-        "margbus-controller",
-        &["--domain", &dom, "--engage", "valid", "--out", o],
+    let ctl = start_line(
+        &dom,
+        &format!("margbus-controller --engage valid --out {o}"),
     );
-    let log = start(
-        "margbus-logger",
-        &["--domain", &dom, "--out", d, "--chunk-ms", "100"],
+    let log = start_line(&dom, &format!("margbus-logger --out {d} --chunk-ms 100"));
+    let est = start_line(
+        &dom,
+        &format!("margbus-estimator --report-every-s 0 --out {o}"),
     );
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0", "--out", o],
-    );
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--wait-subscribers",
-            "2",
-            "--seconds",
-            "6",
-            "--out",
-            o,
-            "sim",
-        ],
+    let ingest = start_line(
+        &dom,
+        &format!("margbus-ingest --wait-subscribers 2 --seconds 6 --out {o} sim"),
     );
     // fill the disk after a second, free it two seconds later
     sleep_ms(1000);
@@ -228,39 +195,23 @@ fn segments_rotate_within_the_budget_or_logging_stops_at_it() {
         "--chunk-ms",
         "100",
     ];
-    let l1 = start(
+    let l1 = start_on(
+        &dom,
         "margbus-logger",
-        &[
-            &["--domain", &dom, "--out", rot.to_str().unwrap()][..],
-            &budget,
-        ]
-        .concat(),
+        &[&["--out", rot.to_str().unwrap()][..], &budget].concat(),
     );
-    let l2 = start(
+    let l2 = start_on(
+        &dom,
         "margbus-logger",
         &[
-            &["--domain", &dom, "--out", stop.to_str().unwrap()][..],
+            &["--out", stop.to_str().unwrap()][..],
             &budget,
             &["--when-full", "stop"],
         ]
         .concat(),
     );
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--wait-subscribers",
-            "3",
-            "--seconds",
-            "4",
-            "sim",
-        ],
-    );
+    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
+    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 3 --seconds 4 sim");
     ingest.wait_clean(Duration::from_secs(30));
     est.stop();
     l1.stop();

@@ -23,34 +23,19 @@ fn hybrid_mode_locks_on_falls_back_when_the_source_stops_and_relocks_after_a_res
     let (dom, out) = (domain("hybrid"), scratch("hybrid"));
     let _clean = DomainGuard(dom.clone());
     let o = out.to_str().unwrap();
-    let est = start(
-        "margbus-estimator",
-        &[
-            "--domain",
-            &dom,
-            "--mode",
-            "hybrid",
-            "--report-every-s",
-            "0",
-            "--out",
-            o,
-        ],
+    let est = start_line(
+        &dom,
+        &format!("margbus-estimator --mode hybrid --report-every-s 0 --out {o}"),
     );
-    let ctl = start(
-        "margbus-controller",
-        &["--domain", &dom, "--mode", "hybrid", "--out", o],
-    );
-    let ingest = start(
-        "margbus-ingest",
-        &["--domain", &dom, "--wait-subscribers", "1", "sim"],
-    );
+    let ctl = start_line(&dom, &format!("margbus-controller --mode hybrid --out {o}"));
+    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 1 sim");
     std::thread::sleep(Duration::from_millis(1500));
     ingest.stop();
     // the source has stopped: a hybrid reader must not poll for it
     let before = cpu_s(est.pid());
     std::thread::sleep(Duration::from_millis(1000));
     let idle = cpu_s(est.pid()) - before;
-    let ingest2 = start("margbus-ingest", &["--domain", &dom, "sim", "--seed", "3"]);
+    let ingest2 = start_line(&dom, "margbus-ingest sim --seed 3");
     std::thread::sleep(Duration::from_millis(1500));
     ingest2.stop();
     std::thread::sleep(Duration::from_millis(50));

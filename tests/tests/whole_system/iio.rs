@@ -177,18 +177,12 @@ fn replay_through(family: Family, mag_every: usize) {
     let os2 = o2.to_str().unwrap();
     std::fs::create_dir_all(&o2).unwrap();
     let (logger2, est2) = logger_and_afcf_plus(&dom2, os2, &[]);
-    let replay = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom2,
-            "--wait-subscribers",
-            "2",
-            "replay",
-            csv_path.to_str().unwrap(),
-            "--speed",
-            "10",
-        ],
+    let replay = start_line(
+        &dom2,
+        &format!(
+            "margbus-ingest --wait-subscribers 2 replay {} --speed 10",
+            csv_path.display()
+        ),
     );
     replay.wait_clean(Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(300));
@@ -503,12 +497,11 @@ fn the_buffers_are_enabled_only_once_the_subscribers_are_there() {
         "0",
         "enabled before anyone listens"
     );
-    let logger = start(
+    let logger = start_on(
+        &dom,
         "margbus-logger",
         &[
             "--csv",
-            "--domain",
-            &dom,
             "--out",
             out.join("log").to_str().unwrap(),
             "--no-mcap",
@@ -529,19 +522,9 @@ fn a_simulated_magnetometer_at_100_hz_gives_every_twentieth_sample_a_field() {
     let (dom, out) = (domain("simmag"), scratch("simmag"));
     let o = out.to_str().unwrap();
     let (logger, est) = logger_and_afcf_plus(&dom, o, &[]);
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--wait-subscribers",
-            "2",
-            "--seconds",
-            "2",
-            "sim",
-            "--mag-rate-hz",
-            "100",
-        ],
+    let ingest = start_line(
+        &dom,
+        "margbus-ingest --wait-subscribers 2 --seconds 2 sim --mag-rate-hz 100",
     );
     ingest.wait_clean(Duration::from_secs(20));
     std::thread::sleep(Duration::from_millis(200));

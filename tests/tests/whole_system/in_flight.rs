@@ -50,40 +50,26 @@ fn an_estimator_killed_in_motion_converges_as_the_offline_start_at_run_says() {
     let (dom, out) = (domain("inflight"), scratch("inflight"));
     let o = out.to_str().unwrap();
     let file = data_dir().join(format!("broad/{TRIAL}.csv"));
-    let log = start("margbus-logger", &["--csv", "--domain", &dom, "--out", o]);
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
+    let log = start_line(&dom, &format!("margbus-logger --csv --out {o}"));
+    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
     let (from, speed, wall) = (
         REPLAY_FROM_S.to_string(),
         SPEED.to_string(),
         WALL_S.to_string(),
     );
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--wait-subscribers",
-            "2",
-            "--seconds",
-            &wall,
-            "replay",
-            file.to_str().unwrap(),
-            "--speed",
-            &speed,
-            "--start-at",
-            &from,
-        ],
-    );
+    let timing = format!("--wait-subscribers 2 --seconds {wall}");
+    let replay = format!("--speed {speed} --start-at {from}");
+    let mut args: Vec<&str> = timing.split(' ').collect();
+    args.extend(["replay", file.to_str().unwrap()]);
+    args.extend(replay.split(' '));
+    let ingest = start_on(&dom, "margbus-ingest", &args);
     // 4 s of wall time: 8 s of the recording, 5.5 s into the rotations
     std::thread::sleep(Duration::from_millis(4000));
     est.kill9();
     std::thread::sleep(Duration::from_millis(300));
-    let est2 = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0", "--out", o],
+    let est2 = start_line(
+        &dom,
+        &format!("margbus-estimator --report-every-s 0 --out {o}"),
     );
     let ingest_out = ingest.wait_clean(Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(100));

@@ -36,44 +36,22 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
         .arg("--out")
         .arg(&rx_file);
     let rx = start_cmd("mavlink_rx.py", rx);
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0", "--out", o],
+    let est = start_line(
+        &dom,
+        &format!("margbus-estimator --report-every-s 0 --out {o}"),
     );
-    let log = start(
+    let log = start_on(
+        &dom,
         "margbus-logger",
-        &[
-            "--csv",
-            "--domain",
-            &dom,
-            "--attitude",
-            DEFAULT_FILTER,
-            "--out",
-            o,
-        ],
+        &["--csv", "--attitude", DEFAULT_FILTER, "--out", o],
     );
     let target = format!("udpout:127.0.0.1:{port}");
-    let mav = start(
-        "margbus-mavlink",
-        &[
-            "--domain",
-            &dom,
-            "--target",
-            &target,
-            "--attitude-quaternion-hz",
-            "50",
-            "--attitude-hz",
-            "20",
-            "--highres-imu-hz",
-            "100",
-            "--out",
-            o,
-        ],
+    let rates = "--attitude-quaternion-hz 50 --attitude-hz 20 --highres-imu-hz 100";
+    let mav = start_line(
+        &dom,
+        &format!("margbus-mavlink --target {target} {rates} --out {o}"),
     );
-    let ingest = start(
-        "margbus-ingest",
-        &["--domain", &dom, "--wait-subscribers", "3", "sim"],
-    );
+    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 3 sim");
     std::thread::sleep(Duration::from_millis(3000));
     ingest.stop();
     let stopped = margbus_runtime::now_ns();

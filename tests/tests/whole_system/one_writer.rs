@@ -14,12 +14,11 @@ fn refused(dom: &str, process: &str, args: &[&str]) -> String {
 fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
     let (dom, out) = (domain("onewriter"), scratch("onewriter"));
     let o = out.to_str().unwrap();
-    let logger = start(
+    let logger = start_on(
+        &dom,
         "margbus-logger",
         &[
             "--csv",
-            "--domain",
-            &dom,
             "--attitude",
             DEFAULT_FILTER,
             "--out",
@@ -27,14 +26,11 @@ fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
             "--no-mcap",
         ],
     );
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--out", o, "--report-every-s", "0"],
+    let est = start_line(
+        &dom,
+        &format!("margbus-estimator --out {o} --report-every-s 0"),
     );
-    let ingest = start(
-        "margbus-ingest",
-        &["--domain", &dom, "--wait-subscribers", "2", "sim"],
-    );
+    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 2 sim");
     std::thread::sleep(Duration::from_millis(500));
     let err = refused(&dom, "margbus-ingest", &["--seconds", "2", "sim"]);
     eprintln!("second ingest: {err}");
@@ -57,9 +53,9 @@ fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
     );
     // a crashed estimator's successor is let in: the dead node's publisher is cleaned up
     est.kill9();
-    let est2 = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--out", o, "--report-every-s", "0"],
+    let est2 = start_line(
+        &dom,
+        &format!("margbus-estimator --out {o} --report-every-s 0"),
     );
     std::thread::sleep(Duration::from_millis(500));
     ingest.stop();
@@ -119,14 +115,11 @@ fn a_reader_counts_and_skips_a_second_writer_that_slipped_in() {
         .create_with_attributes(&spec)
         .unwrap();
     let rogue = svc.publisher_builder().create().unwrap();
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--out", o, "--report-every-s", "0"],
+    let est = start_line(
+        &dom,
+        &format!("margbus-estimator --out {o} --report-every-s 0"),
     );
-    let ingest = start(
-        "margbus-ingest",
-        &["--domain", &dom, "--seconds", "1", "sim"],
-    );
+    let ingest = start_line(&dom, "margbus-ingest --seconds 1 sim");
     // the rogue's stream, interleaved with the ingest's
     let t0 = margbus_runtime::now_ns();
     for k in 0..200u64 {

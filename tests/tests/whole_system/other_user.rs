@@ -88,11 +88,8 @@ fn another_user_can_neither_subscribe_nor_publish() {
     assert_ne!(uid, 0);
     let dom = domain("other");
     let _clean = DomainGuard(dom.clone());
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
-    let ingest = start("margbus-ingest", &["--domain", &dom, "sim"]);
+    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
+    let ingest = start_line(&dom, "margbus-ingest sim");
     std::thread::sleep(Duration::from_millis(200));
 
     // what the owner created is private to it

@@ -26,35 +26,18 @@ fn attitudes(p: &std::path::Path) -> Vec<(u64, u64, Quat)> {
 fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     let (dom, out) = (domain("oto"), scratch("oto"));
     let o = out.to_str().unwrap();
-    let logger = start(
+    let logger = start_on(
+        &dom,
         "margbus-logger",
-        &[
-            "--csv",
-            "--domain",
-            &dom,
-            "--attitude",
-            DEFAULT_FILTER,
-            "--out",
-            o,
-        ],
+        &["--csv", "--attitude", DEFAULT_FILTER, "--out", o],
     );
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--out", o, "--report-every-s", "0"],
+    let est = start_line(
+        &dom,
+        &format!("margbus-estimator --out {o} --report-every-s 0"),
     );
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--seconds",
-            "2",
-            "--wait-subscribers",
-            "2",
-            "--out",
-            o,
-            "sim",
-        ],
+    let ingest = start_line(
+        &dom,
+        &format!("margbus-ingest --seconds 2 --wait-subscribers 2 --out {o} sim"),
     );
     ingest.wait_clean(Duration::from_secs(20));
     std::thread::sleep(Duration::from_millis(200));
@@ -152,59 +135,21 @@ fn a_replayed_broad_trial_gives_the_same_quaternions_as_margbus_eval() {
     std::fs::write(&file, part.join("\n") + "\n").unwrap();
     let f = file.to_str().unwrap();
 
-    let logger = start(
-        "margbus-logger",
-        &[
-            "--csv",
-            "--domain",
-            &dom,
-            "--attitude",
-            "afcf,ekf",
-            "--out",
-            o,
-            "--no-mcap",
-        ],
+    let logger = start_line(
+        &dom,
+        &format!("margbus-logger --csv --attitude afcf,ekf --out {o} --no-mcap"),
     );
-    let a = start(
-        "margbus-estimator",
-        &[
-            "--domain",
-            &dom,
-            "--filter",
-            "afcf",
-            "--out",
-            o,
-            "--report-every-s",
-            "0",
-        ],
+    let a = start_line(
+        &dom,
+        &format!("margbus-estimator --filter afcf --out {o} --report-every-s 0"),
     );
-    let e = start(
-        "margbus-estimator",
-        &[
-            "--domain",
-            &dom,
-            "--filter",
-            "ekf",
-            "--out",
-            o,
-            "--report-every-s",
-            "0",
-        ],
+    let e = start_line(
+        &dom,
+        &format!("margbus-estimator --filter ekf --out {o} --report-every-s 0"),
     );
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--wait-subscribers",
-            "3",
-            "--out",
-            o,
-            "replay",
-            f,
-            "--speed",
-            "10",
-        ],
+    let ingest = start_line(
+        &dom,
+        &format!("margbus-ingest --wait-subscribers 3 --out {o} replay {f} --speed 10"),
     );
     ingest.wait_clean(Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(200));
@@ -293,25 +238,16 @@ fn the_controller_leaves_and_reenters_failsafe_with_the_attitude_stream() {
     // estimator stopped mid-run: the controller goes to failsafe; a new estimator brings it back
     let (dom, out) = (domain("fs"), scratch("fs"));
     let o = out.to_str().unwrap();
-    let ctl = start(
-        "margbus-controller",
-        &["--domain", &dom, "--engage", "valid", "--out", o],
+    let ctl = start_line(
+        &dom,
+        &format!("margbus-controller --engage valid --out {o}"),
     );
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
-    let ingest = start(
-        "margbus-ingest",
-        &["--domain", &dom, "--wait-subscribers", "1", "sim"],
-    );
+    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
+    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 1 sim");
     std::thread::sleep(Duration::from_millis(700));
     est.stop();
     std::thread::sleep(Duration::from_millis(300));
-    let est2 = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
+    let est2 = start_line(&dom, "margbus-estimator --report-every-s 0");
     std::thread::sleep(Duration::from_millis(700));
     let err = ctl.stop();
     est2.stop();
@@ -343,15 +279,9 @@ fn the_controller_waits_until_the_filter_says_the_tilt_is_settled() {
     // it has seen the rest (1.5 s) and its corrections have stayed small for 1 s
     let (dom, out) = (domain("engage"), scratch("engage"));
     let o = out.to_str().unwrap();
-    let ctl = start("margbus-controller", &["--domain", &dom, "--out", o]);
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
-    let ingest = start(
-        "margbus-ingest",
-        &["--domain", &dom, "--wait-subscribers", "1", "sim", "--rest"],
-    );
+    let ctl = start_line(&dom, &format!("margbus-controller --out {o}"));
+    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
+    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 1 sim --rest");
     std::thread::sleep(Duration::from_millis(5000));
     let err = ctl.stop();
     est.stop();

@@ -32,38 +32,16 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
     let o = out.to_str().unwrap();
     let trial = data_dir().join(TRIAL);
     let names = "afcf,ekf,vqf-py,vqf-rs";
-    let logger = start(
-        "margbus-logger",
-        &[
-            "--csv",
-            "--domain",
-            &dom,
-            "--attitude",
-            names,
-            "--out",
-            o,
-            "--no-mcap",
-        ],
+    let logger = start_line(
+        &dom,
+        &format!("margbus-logger --csv --attitude {names} --out {o} --no-mcap"),
     );
-    let compare = start(
-        "margbus-compare",
-        &["--domain", &dom, "--estimators", names, "--out", o],
+    let compare = start_line(
+        &dom,
+        &format!("margbus-compare --estimators {names} --out {o}"),
     );
-    let afcf = start(
-        "margbus-estimator",
-        &[
-            "--domain",
-            &dom,
-            "--filter",
-            "afcf",
-            "--report-every-s",
-            "0",
-        ],
-    );
-    let ekf = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--filter", "ekf", "--report-every-s", "0"],
-    );
+    let afcf = start_line(&dom, "margbus-estimator --filter afcf --report-every-s 0");
+    let ekf = start_line(&dom, "margbus-estimator --filter ekf --report-every-s 0");
     // the Rust plug-in template: vqf-rs behind AttitudeFilter, run by the estimator runtime
     let mut c = Command::new(example);
     c.args([
@@ -80,18 +58,12 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
         .args(["--domain", &dom, "--name", "vqf-py", "--out", o]);
     let vqf = start_cmd("vqf_plugin.py", c);
     // 285.7 Hz recorded, replayed 8x faster: a 2.3 kHz stream with the recording's own dt
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--wait-subscribers",
-            "6",
-            "replay",
-            trial.to_str().unwrap(),
-            "--speed",
-            "8",
-        ],
+    let ingest = start_line(
+        &dom,
+        &format!(
+            "margbus-ingest --wait-subscribers 6 replay {} --speed 8",
+            trial.display()
+        ),
     );
     ingest.wait_clean(Duration::from_secs(120));
     std::thread::sleep(Duration::from_millis(500));
@@ -206,38 +178,18 @@ fn the_minimal_plugin_crate_depends_on_margbus_msg_alone() {
 fn a_plugin_on_margbus_msg_alone_answers_every_sample_with_its_attitude() {
     let (dom, out) = (domain("minplug"), scratch("minplug"));
     let o = out.to_str().unwrap();
-    let logger = start(
-        "margbus-logger",
-        &[
-            "--csv",
-            "--domain",
-            &dom,
-            "--attitude",
-            "triad",
-            "--out",
-            o,
-            "--no-mcap",
-        ],
+    let logger = start_line(
+        &dom,
+        &format!("margbus-logger --csv --attitude triad --out {o} --no-mcap"),
     );
-    let plugin = start(
-        "margbus-minimal-plugin",
-        &["--domain", &dom, "--name", "triad"],
-    );
+    let plugin = start_line(&dom, "margbus-minimal-plugin --name triad");
     let summary = out.join("ingest.json");
-    let ingest = start(
-        "margbus-ingest",
-        &[
-            "--domain",
-            &dom,
-            "--wait-subscribers",
-            "2",
-            "--seconds",
-            "2",
-            "--out",
-            out.to_str().unwrap(),
-            "sim",
-            "--rest",
-        ],
+    let ingest = start_line(
+        &dom,
+        &format!(
+            "margbus-ingest --wait-subscribers 2 --seconds 2 --out {} sim --rest",
+            out.display()
+        ),
     );
     ingest.wait_clean(Duration::from_secs(20));
     std::thread::sleep(Duration::from_millis(100));

@@ -16,38 +16,19 @@ fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_ra
     let _clean = DomainGuard(dom.clone());
     let o = out.to_str().unwrap();
     let port = free_tcp_port().to_string();
-    let est = start(
-        "margbus-estimator",
-        &["--domain", &dom, "--report-every-s", "0"],
-    );
-    let log = start(
+    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
+    let log = start_on(
+        &dom,
         "margbus-logger",
-        &[
-            "--csv",
-            "--domain",
-            &dom,
-            "--attitude",
-            DEFAULT_FILTER,
-            "--out",
-            o,
-        ],
+        &["--csv", "--attitude", DEFAULT_FILTER, "--out", o],
     );
-    let ctl = start(
-        "margbus-controller",
-        &["--domain", &dom, "--engage", "valid", "--out", o],
+    let ctl = start_line(
+        &dom,
+        &format!("margbus-controller --engage valid --out {o}"),
     );
-    let viz = start(
-        "margbus-viz",
-        &[
-            "--domain",
-            &dom,
-            "--port",
-            &port,
-            "--rate-hz",
-            "50",
-            "--out",
-            o,
-        ],
+    let viz = start_line(
+        &dom,
+        &format!("margbus-viz --port {port} --rate-hz 50 --out {o}"),
     );
     let rx_file = out.join("foxglove_rx.jsonl");
     let mut rx = Command::new(clients_python());
@@ -56,10 +37,7 @@ fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_ra
         .arg("--out")
         .arg(&rx_file);
     let rx = start_cmd("foxglove_rx.py", rx);
-    let ingest = start(
-        "margbus-ingest",
-        &["--domain", &dom, "--wait-subscribers", "2", "sim"],
-    );
+    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 2 sim");
     std::thread::sleep(Duration::from_millis(3000));
     ingest.stop();
     std::thread::sleep(Duration::from_millis(200));
