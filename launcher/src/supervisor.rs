@@ -38,14 +38,15 @@ pub struct Supervisor {
 }
 
 /// Spawns `name args…` as a supervised child and waits for its `READY` line
-/// (10 s at most, less if the demo is asked to stop); what it prints after that is the
-/// demo's output too, if the spec says so.
+/// (30 s at most, a guard against a hang: a slow board's first start from a cold disk, or an
+/// emulated one, takes seconds; less if the demo is asked to stop); what it prints after
+/// that is the demo's output too, if the spec says so.
 fn spawn(spec: &Spec, args: &[String]) -> Result<Child, Error> {
     let name = &spec.name;
     let mut c = command(name)?;
     supervise(&mut c);
     c.args(args).stderr(Stdio::inherit());
-    let limit = Duration::from_secs(10);
+    let limit = Duration::from_secs(30);
     let after = if spec.forward_stdout {
         AfterReady::Forward
     } else {
