@@ -1316,24 +1316,34 @@ mod tests {
         math::atan2(x.y, x.x).abs() / math::DEG
     }
 
-    /// A first sample taken under a 1 g sideways acceleration (a start in motion: the
-    /// two-vector solution is tens of degrees off), then level and still, facing north, at
-    /// 100 Hz. Returns the heading error after `secs`.
-    fn start_under_acceleration(p: Params, secs: f64) -> f64 {
+    /// A first sample of specific force `f0` and field `h0`, then level and still, facing
+    /// north, at 100 Hz: the first heading error (at least `first_off` deg, or the case is
+    /// not the one meant) and the heading error after `secs`.
+    fn heading_after_a_bad_first_sample(
+        p: Params,
+        f0: Vec3,
+        h0: Vec3,
+        first_off: f64,
+        secs: f64,
+    ) -> f64 {
         let mut a = AfcfPlus::new(p).unwrap();
         let (f, h) = (Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
         let dt = 0.01;
-        let e = a.step(&Vec3::zeros(), &(f + Vec3::new(0.0, 9.81, 0.0)), &h, dt);
-        assert!(
-            heading_error_deg(&e.q) > 20.0,
-            "{}",
-            heading_error_deg(&e.q)
-        );
+        let e = a.step(&Vec3::zeros(), &f0, &h0, dt);
+        let first = heading_error_deg(&e.q);
+        assert!(first > first_off, "{first}");
         let mut q = e.q;
         for _ in 0..(secs / dt) as usize {
             q = a.step(&Vec3::zeros(), &f, &h, dt).q;
         }
         heading_error_deg(&q)
+    }
+
+    /// A first sample taken under a 1 g sideways acceleration (a start in motion: the
+    /// two-vector solution is tens of degrees off): the heading error after `secs`.
+    fn start_under_acceleration(p: Params, secs: f64) -> f64 {
+        let f0 = Vec3::new(0.0, 9.81, -9.81);
+        heading_after_a_bad_first_sample(p, f0, Vec3::new(20.0, 0.0, 40.0), 20.0, secs)
     }
 
     #[test]
@@ -1343,22 +1353,10 @@ mod tests {
     }
 
     /// Powered up in a disturbed field (a magnet beside the first sample: twice the norm,
-    /// turned 90°), then the true field, level and still: the heading error after `secs`.
+    /// turned 90°): the heading error after `secs`.
     fn start_in_a_disturbed_field(p: Params, secs: f64) -> f64 {
-        let mut a = AfcfPlus::new(p).unwrap();
-        let (f, h) = (Vec3::new(0.0, 0.0, -9.81), Vec3::new(20.0, 0.0, 40.0));
-        let dt = 0.01;
-        let e = a.step(&Vec3::zeros(), &f, &Vec3::new(0.0, 40.0, 80.0), dt);
-        assert!(
-            heading_error_deg(&e.q) > 80.0,
-            "{}",
-            heading_error_deg(&e.q)
-        );
-        let mut q = e.q;
-        for _ in 0..(secs / dt) as usize {
-            q = a.step(&Vec3::zeros(), &f, &h, dt).q;
-        }
-        heading_error_deg(&q)
+        let (f0, h0) = (Vec3::new(0.0, 0.0, -9.81), Vec3::new(0.0, 40.0, 80.0));
+        heading_after_a_bad_first_sample(p, f0, h0, 80.0, secs)
     }
 
     #[test]
