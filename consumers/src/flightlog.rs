@@ -16,7 +16,7 @@
 //!   space returns. Nothing here blocks: the logger's subscriptions overflow safely.
 
 use margbus_msg::{Attitude, MargSample};
-use margbus_runtime::error::{Action, Error};
+use margbus_runtime::error::Error;
 use margbus_runtime::flightlog::{self as fl, AttitudeRecord, MargRecord};
 use prost::Message;
 use std::cell::Cell;
@@ -134,9 +134,9 @@ fn segment_index(p: &Path) -> Option<u32> {
 impl Recorder {
     /// Opens the first segment of this run in `cfg.dir` (after any segments already there).
     pub fn open(cfg: Config, now_ns: u64) -> Result<Self, Error> {
-        std::fs::create_dir_all(&cfg.dir).map_err(|e| Error::file(&cfg.dir, Action::Create, e))?;
+        std::fs::create_dir_all(&cfg.dir).map_err(Error::creating(&cfg.dir))?;
         let mut closed: Vec<(u32, PathBuf, u64)> = std::fs::read_dir(&cfg.dir)
-            .map_err(|e| Error::file(&cfg.dir, Action::Read, e))?
+            .map_err(Error::reading(&cfg.dir))?
             .filter_map(|e| e.ok())
             .filter_map(|e| {
                 let p = e.path();

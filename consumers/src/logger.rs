@@ -148,7 +148,7 @@ pub struct LineFile {
 impl LineFile {
     pub fn create(path: &std::path::Path) -> Result<Self, Error> {
         Ok(LineFile {
-            f: File::create(path).map_err(|e| Error::file(path, Action::Create, e))?,
+            f: File::create(path).map_err(Error::creating(path))?,
             buf: Vec::with_capacity(1 << 16),
         })
     }
@@ -178,7 +178,7 @@ fn csv_file(on: bool, path: PathBuf, header: &str) -> Result<Option<LineFile>, E
 pub fn run(cli: Cli) -> Result<(), Error> {
     cli.check()?;
     let out = cli.out();
-    std::fs::create_dir_all(&out).map_err(|e| Error::file(&out, Action::Create, e))?;
+    std::fs::create_dir_all(&out).map_err(Error::creating(&out))?;
     let node = Node::open("margbus-logger", &cli.common)?;
     // in batches: the logger's latency does not matter, and without a listener of its own
     // it neither wakes 2000 times a second nor costs the ingest a notification

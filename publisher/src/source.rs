@@ -208,8 +208,7 @@ impl Replay {
             ));
         }
         let samples = if file.extension().is_some_and(|e| e == "mcap") {
-            let log = margbus_runtime::flightlog::read_samples(file)
-                .map_err(|e| Error::Source(Box::new(e)))?;
+            let log = margbus_runtime::flightlog::read_samples(file).map_err(Error::source)?;
             if log.truncated {
                 eprintln!(
                     "margbus-ingest: {} was cut short (a crash or a full disk): replaying \
@@ -229,7 +228,7 @@ impl Replay {
             }
             log.samples
         } else {
-            let rec = csv::read_recording(file).map_err(|e| Error::Source(Box::new(e)))?;
+            let rec = csv::read_recording(file).map_err(Error::source)?;
             let p = match &rec.rows[..] {
                 [a, b, ..] => ((b.t_s - a.t_s) * 1e9).round() as u64,
                 _ => 10_000_000,

@@ -309,8 +309,7 @@ impl Processor {
 
 /// Runs the estimator until SIGINT/SIGTERM or `--seconds`.
 pub fn run(cli: Cli) -> Result<(), Error> {
-    let filter = build_filter(cli.filter, cli.filter_params.as_deref())
-        .map_err(|e| Error::Source(Box::new(e)))?;
+    let filter = build_filter(cli.filter, cli.filter_params.as_deref()).map_err(Error::source)?;
     run_with(cli, filter, None)
 }
 

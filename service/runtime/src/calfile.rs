@@ -2,7 +2,7 @@
 //! (TOML, versioned). Matrices are rows (`k[0]` is the first row), so the file reads as the
 //! math: `f = K raw − B`, `w = w_raw − gyro_bias`, `h = W (raw − c)`.
 
-use crate::error::{Action, Error};
+use crate::error::Error;
 use serde::{Deserialize, Serialize};
 
 /// The format version this build reads and writes.
@@ -71,7 +71,7 @@ fn mat(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
 impl CalibrationFile {
     /// Reads and checks a file: version, finite values, invertible-looking matrices.
     pub fn load(path: &std::path::Path) -> Result<Self, Error> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, Action::Read, e))?;
+        let text = std::fs::read_to_string(path).map_err(Error::reading(path))?;
         let f: CalibrationFile = toml::from_str(&text).map_err(|e| Error::content(path, e))?;
         if f.version != CALIBRATION_FILE_VERSION {
             return Err(Error::content(
@@ -105,8 +105,7 @@ impl CalibrationFile {
         let text = toml::to_string(self).map_err(|e| Error::content(path, e))?;
         let header = "# margbus sensor calibration (margbus calibrate). f = K raw - B,\n\
                       # w = w_raw - gyro.bias_rad_s, h = W (raw - c); matrices are rows.\n";
-        std::fs::write(path, format!("{header}{text}"))
-            .map_err(|e| Error::file(path, Action::Write, e))
+        std::fs::write(path, format!("{header}{text}")).map_err(Error::writing(path))
     }
 
     /// Corrected (gyro, specific force, field) from raw readings.

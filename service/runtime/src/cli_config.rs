@@ -202,7 +202,7 @@ pub fn parse_from<T: clap::CommandFactory + FromArgMatches>(argv: Vec<OsString>)
 pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
     argv: Vec<OsString>,
 ) -> Result<T, crate::Error> {
-    use crate::error::{Action, Error};
+    use crate::error::Error;
     let cmd = add_own_args(T::command());
     // first pass: only to find --config and what the command line sets; the subcommand may
     // still come from the file
@@ -223,7 +223,7 @@ pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
     }
     let mut argv = argv;
     if let Some(file) = first.get_one::<String>("config") {
-        let text = std::fs::read_to_string(file).map_err(|e| Error::file(file, Action::Read, e))?;
+        let text = std::fs::read_to_string(file).map_err(Error::reading(file))?;
         let table: toml::Table = text.parse().map_err(|e| Error::content(file, e))?;
         let given = given_on_cli(&cmd, &first);
         let (top, sub) =

@@ -6,7 +6,7 @@
 //! A process's `run` returns this type too ([`crate::process::main`] prints it);
 //! `From<Error> for String` is for the callers that still report a `String`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// What was being done to a file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -81,22 +81,19 @@ impl Error {
         }
     }
 
-    /// For `map_err`: reading `path` failed.
-    pub fn reading(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Error {
-        let path = path.into();
-        move |e| Error::file(path, Action::Read, e)
+    /// For `map_err`: reading `path` failed (the path is copied only when it did).
+    pub fn reading<P: AsRef<Path>>(path: P) -> impl FnOnce(std::io::Error) -> Error {
+        move |e| Error::file(path.as_ref(), Action::Read, e)
     }
 
     /// For `map_err`: writing `path` failed.
-    pub fn writing(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Error {
-        let path = path.into();
-        move |e| Error::file(path, Action::Write, e)
+    pub fn writing<P: AsRef<Path>>(path: P) -> impl FnOnce(std::io::Error) -> Error {
+        move |e| Error::file(path.as_ref(), Action::Write, e)
     }
 
     /// For `map_err`: creating `path` (a directory, a socket, a file) failed.
-    pub fn creating(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Error {
-        let path = path.into();
-        move |e| Error::file(path, Action::Create, e)
+    pub fn creating<P: AsRef<Path>>(path: P) -> impl FnOnce(std::io::Error) -> Error {
+        move |e| Error::file(path.as_ref(), Action::Create, e)
     }
 
     /// The work ended before it was done: `why`.

@@ -15,7 +15,7 @@
 //! Invariant: nothing here allocates, locks or logs per sample; a process's per-sample work
 //! is the closure it hands to [`Input::drain`].
 
-use crate::error::{Action, Error};
+use crate::error::Error;
 use crate::stats::Stage;
 use crate::summary::{self, Summary};
 use crate::wait::Waiter;
@@ -464,11 +464,10 @@ impl Node {
         stages: impl IntoIterator<Item = &'a Stage>,
     ) -> Result<(), Error> {
         let Some(dir) = &self.out else { return Ok(()) };
-        std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, Action::Create, e))?;
+        std::fs::create_dir_all(dir).map_err(Error::creating(dir))?;
         for s in stages.into_iter().filter(|s| s.count() > 0) {
             let p = dir.join(format!("{prefix}{}.hgrm", s.key()));
-            s.write_hgrm(&p)
-                .map_err(|e| Error::file(&p, Action::Write, e))?;
+            s.write_hgrm(&p).map_err(Error::writing(&p))?;
         }
         Ok(())
     }
@@ -476,11 +475,9 @@ impl Node {
     /// Writes `stage` as `--out/<file>.hgrm`, also when it recorded nothing.
     pub fn histogram(&self, file: &str, stage: &Stage) -> Result<(), Error> {
         let Some(dir) = &self.out else { return Ok(()) };
-        std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, Action::Create, e))?;
+        std::fs::create_dir_all(dir).map_err(Error::creating(dir))?;
         let p = dir.join(format!("{file}.hgrm"));
-        stage
-            .write_hgrm(&p)
-            .map_err(|e| Error::file(&p, Action::Write, e))
+        stage.write_hgrm(&p).map_err(Error::writing(&p))
     }
 
     /// Writes `summary` into `--out` (`name`: the estimator's, for the files that have one
