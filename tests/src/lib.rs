@@ -35,12 +35,47 @@ pub fn data_dir() -> PathBuf {
         .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"))
 }
 
-/// A fresh scratch directory for one test.
-pub fn scratch(test: &str) -> PathBuf {
+/// A fresh scratch directory for one test, removed when the guard is dropped if the test
+/// passed and kept (its path printed) if it failed, so a run of the suite leaves nothing in
+/// the temporary directory but what a failure needs looked at.
+pub fn scratch(test: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("margbus-test-{}-{test}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    Scratch(d)
+}
+
+/// See [`scratch`]; derefs to the directory's path.
+#[derive(Debug)]
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for Scratch {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept the failed test's files in {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 /// A TCP port of 127.0.0.1 that is free now (for a test's server to listen on).
@@ -313,7 +348,7 @@ mod tests {
     use super::*;
 
     /// `a,b` rows up to exactly `len` bytes, the last one cut where `len` ends.
-    fn cut_csv(name: &str, len: usize) -> PathBuf {
+    fn cut_csv(name: &str, len: usize) -> (Scratch, PathBuf) {
         let mut text = String::from("a,b\n");
         let mut k = 0;
         while text.len() < len {
@@ -322,21 +357,29 @@ mod tests {
         }
         text.truncate(len);
         assert!(!text.ends_with('\n'), "a cut inside a line");
-        let p = scratch(name).join("cut.csv");
+        let dir = scratch(name);
+        let p = dir.join("cut.csv");
         std::fs::write(&p, &text).unwrap();
-        p
+        (dir, p)
     }
 
     #[test]
     fn a_csv_cut_at_a_page_boundary_by_a_kill_reads_without_its_cut_line() {
-        let (_, rows) = read_csv_after_kill(&cut_csv("cutpage", 8192));
+        let (_dir, csv) = cut_csv("cutpage", 8192);
+        let (_, rows) = read_csv_after_kill(&csv);
         assert!(rows.len() > 500, "{} rows", rows.len());
         assert!(rows.iter().all(|r| r.len() == 2 && r[1] == r[0] * 7.0));
     }
 
     #[test]
-    #[should_panic(expected = "not at a page boundary")]
     fn a_csv_cut_anywhere_else_is_refused() {
-        read_csv_after_kill(&cut_csv("cutother", 8190));
+        let (_dir, csv) = cut_csv("cutother", 8190);
+        let e = std::panic::catch_unwind(|| read_csv_after_kill(&csv)).unwrap_err();
+        let msg = e
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_default();
+        assert!(msg.contains("not at a page boundary"), "{msg}");
     }
 }

@@ -87,6 +87,8 @@ fn filter_parameters_come_from_toml_and_bad_ones_are_named() {
             .contains("[ekf] parameter `sigma_acc` must be finite and > 0"),
         "{e}"
     );
+    // kept when the test fails, for a look; removed when it passes
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -114,4 +116,6 @@ fn bad_config_files_are_refused_by_key_with_exit_code_2() {
             "{err}"
         );
     }
+    // kept when the test fails, for a look; removed when it passes
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -27,10 +27,26 @@ enum Source {
     },
 }
 
-fn file(name: &str, text: &str) -> String {
+/// A config file in the temporary directory, removed when dropped; derefs to its path.
+struct File(String);
+
+impl std::ops::Deref for File {
+    type Target = str;
+    fn deref(&self) -> &str {
+        &self.0
+    }
+}
+
+impl Drop for File {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+fn file(name: &str, text: &str) -> File {
     let p = std::env::temp_dir().join(format!("margbus-cfg-{}-{name}.toml", std::process::id()));
     std::fs::write(&p, text).unwrap();
-    p.display().to_string()
+    File(p.display().to_string())
 }
 
 fn args(a: &[&str]) -> Vec<OsString> {

@@ -34,7 +34,7 @@ fn links(exe: &Path, krate: &str) -> bool {
 }
 
 struct Debs {
-    out: PathBuf,
+    out: Scratch,
     arch: &'static str,
     paths: Vec<PathBuf>,
 }

@@ -80,12 +80,17 @@ fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
     assert_domain_clean(&dom);
 }
 
-/// A tmpfs of `size` at a fresh directory, unmounted when dropped (also when the test fails).
-struct SmallDisk(PathBuf);
+/// A tmpfs of `size` at a fresh directory, unmounted when dropped (also when the test fails),
+/// before its scratch directory goes.
+struct SmallDisk {
+    path: PathBuf,
+    _dir: Scratch,
+}
 
 impl SmallDisk {
     fn mount(test: &str, size: &str) -> Self {
-        let d = scratch(test).join("disk");
+        let dir = scratch(test);
+        let d = dir.join("disk");
         std::fs::create_dir_all(&d).unwrap();
         let st = std::process::Command::new("mount")
             .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
@@ -96,13 +101,15 @@ impl SmallDisk {
             st.success(),
             "mount -t tmpfs failed ({st}): this test needs root, as CI runs it"
         );
-        SmallDisk(d)
+        SmallDisk { path: d, _dir: dir }
     }
 }
 
 impl Drop for SmallDisk {
     fn drop(&mut self) {
-        let _ = std::process::Command::new("umount").arg(&self.0).status();
+        let _ = std::process::Command::new("umount")
+            .arg(&self.path)
+            .status();
     }
 }
 
@@ -113,7 +120,7 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
     let out = scratch("flfull-run");
     let o = out.to_str().unwrap();
     let disk = SmallDisk::mount("flfull", "4m");
-    let d = disk.0.to_str().unwrap();
+    let d = disk.path.to_str().unwrap();
     let ctl = start_line(
         &dom,
         &format!("margbus-controller --engage valid --out {o}"),
@@ -129,7 +136,7 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
     );
     // fill the disk after a second, free it two seconds later
     sleep_ms(1000);
-    let filler = disk.0.join("filler");
+    let filler = disk.path.join("filler");
     {
         use std::io::Write;
         let mut f = std::fs::File::create(&filler).unwrap();
@@ -151,7 +158,7 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
     let c: Controller = summary(&out, "");
     assert_eq!(c.sequence_gaps, 0, "{c:?}");
     // the logger itself received every sample; only its file dropped some
-    let l: Logger = summary(&disk.0, "");
+    let l: Logger = summary(&disk.path, "");
     assert_eq!(l.marg_rows, published, "{l:?}");
     let f = l.flight_log.as_ref().expect("the flight log's account");
     assert!(f.dropped > 0, "{l:?}");
@@ -164,7 +171,7 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
         "{l:?}"
     );
     // logging resumed in a new segment, which was finished cleanly and holds the end
-    let segs = segments(&disk.0);
+    let segs = segments(&disk.path);
     assert!(segs.len() >= 2, "{segs:?}");
     let last = read_samples(segs.last().unwrap()).unwrap();
     assert!(!last.truncated);

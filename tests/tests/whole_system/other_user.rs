@@ -47,8 +47,7 @@ fn is_root() -> bool {
 /// to a world-readable place first: the build tree may sit in root's private directories.
 /// (std's `uid()` also drops root's supplementary groups before `setuid`.)
 fn run_as_other(name: &str, args: &[&str], uid: u32, gid: u32) -> (bool, String) {
-    let dir = std::env::temp_dir().join(format!("margbus-other-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch(&format!("other-{name}"));
     std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o755)).unwrap();
     let exe = dir.join(name);
     std::fs::copy(bin(name), &exe).unwrap();
