@@ -425,7 +425,7 @@ pub fn markdown(t: &Table, vqf: &Table, names: &[String], title: &str) -> String
 pub fn grid(base: Params) -> Vec<Params> {
     let mut g = Vec::new();
     for tau_acc_s in [5.0, 6.0, 8.0] {
-        for tau_mag_s in [10.0, 16.0] {
+        for tau_mag_s in [6.0, 10.0, 16.0] {
             for mag_norm_tol in [0.06, 0.1] {
                 g.push(Params {
                     tau_acc_s,

@@ -215,9 +215,9 @@ fn in_the_rest_after_the_motion_the_inclination_is_as_good_as_vqfs() {
 
 /// A magnetometer at its own rate. The field on every 10th row (28.6 Hz on BROAD) moves
 /// afcf-plus's error by less than 0.1° on the undisturbed trials and 0.15° in a disturbed
-/// field; the rows between carry none. Measured: at most 0.047° undisturbed, 0.076° on 24 and
-/// 0.100° on 29 (a stationary magnet: the field's verdicts fall on 35 ms readings rather
-/// than 20 ms ones; 0.052° with τ_mag 10 s rather than the shipped 16 s).
+/// field; the rows between carry none. Measured: at most 0.034° undisturbed, 0.085° on 24 and
+/// 0.055° on 29 (a stationary magnet: the field's verdicts fall on 35 ms readings rather
+/// than 20 ms ones; 0.100° with the τ_mag of 16 s shipped before).
 #[test]
 fn a_field_on_every_tenth_sample_keeps_afcf_plus_within_a_tenth_of_a_degree() {
     for t in BROAD_TRIALS {
@@ -238,6 +238,7 @@ fn a_field_on_every_tenth_sample_keeps_afcf_plus_within_a_tenth_of_a_degree() {
         let part = eval::evaluate(&mut AfcfPlus::new(Params::default()).unwrap(), &dec).0;
         let d = part.total_rmse_deg - full.total_rmse_deg;
         let limit = if t.contains("_disturbed_") { 0.15 } else { 0.1 };
+        eprintln!("{t}: the field on every 10th row moves the error by {d:+.3}°");
         assert!(
             d.abs() < limit,
             "{t}: {:.3}° with the field on every 10th row, {:.3}° with every row",

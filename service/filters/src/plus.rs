@@ -31,6 +31,11 @@
 //!   passed for 0.5 s without a break. A rejected field is a candidate for a new reference,
 //!   taken once it has stayed consistent for `mag_recover_s` while the unit turned (≥ 20°/s):
 //!   a magnet carried with the sensor is never consistent while turning, so it is never taken.
+//!   While the present field is rejected, the field averaged in the navigation frame (over
+//!   `tau_mag_s`, turned with the heading's corrections) steers the heading instead when it
+//!   passes the same test: a magnet carried with the sensor turns with it, so as the unit
+//!   turns its part of that average falls away, as translational acceleration does from the
+//!   tilt's.
 //! - **Gyro bias:** at rest (gyro and specific force steady for `rest_s`) the bias follows the
 //!   mean gyro reading with time constant `tau_bias_rest_s`. In motion, once the tilt has
 //!   settled, it follows the bias error seen in the tilt's corrections (VQF's measurement:
@@ -132,7 +137,7 @@ impl Default for Params {
     fn default() -> Self {
         Params {
             tau_acc_s: 5.0,
-            tau_mag_s: 16.0,
+            tau_mag_s: 10.0,
             tau_acc_rest_s: 1.0,
             rest_gyro_rad_s: 2.0 * math::DEG,
             rest_acc_m_s2: 0.5,
@@ -319,6 +324,11 @@ pub struct State<R: Real = f64> {
     /// reading (a sample without a field leaves the heading alone).
     mag_t: R,
     mag_disturbed: bool,
+    /// The field in the navigation frame, low-passed with the heading's time constant and
+    /// turned with the heading's corrections (µT): a magnet carried with the sensor turns
+    /// with it, so while the unit turns its part of this average falls away and what is
+    /// left is the earth's field.
+    h_avg: Vec3<R>,
 }
 
 impl<R: Real> State<R> {
@@ -362,6 +372,7 @@ impl<R: Real> State<R> {
         status: Flags::EMPTY,
         mag_t: R::ZERO,
         mag_disturbed: false,
+        h_avg: Vec3::new(R::ZERO, R::ZERO, R::ZERO),
     };
 }
 
@@ -408,6 +419,14 @@ const SETTLED_HOLD_S: f64 = 1.0;
 /// it, and a bias error of 0.25°/s (BROAD's) turns it by 2.5° in 10 s.
 const HEADING_UNTRUSTED_MAX_S: f64 = 10.0;
 
+/// `v` turned by the small angle `a` about the navigation vertical, to first order.
+#[inline(always)]
+fn turn_z<R: Real>(v: &mut Vec3<R>, a: R) {
+    let x = v.x;
+    v.x = v.x - a * v.y;
+    v.y += a * x;
+}
+
 /// Time constant of the rest detector's low-pass, s.
 const TAU_REST_LP_S: f64 = 0.5;
 
@@ -417,12 +436,13 @@ const TAU_REST_LP_S: f64 = 0.5;
 struct SlowGains<R> {
     dts: R,
     /// heading at its nominal time constant, field reference, bias at rest, rest low-pass,
-    /// the tested field's low-pass
+    /// the tested field's low-pass, the navigation-frame field's average
     mag: R,
     field_ref: R,
     bias_rest: R,
     rest: R,
     test: R,
+    avg: R,
 }
 
 impl<R: Real> SlowGains<R> {
@@ -433,6 +453,7 @@ impl<R: Real> SlowGains<R> {
         bias_rest: R::ZERO,
         rest: R::ZERO,
         test: R::ZERO,
+        avg: R::ZERO,
     };
 
     #[cold]
@@ -445,6 +466,7 @@ impl<R: Real> SlowGains<R> {
             bias_rest: gain(dts * ib),
             rest: gain(dts * ir),
             test: gain(dts / R::c(TAU_MAG_TEST_S)),
+            avg: gain(dts * im),
         }
     }
 }
@@ -949,7 +971,11 @@ impl<R: Real> AfcfPlus<R> {
             s.test_norm = n;
             s.test_dip = dip;
             s.mag_ok_t = R::c(MAG_MIN_UNDISTURBED_S);
+            s.h_avg = h_n;
         }
+        s.h_avg.x = s.h_avg.x + (h_n.x - s.h_avg.x) * mg.avg;
+        s.h_avg.y = s.h_avg.y + (h_n.y - s.h_avg.y) * mg.avg;
+        s.h_avg.z = s.h_avg.z + (h_n.z - s.h_avg.z) * mg.avg;
         s.test_norm += (n - s.test_norm) * mg.test;
         s.test_dip += (dip - s.test_dip) * mg.test;
         // how far the norm is off the reference, in units of the limit
@@ -971,6 +997,28 @@ impl<R: Real> AfcfPlus<R> {
                 s.heading_settled = false;
             }
             Self::field_candidate(s, p, n, dip, dtm, mg.field_ref);
+            if s.heading_init {
+                // the field averaged in the navigation frame may still be the earth's: it
+                // steers the heading as the present field would when it passes the test
+                let a = &s.h_avg;
+                let na2 = a.x * a.x + a.y * a.y + a.z * a.z;
+                if na2 > R::c(1e-18) && a.x > R::ZERO {
+                    let na = math::sqrt(na2);
+                    let dna = (na - s.mag_norm).abs() / (p.mag_norm_tol * s.mag_norm);
+                    let dipa = a.z / na;
+                    if dna <= R::ONE && (dipa - s.mag_dip).abs() <= p.mag_dip_tol_rad {
+                        let hxy = math::sqrt(a.x * a.x + a.y * a.y);
+                        let e = limit(a.y / hxy, R::ONE);
+                        let wgt = if dna <= R::c(0.5) {
+                            R::ONE
+                        } else {
+                            R::c(2.0) * (R::ONE - dna)
+                        };
+                        t.corr.z = -e * k_mag * wgt;
+                        turn_z(&mut s.h_avg, t.corr.z);
+                    }
+                }
+            }
             return true;
         }
         s.mag_untrusted_t = R::ZERO;
@@ -1003,6 +1051,7 @@ impl<R: Real> AfcfPlus<R> {
             };
             // a turn of −e k about the vertical
             t.corr.z = -e_turn * k_mag * wgt;
+            turn_z(&mut s.h_avg, t.corr.z);
             Self::heading_evidence(s, e_turn, dtm);
         } else if h_n.x * h_n.x + h_n.y * h_n.y > R::c(1e-18) {
             let q = exp_half(&t.corr).mul(&t.q);
