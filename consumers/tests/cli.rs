@@ -1,32 +1,29 @@
 //! The command lines of the logger and the controller: help, and bad values refused with exit
-//! code 2. (Also makes `cargo test` build both binaries, which tests/ runs.)
+//! code 2.
 
-use std::process::Command;
+#[path = "../../tests/common/cli.rs"]
+mod cli;
 
 const LOGGER: &str = env!("CARGO_BIN_EXE_margbus-logger");
 const CONTROLLER: &str = env!("CARGO_BIN_EXE_margbus-controller");
 
 #[test]
 fn both_print_help() {
-    for (bin, word) in [(LOGGER, "--attitude"), (CONTROLLER, "--stale-ms")] {
-        let out = Command::new(bin).arg("--help").output().unwrap();
-        assert!(out.status.success());
-        assert!(String::from_utf8_lossy(&out.stdout).contains(word));
-    }
+    cli::help_names(LOGGER, &["--attitude"]);
+    cli::help_names(CONTROLLER, &["--stale-ms"]);
 }
 
 #[test]
 fn bad_controller_values_are_refused_with_exit_code_2() {
-    for args in [
-        &["--stale-ms", "0"][..],
-        &["--setpoint-rpy-deg", "1,2"],
-        &["--kp", "x"],
-    ] {
-        let out = Command::new(CONTROLLER).args(args).output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(!err.contains("panicked"), "{err}");
-    }
+    cli::refused(
+        CONTROLLER,
+        &[],
+        &[
+            (&["--stale-ms", "0"], "--stale-ms"),
+            (&["--setpoint-rpy-deg", "1,2"], "--setpoint-rpy-deg"),
+            (&["--kp", "x"], "--kp"),
+        ],
+    );
 }
 
 #[test]

@@ -27,6 +27,18 @@ pub enum Error {
     LeftBehind(Vec<PathBuf>),
 }
 
+impl Error {
+    /// The exit code for this error: 2 for a flag or a file's content refused (as every
+    /// margbus process exits on bad input), 1 for a run that failed.
+    pub fn exit_code(&self) -> u8 {
+        use margbus_runtime::Error as E;
+        match self {
+            Error::Refused(E::Value { .. } | E::Content { .. }) => 2,
+            _ => 1,
+        }
+    }
+}
+
 impl std::fmt::Display for Error {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {

@@ -55,7 +55,7 @@ fn main() -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("margbus demo: {e}");
-                    ExitCode::from(1)
+                    ExitCode::from(e.exit_code())
                 }
             }
         }
@@ -66,7 +66,7 @@ fn main() -> ExitCode {
             }
             Err(e) => {
                 eprintln!("margbus replay: {e}");
-                ExitCode::from(1)
+                ExitCode::from(e.exit_code())
             }
         },
         Cmd::Iio {

@@ -1,16 +1,15 @@
 //! The command line: help works, bad values are refused with exit code 2 and no panic.
-//! (Also makes `cargo test` build the real `margbus-estimator`, which tests/ runs.)
 
 use std::process::Command;
+
+#[path = "../../../tests/common/cli.rs"]
+mod cli;
 
 const BIN: &str = env!("CARGO_BIN_EXE_margbus-estimator");
 
 #[test]
 fn help_names_the_filters_and_modes() {
-    let out = Command::new(BIN).arg("--help").output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success());
-    for w in [
+    let words = [
         "afcf",
         "fcf",
         "ekf",
@@ -19,27 +18,25 @@ fn help_names_the_filters_and_modes() {
         "poll",
         "--rt-priority",
         "--cpu",
-    ] {
-        assert!(text.contains(w), "--help lacks {w}");
-    }
+    ];
+    cli::help_names(BIN, &words);
 }
 
 #[test]
 fn bad_values_are_refused_with_exit_code_2() {
-    for args in [
-        &["--rate-hz", "-5"][..],
-        &["--name", "has space"],
-        &["--name", "seventeen-chars-x"],
-        &["--filter", "kalman"],
-        &["--mode", "fast"],
-        &["--input-timeout-ms", "-1"],
-        &["--rt-priority", "many"],
-    ] {
-        let out = Command::new(BIN).args(args).output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(!err.contains("panicked"), "{args:?}: {err}");
-    }
+    cli::refused(
+        BIN,
+        &[],
+        &[
+            (&["--rate-hz", "-5"], "'-5'"),
+            (&["--name", "has space"], "--name"),
+            (&["--name", "seventeen-chars-x"], "--name"),
+            (&["--filter", "kalman"], "--filter"),
+            (&["--mode", "fast"], "--mode"),
+            (&["--input-timeout-ms", "-1"], "'-1'"),
+            (&["--rt-priority", "many"], "--rt-priority"),
+        ],
+    );
 }
 
 #[test]
