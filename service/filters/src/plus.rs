@@ -419,12 +419,19 @@ const SETTLED_HOLD_S: f64 = 1.0;
 /// it, and a bias error of 0.25°/s (BROAD's) turns it by 2.5° in 10 s.
 const HEADING_UNTRUSTED_MAX_S: f64 = 10.0;
 
-/// `v` turned by the small angle `a` about the navigation vertical, to first order.
+/// `v` turned by the angle `a` about the navigation vertical: to first order for the small
+/// turns of a settled heading, exactly for the large ones of a start.
 #[inline(always)]
 fn turn_z<R: Real>(v: &mut Vec3<R>, a: R) {
     let x = v.x;
-    v.x = v.x - a * v.y;
-    v.y += a * x;
+    if a.abs() < R::c(1e-3) {
+        v.x = v.x - a * v.y;
+        v.y += a * x;
+    } else {
+        let (s, c) = (math::sin(a), math::cos(a));
+        v.x = c * v.x - s * v.y;
+        v.y = s * x + c * v.y;
+    }
 }
 
 /// Time constant of the rest detector's low-pass, s.
