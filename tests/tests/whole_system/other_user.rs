@@ -105,19 +105,16 @@ fn another_user_can_neither_subscribe_nor_publish() {
         }
     }
 
-    // subscribe to margbus/marg (the logger does exactly that first)
+    // subscribe to margbus/marg (the logger does exactly that first; it makes its --out
+    // directory before, as the other user, so that goes too)
+    let out = std::env::temp_dir().join(format!("margbus-other-logger-{}", std::process::id()));
     let (ok, err) = run_as_other(
         "margbus-logger",
-        &[
-            "--csv",
-            "--domain",
-            &dom,
-            "--out",
-            "/tmp/margbus-other-logger",
-        ],
+        &["--csv", "--domain", &dom, "--out", out.to_str().unwrap()],
         uid,
         gid,
     );
+    let _ = std::fs::remove_dir_all(&out);
     assert!(!ok, "another user subscribed to margbus/marg");
     assert!(
         err.contains("ermission denied") || err.contains("InsufficientPermissions"),
