@@ -28,12 +28,12 @@ fn bad_values_are_refused_with_exit_code_2() {
         BIN,
         &[],
         &[
-            (&["--rate-hz", "-5"], "'-5'"),
+            (&["--rate-hz", "-5"], "--rate-hz"),
             (&["--name", "has space"], "--name"),
             (&["--name", "seventeen-chars-x"], "--name"),
             (&["--filter", "kalman"], "--filter"),
             (&["--mode", "fast"], "--mode"),
-            (&["--input-timeout-ms", "-1"], "'-1'"),
+            (&["--input-timeout-ms", "-1"], "--input-timeout-ms"),
             (&["--rt-priority", "many"], "--rt-priority"),
         ],
     );

@@ -14,7 +14,16 @@ use std::ffi::OsString;
 const OWN: [&str; 3] = ["config", "print_config", "generate_docs"];
 
 fn add_own_args(cmd: Command) -> Command {
-    cmd.arg(
+    // `--rate-hz -5` reaches the flag's own check, which names the flag, rather than
+    // clap's "unexpected argument '-5'"
+    cmd.mut_args(|a| {
+        if a.get_action().takes_values() {
+            a.allow_negative_numbers(true)
+        } else {
+            a
+        }
+    })
+    .arg(
         clap::Arg::new("config")
             .long("config")
             .value_name("FILE")
