@@ -144,20 +144,17 @@ fn started_in_motion_the_heading_converges_no_later_than_vqfs() {
 #[test]
 fn when_the_settled_flags_are_set_the_truth_is_within_the_promise_almost_always() {
     let r = runs();
-    for (s, start) in cv::STARTS.iter().enumerate() {
-        let (mut n, mut ok) = (0, 0);
-        for (name, row) in r.names.iter().zip(&r.default) {
-            if !name.starts_with("27_") {
-                n += row[s].settled[1].0;
-                ok += row[s].settled[1].1;
-            }
-        }
-        let p = ok as f64 / n as f64;
+    let but_27: cv::Table = (r.names.iter().zip(&r.default))
+        .filter(|(name, _)| !name.starts_with("27_"))
+        .map(|(_, row)| row.clone())
+        .collect();
+    for m in cv::settled_summary(&but_27) {
         assert!(
-            p >= 0.99,
-            "{}: the heading within the promise on {:.2} % of {n} flagged samples of the trials but 27",
-            start.label(),
-            100.0 * p
+            m.axis != "heading" || m.precision >= 0.99,
+            "{}: the heading within the promise on {:.2} % of {} flagged samples of the trials but 27",
+            m.start,
+            100.0 * m.precision,
+            m.flagged_samples
         );
     }
     for m in cv::settled_summary(&r.default) {

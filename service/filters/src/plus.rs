@@ -419,6 +419,19 @@ const SETTLED_HOLD_S: f64 = 1.0;
 /// it, and a bias error of 0.25°/s (BROAD's) turns it by 2.5° in 10 s.
 const HEADING_UNTRUSTED_MAX_S: f64 = 10.0;
 
+/// How far a field that passed the test is trusted, from how far its norm is off the
+/// reference in units of the limit: fully up to half the limit, falling linearly to zero at
+/// the limit, so there is no cliff there (measured in the first version of this filter: a
+/// hard 10 % gate 1.73° mean on BROAD, this ramp 1.70°).
+#[inline(always)]
+fn trust<R: Real>(dn: R) -> R {
+    if dn <= R::c(0.5) {
+        R::ONE
+    } else {
+        R::c(2.0) * (R::ONE - dn)
+    }
+}
+
 /// `v` turned by the angle `a` about the navigation vertical: to first order for the small
 /// turns of a settled heading, exactly for the large ones of a start.
 #[inline(always)]
@@ -1016,12 +1029,7 @@ impl<R: Real> AfcfPlus<R> {
                     if dna <= R::ONE && (dipa - s.mag_dip).abs() <= p.mag_dip_tol_rad {
                         let hxy = math::sqrt(a.x * a.x + a.y * a.y);
                         let e = limit(a.y / hxy, R::ONE);
-                        let wgt = if dna <= R::c(0.5) {
-                            R::ONE
-                        } else {
-                            R::c(2.0) * (R::ONE - dna)
-                        };
-                        t.corr.z = -e * k_mag * wgt;
+                        t.corr.z = -e * k_mag * trust(dna);
                         turn_z(&mut s.h_avg, t.corr.z);
                     }
                 }
@@ -1048,14 +1056,7 @@ impl<R: Real> AfcfPlus<R> {
             } else {
                 h_n.y.signum()
             };
-            // trust falls off linearly from half the norm limit to the limit, so there is no
-            // cliff at the limit (measured in the first version of this filter: a hard 10 %
-            // gate 1.73° mean on BROAD, this ramp 1.70°)
-            let wgt = if starting || dn <= R::c(0.5) {
-                R::ONE
-            } else {
-                R::c(2.0) * (R::ONE - dn)
-            };
+            let wgt = if starting { R::ONE } else { trust(dn) };
             // a turn of −e k about the vertical
             t.corr.z = -e_turn * k_mag * wgt;
             turn_z(&mut s.h_avg, t.corr.z);
