@@ -497,6 +497,10 @@ pub fn report(trials: &[Recording], k: usize) -> (String, serde_json::Value) {
                         "afcf_plus_deg": held.table[i][s].total,
                         "vqf_deg": vqf[i][s].total,
                         "ratio": held.table[i][s].total / vqf[i][s].total,
+                        "heading_conv_s": held.table[i][s].heading_conv,
+                        "vqf_heading_conv_s": vqf[i][s].heading_conv,
+                        "incl_conv_s": held.table[i][s].incl_conv,
+                        "vqf_incl_conv_s": vqf[i][s].incl_conv,
                     })
                 })
                 .collect();

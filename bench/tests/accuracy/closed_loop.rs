@@ -259,9 +259,9 @@ fn afcf_plus_cuts_field_disturbances_to_a_third_and_acceleration_ones_by_half() 
     // The same episodes and the same non-adaptive reference as AFCF's check above. M1 (a
     // field disturbance) applies as it stands: the norm and dip limits reject it. A1 (0.4 g
     // for 3 s) does not: afcf-plus has no norm gate by design (it must not starve under
-    // sustained motion), and its 6 s navigation-frame low-pass follows a 3 s disturbance part
-    // way: measured 0.385-0.397 of the non-adaptive filter's error (AFCF, gated, is below 1/3;
-    // M1 0.21). The bound of 1/2 guards that figure.
+    // sustained motion), and its 5 s navigation-frame low-pass follows a 3 s disturbance part
+    // way: measured 0.367-0.387 of the non-adaptive filter's error (AFCF, gated, is below 1/3;
+    // M1 0.301-0.306). The bound of 1/2 guards that figure.
     for rate in [100.0, 2000.0] {
         for seed in SEEDS {
             let c = SimConfig {

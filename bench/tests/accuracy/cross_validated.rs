@@ -33,21 +33,21 @@ const HELD_OUT_REST: [(&str, f64); 15] = [
 /// Held-out total RMSE (deg) started 2 s after the first moving sample, in `cv::ORDER`
 /// (measured figures).
 const HELD_OUT_PLUS_2: [(&str, f64); 15] = [
-    ("01", 2.33),
-    ("02", 2.17),
-    ("05", 2.12),
-    ("07", 4.92),
-    ("09", 1.63),
-    ("11", 3.11),
-    ("15", 3.22),
-    ("12", 3.17),
-    ("16", 8.93),
-    ("27", 8.13),
+    ("01", 2.34),
+    ("02", 2.07),
+    ("05", 2.07),
+    ("07", 4.89),
+    ("09", 1.62),
+    ("11", 3.00),
+    ("15", 3.21),
+    ("12", 3.18),
+    ("16", 8.97),
+    ("27", 8.33),
     ("29", 4.14),
-    ("33", 14.38),
-    ("24", 2.25),
-    ("35", 3.59),
-    ("30", 11.04),
+    ("33", 14.35),
+    ("24", 2.15),
+    ("35", 3.60),
+    ("30", 11.03),
 ];
 
 /// Every run the tests need, computed once (the suite also runs under qemu, where each table
@@ -134,9 +134,31 @@ fn started_in_motion_the_heading_converges_no_later_than_vqfs() {
     }
 }
 
+/// Started in motion there is no rest to learn the gyro's bias from, and until it is learnt
+/// the tilt carries it times its time constant (BROAD's 0.2–0.5°/s: 1–2.5°, right at the 2°
+/// limit). Learnt from 80 % up the start's ramp, fast at first, the median inclination
+/// convergence held out is 9.3 / 5.0 / 5.1 s at +2 / +5 / +10 s (learnt only once the ramp
+/// was over: 9.3 / 15.3 / 8.5 s; VQF 2.9 / 8.0 / 2.9 s). The bounds are those figures with a
+/// second to spare.
+#[test]
+fn started_in_motion_the_inclination_converges_as_fast_as_held_out() {
+    let r = runs();
+    let bounds = [("+2 s", 10.3), ("+5 s", 6.0), ("+10 s", 6.1)];
+    let summary = cv::summarise(&r.default, &r.vqf, &r.names);
+    for (start, bound) in bounds {
+        let m = summary.iter().find(|m| m.start == start).expect("a start");
+        assert!(
+            m.median_incl_conv_s <= bound,
+            "{start}: {:.1} s (VQF {:.1} s)",
+            m.median_incl_conv_s,
+            m.vqf_median_incl_conv_s
+        );
+    }
+}
+
 /// Per start, the settled flags' precision against the truth with the shipped default
-/// (`margbus-bench accuracy --cv 5` reports it held out): measured tilt 99.14–99.97 % and
-/// heading 96.6–97.2 % (100 % reset every 4 s). The heading's misses are trial 27's: its
+/// (`margbus-bench accuracy --cv 5` reports it held out): measured tilt 99.20–99.97 % and
+/// heading 96.7–97.2 % (100 % reset every 4 s). The heading's misses are trial 27's: its
 /// field points 5–10° off the truth's north all through, with a norm and dip as steady as an
 /// undisturbed one's (VQF is as far off), which no evidence the filter keeps can see. The
 /// bounds are the 99 % target for the tilt and for the heading on the other 14 trials, and

@@ -43,7 +43,10 @@
 //!   stages, through the attitude's rotation, so that rotation is low-passed beside it) with
 //!   time constant `tau_bias_motion_s`. Started in motion there is no rest to learn the bias
 //!   from, and without this the tilt carries the bias times `tau_acc_s` (0.2–0.5°/s on
-//!   BROAD: 1–2.5°).
+//!   BROAD: 1–2.5°). So it starts before the tilt's ramp ends (80 % along), and its time
+//!   constant grows with the time the bias has been learnt (at rest or in motion), from
+//!   `tau_acc_s` to `tau_bias_motion_s`, as a running mean's (and VQF's Kalman gain) does;
+//!   while it is below that, only calm stretches teach it (the tilt's evidence within 5°).
 //! - **Settled flags** (`TILT_SETTLED`, `HEADING_SETTLED`), from the filter's own evidence:
 //!   the tilt of the specific force against the attitude's vertical and the heading's
 //!   correction angle, each averaged over 2 s, stay within half the promise (1°, 2.5°) for
@@ -93,9 +96,10 @@ pub struct Params {
     pub rest_s: f64,
     /// Bias time constant at rest, s.
     pub tau_bias_rest_s: f64,
-    /// Bias time constant in motion, s: how fast the estimate follows the bias error seen in
-    /// the tilt's corrections. 20 s is four times `tau_acc_s`: a proportional-integral
-    /// loop around a first-order one is critically damped there.
+    /// Bias time constant in motion, s, once learnt: how fast the estimate follows the bias
+    /// error seen in the tilt's corrections. 20 s is four times `tau_acc_s`: a
+    /// proportional-integral loop around a first-order one is critically damped there.
+    /// Before, it grows from `tau_acc_s` with the time the bias has been learnt.
     pub tau_bias_motion_s: f64,
     /// Largest bias estimate, rad/s per axis.
     pub bias_max_rad_s: f64,
@@ -329,6 +333,10 @@ pub struct State<R: Real = f64> {
     /// with it, so while the unit turns its part of this average falls away and what is
     /// left is the earth's field.
     h_avg: Vec3<R>,
+    /// How long the bias has been learnt (at rest or in motion), s, up to
+    /// `tau_bias_motion_s`: the evidence behind the estimate, which sets how fast the bias
+    /// in motion may still move it.
+    bias_t: R,
 }
 
 impl<R: Real> State<R> {
@@ -373,6 +381,7 @@ impl<R: Real> State<R> {
         mag_t: R::ZERO,
         mag_disturbed: false,
         h_avg: Vec3::new(R::ZERO, R::ZERO, R::ZERO),
+        bias_t: R::ZERO,
     };
 }
 
@@ -398,6 +407,19 @@ const TAU_MAG_TEST_S: f64 = 0.05;
 /// least this fast (the rest detector's gyro), rad/s (VQF's 20°/s): at rest any field is
 /// consistent with itself.
 const MAG_NEW_MIN_RATE_RAD_S: f64 = 20.0 * math::DEG;
+
+/// The bias in motion learns once the tilt's start-up ramp is this far along: at the
+/// default 5 s its time constant is then 4 s, twice the settled evidence's averaging, where
+/// that evidence starts to count. Earlier (half way, 2.5 s) the tilt still follows
+/// translational acceleration closely enough to teach the bias a false 0.2–0.3°/s (BROAD
+/// trial 16, fast translation).
+const BIAS_MOTION_SETTLE: f64 = 0.8;
+
+/// While the bias in motion is still learning fast (its time constant below
+/// `tau_bias_motion_s`), it learns only while the tilt's evidence is within this (rad, 5°):
+/// a sustained acceleration tilts the filtered specific force, and the heavily weighted early
+/// steps must not take that for a bias (the simulator's 0.4 g for 3 s).
+const BIAS_GATE_RAD: f64 = 5.0 * math::DEG;
 
 /// The settled flags' evidence is averaged with this time constant, s: long enough that a
 /// vibration or a push averages out, short against the tilt's own time constant.
@@ -765,6 +787,7 @@ impl<R: Real> AfcfPlus<R> {
             // power-on semantics, but the bias estimate stays: it is the sensor's, not the run's
             *s = State {
                 bias: s.bias,
+                bias_t: s.bias_t,
                 ..State::POWER_ON
             };
             fl.insert(Flags::REINIT);
@@ -1103,6 +1126,9 @@ impl<R: Real> AfcfPlus<R> {
             & within(w, &s.bias, p.rest_gyro_rad_s);
         s.rest_t = if still { s.rest_t + dts } else { R::ZERO };
         if s.rest_t >= p.rest_s {
+            if s.bias_t < p.tau_bias_motion_s {
+                s.bias_t += dts;
+            }
             let m = p.bias_max_rad_s;
             let b = |b: R, w: R| limit(b + (w - b) * k_bias, m);
             s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
@@ -1113,9 +1139,12 @@ impl<R: Real> AfcfPlus<R> {
     /// (its two stages, `LP`), so its correction rate is `−LP(R (b − b̂))` with `R` the
     /// attitude's rotation; with `LP(R)` and `LP(R b̂)` carried beside it,
     /// `−rate + LP(R b̂) − LP(R) b̂` is the bias error seen through `LP(R)`, and b̂ follows it
-    /// by gradient steps. Not at rest (the rest
-    /// estimate holds then) and not while the tilt settles (its corrections are then the
-    /// start's error, not the gyro's).
+    /// by gradient steps. Not at rest (the rest estimate holds then) and not before the tilt
+    /// is [`BIAS_MOTION_SETTLE`] settled (its corrections are then the start's error, not the
+    /// gyro's). The time constant grows with the time learnt, from `tau_acc_s` to
+    /// `tau_bias_motion_s`, as a running mean's does (VQF's Kalman gain does the same):
+    /// started in motion the estimate moves within seconds, and once learnt it holds. While
+    /// it is still short, a step whose tilt evidence is beyond [`BIAS_GATE_RAD`] is skipped.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // three arrays indexed alike
     fn motion_bias_step(
@@ -1154,13 +1183,23 @@ impl<R: Real> AfcfPlus<R> {
             b2[i] += (b1[i] - b2[i]) * k2;
         }
         let inv = g.inv_dts;
-        if s.rest_t >= p.rest_s || s.settle_acc < R::ONE {
+        if s.rest_t >= p.rest_s || s.settle_acc < R::c(BIAS_MOTION_SETTLE) {
+            return;
+        }
+        let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
+        let tb = p.tau_acc_s + s.bias_t;
+        if tb < p.tau_bias_motion_s && !(e2 < R::c(BIAS_GATE_RAD * BIAS_GATE_RAD)) {
             return;
         }
         let m = &s.r_lp;
         let ex = -sum.x * inv + s.rb_lp[0] - (m[0] * b.x + m[1] * b.y + m[2] * b.z);
         let ey = -sum.y * inv + s.rb_lp[1] - (m[3] * b.x + m[4] * b.y + m[5] * b.z);
-        let kb = dts * c.inv_tau_bias_motion;
+        let kb = if tb < p.tau_bias_motion_s {
+            s.bias_t += dts;
+            dts / tb
+        } else {
+            dts * c.inv_tau_bias_motion
+        };
         let lim = p.bias_max_rad_s;
         s.bias = Vec3::new(
             limit(b.x + kb * (m[0] * ex + m[3] * ey), lim),
