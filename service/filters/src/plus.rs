@@ -463,10 +463,27 @@ fn turn_z<R: Real>(v: &mut Vec3<R>, a: R) {
         v.x = v.x - a * v.y;
         v.y += a * x;
     } else {
-        let (s, c) = (math::sin(a), math::cos(a));
+        let (c, s) = cos_sin(a);
         v.x = c * v.x - s * v.y;
         v.y = s * x + c * v.y;
     }
+}
+
+/// `(cos a, sin a)` for a heading turn (|a| ≤ π), within 1e-13 of the exact values: the
+/// series of a/4 to its 13th power, then two doublings. libm's `sinf` and `cosf` work in
+/// f64, which a Cortex-M4F does in software: about a thousand instructions each there.
+#[inline(always)]
+fn cos_sin<R: Real>(a: R) -> (R, R) {
+    let h = a * R::c(0.25);
+    let h2 = h * h;
+    let t = |d: f64, rest: R| R::ONE - h2 * R::c(1.0 / d) * rest;
+    let s = h * t(6.0, t(20.0, t(42.0, t(72.0, t(110.0, t(156.0, R::ONE))))));
+    let c = t(
+        2.0,
+        t(12.0, t(30.0, t(56.0, t(90.0, t(132.0, t(182.0, R::ONE)))))),
+    );
+    let (c, s) = (c * c - s * s, R::c(2.0) * c * s);
+    (c * c - s * s, R::c(2.0) * c * s)
 }
 
 /// Time constant of the rest detector's low-pass, s.
@@ -1340,6 +1357,23 @@ impl<R: Real> AttitudeFilter<R> for AfcfPlus<R> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_large_heading_turn_is_exact_without_libm() {
+        for k in -64..=64 {
+            let a = f64::from(k) * core::f64::consts::PI / 64.0;
+            let (c, s) = cos_sin(a);
+            assert!(
+                (c - a.cos()).abs() < 1e-13 && (s - a.sin()).abs() < 1e-13,
+                "{a}"
+            );
+            let (c, s) = cos_sin(a as f32);
+            assert!(
+                (c - (a as f32).cos()).abs() < 1e-6 && (s - (a as f32).sin()).abs() < 1e-6,
+                "{a} in f32"
+            );
+        }
+    }
 
     #[test]
     fn gain_series_matches_exp_m1_at_every_step_size() {
