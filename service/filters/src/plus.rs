@@ -472,6 +472,8 @@ fn turn_z<R: Real>(v: &mut Vec3<R>, a: R) {
 /// `(cos a, sin a)` for a heading turn (|a| ≤ π), within 1e-13 of the exact values: the
 /// series of a/4 to its 13th power, then two doublings. libm's `sinf` and `cosf` work in
 /// f64, which a Cortex-M4F does in software: about a thousand instructions each there.
+/// Not [`half_angle`]: it halves down to 0.1 rad and doubles six times back from π, which
+/// in f32 leaves 2e-5 of error there (this: within 1e-6).
 #[inline(always)]
 fn cos_sin<R: Real>(a: R) -> (R, R) {
     let h = a * R::c(0.25);
@@ -1203,15 +1205,17 @@ impl<R: Real> AfcfPlus<R> {
         if s.rest_t >= p.rest_s || s.settle_acc < R::c(BIAS_MOTION_SETTLE) {
             return;
         }
-        let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
+        // still learning fast: only from a calm stretch
         let tb = p.tau_acc_s + s.bias_t;
-        if tb < p.tau_bias_motion_s && !(e2 < R::c(BIAS_GATE_RAD * BIAS_GATE_RAD)) {
+        let fast = tb < p.tau_bias_motion_s;
+        let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
+        if fast && !(e2 < R::c(BIAS_GATE_RAD * BIAS_GATE_RAD)) {
             return;
         }
         let m = &s.r_lp;
         let ex = -sum.x * inv + s.rb_lp[0] - (m[0] * b.x + m[1] * b.y + m[2] * b.z);
         let ey = -sum.y * inv + s.rb_lp[1] - (m[3] * b.x + m[4] * b.y + m[5] * b.z);
-        let kb = if tb < p.tau_bias_motion_s {
+        let kb = if fast {
             s.bias_t += dts;
             dts / tb
         } else {
