@@ -177,14 +177,14 @@ fn the_installed_pipeline_runs_under_systemd_with_every_sample_logged() {
         "{rows} rows in {secs} s at {hz} Hz"
     );
     assert_eq!(est.sequence_gaps, 0, "{est:?}");
-    // (the services stop in parallel: the estimator may miss the logger's last few)
-    let received = est.samples_received;
-    assert!(
-        received as f64 >= 0.99 * rows as f64,
-        "{received} of {rows}: {est:?}"
-    );
+    // the units' order stops the ingest first and the estimator before the logger: each
+    // reader drains what was sent to it, so nothing is lost on the way down
+    assert_eq!(est.samples_received, rows, "{est:?}");
     let att = &logger.attitude["afcf-plus"];
-    assert!(att.rows > 0 && att.sequence_gaps == 0, "{att:?}");
+    assert_eq!(att.sequence_gaps, 0, "{att:?}");
+    // (and the ones it republished flagged stale while the input was late)
+    let sent = est.attitudes_published + est.stale_published;
+    assert_eq!(att.rows, sent, "{att:?} {est:?}");
     // the network edge ran beside it, sandboxed, on loopback
     assert_eq!(read("viz-port.txt").trim(), "open");
     let mavlink: margbus_runtime::summary::Mavlink = summary(&guest().join("state"), "");
