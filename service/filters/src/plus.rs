@@ -43,10 +43,11 @@
 //!   stages, through the attitude's rotation, so that rotation is low-passed beside it) with
 //!   time constant `tau_bias_motion_s`. Started in motion there is no rest to learn the bias
 //!   from, and without this the tilt carries the bias times `tau_acc_s` (0.2–0.5°/s on
-//!   BROAD: 1–2.5°). So it starts before the tilt's ramp ends (80 % along), and its time
-//!   constant grows with the time the bias has been learnt (at rest or in motion), from
-//!   `tau_acc_s` to `tau_bias_motion_s`, as a running mean's (and VQF's Kalman gain) does;
-//!   while it is below that, only calm stretches teach it (the tilt's evidence within 5°).
+//!   BROAD: 1–2.5°). So it starts before the tilt's ramp ends (80 % along), and each body
+//!   axis's time constant grows with the time that axis has been learnt (at rest, or in
+//!   motion weighted by how much of it the tilt sees), from `tau_acc_s` until one axis
+//!   reaches `tau_bias_motion_s`, as a running mean's (and VQF's Kalman gain, per axis)
+//!   does; meanwhile only calm stretches teach it (the tilt's evidence within 5°).
 //! - **Settled flags** (`TILT_SETTLED`, `HEADING_SETTLED`), from the filter's own evidence:
 //!   the tilt of the specific force against the attitude's vertical and the heading's
 //!   correction angle, each averaged over 2 s, stay within half the promise (1°, 2.5°) for
@@ -99,7 +100,7 @@ pub struct Params {
     /// Bias time constant in motion, s, once learnt: how fast the estimate follows the bias
     /// error seen in the tilt's corrections. 20 s is four times `tau_acc_s`: a
     /// proportional-integral loop around a first-order one is critically damped there.
-    /// Before, it grows from `tau_acc_s` with the time the bias has been learnt.
+    /// Before, each axis's grows from `tau_acc_s` with the time that axis has been learnt.
     pub tau_bias_motion_s: f64,
     /// Largest bias estimate, rad/s per axis.
     pub bias_max_rad_s: f64,
@@ -333,10 +334,11 @@ pub struct State<R: Real = f64> {
     /// with it, so while the unit turns its part of this average falls away and what is
     /// left is the earth's field.
     h_avg: Vec3<R>,
-    /// How long the bias has been learnt (at rest or in motion), s, up to
-    /// `tau_bias_motion_s`: the evidence behind the estimate, which sets how fast the bias
-    /// in motion may still move it.
-    bias_t: R,
+    /// How long each body axis's bias has been learnt, s: at rest every axis counts in
+    /// full, in motion an axis counts by how much of it the tilt's corrections see (its
+    /// weight in `LP(R)`, 0 to 1). The evidence behind the estimate, which sets how fast the
+    /// bias in motion may still move it.
+    bias_t: [R; 3],
 }
 
 impl<R: Real> State<R> {
@@ -381,7 +383,7 @@ impl<R: Real> State<R> {
         mag_t: R::ZERO,
         mag_disturbed: false,
         h_avg: Vec3::new(R::ZERO, R::ZERO, R::ZERO),
-        bias_t: R::ZERO,
+        bias_t: [R::ZERO; 3],
     };
 }
 
@@ -1145,9 +1147,8 @@ impl<R: Real> AfcfPlus<R> {
             & within(w, &s.bias, p.rest_gyro_rad_s);
         s.rest_t = if still { s.rest_t + dts } else { R::ZERO };
         if s.rest_t >= p.rest_s {
-            if s.bias_t < p.tau_bias_motion_s {
-                s.bias_t += dts;
-            }
+            let cap = |t: R| if t < p.tau_bias_motion_s { t + dts } else { t };
+            s.bias_t = s.bias_t.map(cap);
             let m = p.bias_max_rad_s;
             let b = |b: R, w: R| limit(b + (w - b) * k_bias, m);
             s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
@@ -1160,10 +1161,12 @@ impl<R: Real> AfcfPlus<R> {
     /// `−rate + LP(R b̂) − LP(R) b̂` is the bias error seen through `LP(R)`, and b̂ follows it
     /// by gradient steps. Not at rest (the rest estimate holds then) and not before the tilt
     /// is [`BIAS_MOTION_SETTLE`] settled (its corrections are then the start's error, not the
-    /// gyro's). The time constant grows with the time learnt, from `tau_acc_s` to
-    /// `tau_bias_motion_s`, as a running mean's does (VQF's Kalman gain does the same):
-    /// started in motion the estimate moves within seconds, and once learnt it holds. While
-    /// it is still short, a step whose tilt evidence is beyond [`BIAS_GATE_RAD`] is skipped.
+    /// gyro's). Each axis's time constant grows with the time it has been learnt, from
+    /// `tau_acc_s` (a running mean's schedule; VQF's Kalman gain does the same per axis):
+    /// started in motion the estimate moves within seconds, and an axis the rotation has
+    /// kept out of the tilt's view keeps its gain until it is seen. Once one axis has reached
+    /// `tau_bias_motion_s`, every axis learns at that time constant. While the time
+    /// constants are short, a step whose tilt evidence is beyond [`BIAS_GATE_RAD`] is skipped.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // three arrays indexed alike
     fn motion_bias_step(
@@ -1206,8 +1209,9 @@ impl<R: Real> AfcfPlus<R> {
             return;
         }
         // still learning fast: only from a calm stretch
-        let tb = p.tau_acc_s + s.bias_t;
-        let fast = tb < p.tau_bias_motion_s;
+        let bt = s.bias_t;
+        let cap = p.tau_bias_motion_s - p.tau_acc_s;
+        let fast = bt[0] < cap && bt[1] < cap && bt[2] < cap;
         let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
         if fast && !(e2 < R::c(BIAS_GATE_RAD * BIAS_GATE_RAD)) {
             return;
@@ -1215,17 +1219,19 @@ impl<R: Real> AfcfPlus<R> {
         let m = &s.r_lp;
         let ex = -sum.x * inv + s.rb_lp[0] - (m[0] * b.x + m[1] * b.y + m[2] * b.z);
         let ey = -sum.y * inv + s.rb_lp[1] - (m[3] * b.x + m[4] * b.y + m[5] * b.z);
-        let kb = if fast {
-            s.bias_t += dts;
-            dts / tb
-        } else {
-            dts * c.inv_tau_bias_motion
-        };
         let lim = p.bias_max_rad_s;
+        let mut kb = [dts * c.inv_tau_bias_motion; 3];
+        if fast {
+            // per axis: the evidence so far is the time that axis was seen (its row weight)
+            for i in 0..3 {
+                kb[i] = dts / (p.tau_acc_s + bt[i]);
+                s.bias_t[i] += (m[i] * m[i] + m[i + 3] * m[i + 3]) * dts;
+            }
+        }
         s.bias = Vec3::new(
-            limit(b.x + kb * (m[0] * ex + m[3] * ey), lim),
-            limit(b.y + kb * (m[1] * ex + m[4] * ey), lim),
-            limit(b.z + kb * (m[2] * ex + m[5] * ey), lim),
+            limit(b.x + kb[0] * (m[0] * ex + m[3] * ey), lim),
+            limit(b.y + kb[1] * (m[1] * ex + m[4] * ey), lim),
+            limit(b.z + kb[2] * (m[2] * ex + m[5] * ey), lim),
         );
     }
 
