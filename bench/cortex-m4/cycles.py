@@ -100,6 +100,10 @@ def disassembly(image):
     return table
 
 
+# afcf-plus's f32 update at 2 kHz may take at most this many estimated cycles
+CYCLES_TARGET = 5200
+
+
 def main():
     image, trace, output = sys.argv[1:4]
     table = disassembly(image)
@@ -177,6 +181,17 @@ def main():
               f"| {s['cycles'] / n / 168:.3f} | {mix} |")
     if unknown:
         print(f"({unknown} traced instructions outside the disassembly)")
+    # the target (docs/arm.md): afcf-plus in f32 at 2 kHz within half the paper's AFCF
+    # update (0.062 ms at 168 MHz, about 10 400 cycles)
+    for (name, prec, n, dt), s in zip(loops, stats):
+        if (name, prec, float(dt)) == ("afcf-plus", "f32", 0.0005):
+            c = s["cycles"] / int(n)
+            if c > CYCLES_TARGET:
+                sys.exit(f"cycles.py: afcf-plus f32 at 2 kHz takes {c:.0f} cycles per update, "
+                         f"over the target of {CYCLES_TARGET}")
+            break
+    else:
+        sys.exit("cycles.py: no afcf-plus f32 loop at dt 0.0005 s in the output")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@
 # checks the golden AFCF vectors in f32 and f64 and afcf-plus and the EKF across the two
 # (qemu's exit status), prints the instructions per update of AFCF, afcf-plus and the EKF in
 # each precision, then traces the `mix` build instruction by instruction and turns the mix
-# into cycles (cycles.py: the M4's documented cycle counts), and prints the code size of an
+# into cycles (cycles.py: the M4's documented cycle counts; it fails when afcf-plus in f32 at
+# 2 kHz is over its target of 5 200 cycles), and prints the code size of an
 # image with each filter in each precision alone.
 # Needs deploy/cross.sh setup (run by it if the toolchain is missing).
 # Usage: bench/cortex-m4/run.sh [--no-sizes]
