@@ -334,7 +334,8 @@ pub struct State<R: Real = f64> {
     /// with it, so while the unit turns its part of this average falls away and what is
     /// left is the earth's field.
     h_avg: Vec3<R>,
-    /// How long each body axis's bias has been learnt, s: at rest every axis counts in
+    /// How long each body axis's bias has been learnt, s, up to `tau_bias_motion_s −
+    /// tau_acc_s` (where its time constant is full): at rest every axis counts in
     /// full, in motion an axis counts by how much of it the tilt's corrections see (its
     /// weight in `LP(R)`, 0 to 1). The evidence behind the estimate, which sets how fast the
     /// bias in motion may still move it.
@@ -1147,8 +1148,8 @@ impl<R: Real> AfcfPlus<R> {
             & within(w, &s.bias, p.rest_gyro_rad_s);
         s.rest_t = if still { s.rest_t + dts } else { R::ZERO };
         if s.rest_t >= p.rest_s {
-            let cap = |t: R| if t < p.tau_bias_motion_s { t + dts } else { t };
-            s.bias_t = s.bias_t.map(cap);
+            let full = p.tau_bias_motion_s - p.tau_acc_s;
+            s.bias_t = s.bias_t.map(|t| if t < full { t + dts } else { t });
             let m = p.bias_max_rad_s;
             let b = |b: R, w: R| limit(b + (w - b) * k_bias, m);
             s.bias = Vec3::new(b(s.bias.x, w.x), b(s.bias.y, w.y), b(s.bias.z, w.z));
@@ -1210,8 +1211,9 @@ impl<R: Real> AfcfPlus<R> {
         }
         // still learning fast: only from a calm stretch
         let bt = s.bias_t;
-        let cap = p.tau_bias_motion_s - p.tau_acc_s;
-        let fast = bt[0] < cap && bt[1] < cap && bt[2] < cap;
+        // (`tau_acc_s` + the time learnt reaches `tau_bias_motion_s` at `full`)
+        let full = p.tau_bias_motion_s - p.tau_acc_s;
+        let fast = bt[0] < full && bt[1] < full && bt[2] < full;
         let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
         if fast && !(e2 < R::c(BIAS_GATE_RAD * BIAS_GATE_RAD)) {
             return;
