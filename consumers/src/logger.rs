@@ -180,16 +180,18 @@ pub fn run(cli: Cli) -> Result<(), Error> {
     let out = cli.out();
     std::fs::create_dir_all(&out).map_err(Error::creating(&out))?;
     let node = Node::open("margbus-logger", &cli.common)?;
-    // in batches: the logger's latency does not matter, and without a listener of its own
-    // it neither wakes 2000 times a second nor costs the ingest a notification
-    let mut marg = node.input(node.marg()?, Wake::Sleep(Duration::from_millis(5)), 0)?;
+    // the attitude readers first: an ingest that waits for its readers then starts only once
+    // these are there too, so no estimator can publish its first attitudes before them
     let mut atts = Vec::new();
     for n in &cli.attitude {
         let input = node.input(node.attitude(n)?, Wake::Never, 0)?;
         let path = out.join(format!("attitude_{n}.csv"));
         let w = csv_file(cli.csv, path, "seq,source_seq,t_s,qw,qx,qy,qz,flags")?;
-        atts.push((n.clone(), input, w, 0u64));
+        atts.push((n.clone(), input, w, 0u64, None::<u64>));
     }
+    // in batches: the logger's latency does not matter, and without a listener of its own
+    // it neither wakes 2000 times a second nor costs the ingest a notification
+    let mut marg = node.input(node.marg()?, Wake::Sleep(Duration::from_millis(5)), 0)?;
     let header = "t_s,gx,gy,gz,ax,ay,az,mx,my,mz,qw,qx,qy,qz,movement";
     let mut marg_csv = csv_file(cli.csv, out.join("marg.csv"), header)?;
     let mut log = if cli.no_mcap {
@@ -242,9 +244,10 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             marg_rows += 1;
             Ok::<_, Error>(())
         })?;
-        for (name, input, w, rows) in atts.iter_mut() {
+        for (name, input, w, rows, first_seq) in atts.iter_mut() {
             input.try_drain(|r| {
                 let a: Attitude = r.sample;
+                first_seq.get_or_insert(a.seq);
                 if let Some(w) = w {
                     let base = t0.unwrap_or(a.t_sample_ns);
                     let t_s = a.t_sample_ns.saturating_sub(base) as f64 * 1e-9;
@@ -275,7 +278,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             if let Some(csv) = &mut marg_csv {
                 csv.commit().map_err(|e| io("marg.csv", e))?;
             }
-            for (name, _, w, _) in atts.iter_mut() {
+            for (name, _, w, _, _) in atts.iter_mut() {
                 if let Some(w) = w {
                     w.commit()
                         .map_err(|e| io(&format!("attitude_{name}.csv"), e))?;
@@ -288,12 +291,13 @@ pub fn run(cli: Cli) -> Result<(), Error> {
     let flight_log = log.map(|l| l.finish());
     let mut attitude = std::collections::BTreeMap::new();
     let mut gaps = marg.validator.gaps;
-    for (name, input, _, rows) in &atts {
+    for (name, input, _, rows, first_seq) in &atts {
         let v = &input.validator;
         attitude.insert(
             name.clone(),
             summary::LoggedAttitude {
                 rows: *rows,
+                first_seq: *first_seq,
                 sequence_gaps: v.gaps,
                 rejected: v.rejected(),
                 restarts: v.restarts,

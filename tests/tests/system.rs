@@ -182,6 +182,9 @@ fn the_installed_pipeline_runs_under_systemd_with_every_sample_logged() {
     assert_eq!(est.samples_received, rows, "{est:?}");
     let att = &logger.attitude["afcf-plus"];
     assert_eq!(att.sequence_gaps, 0, "{att:?}");
+    // from the estimator's first attitude: the logger's readers are there before the ingest
+    // starts
+    assert_eq!(att.first_seq, Some(0), "{att:?}");
     // (and the ones it republished flagged stale while the input was late)
     let sent = est.attitudes_published + est.stale_published;
     assert_eq!(att.rows, sent, "{att:?} {est:?}");

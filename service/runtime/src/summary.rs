@@ -262,6 +262,10 @@ impl Summary for Estimator {
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq, Eq)]
 pub struct LoggedAttitude {
     pub rows: u64,
+    /// The sequence number of the first attitude logged (0 when the logger saw the stream
+    /// from its start); none before the first.
+    #[serde(default)]
+    pub first_seq: Option<u64>,
     pub sequence_gaps: u64,
     pub rejected: u64,
     pub restarts: u64,

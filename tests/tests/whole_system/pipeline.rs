@@ -54,6 +54,7 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     assert_eq!(l.marg_rows, n);
     let stale = e.stale_published;
     assert_eq!(l.attitude[DEFAULT_FILTER].rows, n + stale);
+    assert_eq!(l.attitude[DEFAULT_FILTER].first_seq, Some(0));
     assert_eq!(l.sequence_gaps, 0);
 
     // one attitude per sample, in order
