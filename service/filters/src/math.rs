@@ -64,9 +64,23 @@ pub trait Real: RealField + Copy + Default + Serialize + DeserializeOwned {
     fn r_powf(x: Self, y: Self) -> Self;
 }
 
-/// One elementary function: the platform's (the inherent method of the float type) with
-/// `std`, `libm`'s without.
+/// The elementary functions: the platform's (the inherent method of the float type) with
+/// `std`, `libm`'s without (`libm::Libm<T>` names them alike for both widths).
 macro_rules! elementary {
+    ($t:ty) => {
+        elementary!($t:
+            r_sqrt(x) = sqrt | sqrt;
+            r_sin(x) = sin | sin;
+            r_cos(x) = cos | cos;
+            r_atan2(y, x) = atan2 | atan2;
+            r_atan(x) = atan | atan;
+            r_asin(x) = asin | asin;
+            r_acos(x) = acos | acos;
+            r_ln(x) = ln | log;
+            r_exp_m1(x) = exp_m1 | expm1;
+            r_powf(x, y) = powf | pow;
+        );
+    };
     ($t:ty: $($name:ident($($a:ident),+) = $std:ident | $libm:ident;)*) => {$(
         #[inline(always)]
         fn $name($($a: Self),+) -> Self {
@@ -76,14 +90,14 @@ macro_rules! elementary {
             }
             #[cfg(not(feature = "std"))]
             {
-                libm::$libm($($a),+)
+                libm::Libm::<$t>::$libm($($a),+)
             }
         }
     )*};
 }
 
 macro_rules! real {
-    ($t:ty, $unit:expr, $renorm:expr, $same:expr, $f:ident) => {
+    ($t:ty, $unit:expr, $renorm:expr, $same:expr) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -105,47 +119,13 @@ macro_rules! real {
             fn bits(self) -> u64 {
                 self.to_bits() as u64
             }
-            $f!($t);
+            elementary!($t);
         }
     };
 }
 
-macro_rules! f64_functions {
-    ($t:ty) => {
-        elementary!($t:
-            r_sqrt(x) = sqrt | sqrt;
-            r_sin(x) = sin | sin;
-            r_cos(x) = cos | cos;
-            r_atan2(y, x) = atan2 | atan2;
-            r_atan(x) = atan | atan;
-            r_asin(x) = asin | asin;
-            r_acos(x) = acos | acos;
-            r_ln(x) = ln | log;
-            r_exp_m1(x) = exp_m1 | expm1;
-            r_powf(x, y) = powf | pow;
-        );
-    };
-}
-
-macro_rules! f32_functions {
-    ($t:ty) => {
-        elementary!($t:
-            r_sqrt(x) = sqrt | sqrtf;
-            r_sin(x) = sin | sinf;
-            r_cos(x) = cos | cosf;
-            r_atan2(y, x) = atan2 | atan2f;
-            r_atan(x) = atan | atanf;
-            r_asin(x) = asin | asinf;
-            r_acos(x) = acos | acosf;
-            r_ln(x) = ln | logf;
-            r_exp_m1(x) = exp_m1 | expm1f;
-            r_powf(x, y) = powf | powf;
-        );
-    };
-}
-
-real!(f64, 1e-9, 1e-12, 1e-9, f64_functions);
-real!(f32, 2e-5, 1e-6, 1e-6, f32_functions);
+real!(f64, 1e-9, 1e-12, 1e-9);
+real!(f32, 2e-5, 1e-6, 1e-6);
 
 /// Square root (`libm` without std).
 #[inline(always)]
