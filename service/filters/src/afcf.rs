@@ -4,7 +4,7 @@
 use crate::flags::Flags;
 use crate::markley::{markley_dynamic_ref, Branch};
 use crate::math::{self, Real};
-use crate::quat::{vec_is_finite, Quat, Vec3};
+use crate::quat::{gyro_or_hold, vec_is_finite, Quat, Vec3};
 use crate::{AttitudeFilter, Estimate, ParamError};
 use serde::{Deserialize, Serialize};
 // the gyro step lives with the quaternion algebra; AFCF names it as its own (SPEC §4.1)
@@ -373,12 +373,7 @@ impl<R: Real> Afcf<R> {
             fl.insert(Flags::REINIT);
         }
         // 3. gyro
-        let w = if vec_is_finite(w) {
-            *w
-        } else {
-            fl.insert(Flags::GYRO_INVALID);
-            Vec3::zeros()
-        };
+        let w = gyro_or_hold(w, &mut fl);
         // 4. accelerometer
         let nf = f.norm();
         let acc_ok = vec_is_finite(f) && nf.is_finite() && nf > k.eps_f;

@@ -5,7 +5,7 @@ use crate::afcf::ramp;
 use crate::flags::Flags;
 use crate::markley::markley;
 use crate::math::{self, Real, DEG};
-use crate::quat::{skew, vec_is_finite, Quat, Vec3};
+use crate::quat::{gyro_or_hold, skew, vec_is_finite, Quat, Vec3};
 use crate::{AttitudeFilter, Estimate, ParamError};
 use nalgebra::{Matrix3, Matrix4, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -292,12 +292,7 @@ impl<R: Real> Ekf<R> {
             self.state.initialized = false;
             fl.insert(Flags::REINIT);
         }
-        let w = if vec_is_finite(w) {
-            *w
-        } else {
-            fl.insert(Flags::GYRO_INVALID);
-            Vec3::zeros()
-        };
+        let w = gyro_or_hold(w, &mut fl);
         let nf = f.norm();
         let a = if vec_is_finite(f) && nf.is_finite() && nf > R::c(1e-6) * self.k.g_ref {
             e_a = (nf - self.k.g_ref).abs() / self.k.g_ref;

@@ -271,6 +271,18 @@ pub(crate) fn vec_is_finite<R: Real>(v: &Vec3<R>) -> bool {
     v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
 }
 
+/// The gyro reading if it is finite; else no rotation, and `GYRO_INVALID` in `fl` (the
+/// attitude is held through a bad sample).
+#[inline(always)]
+pub(crate) fn gyro_or_hold<R: Real>(w: &Vec3<R>, fl: &mut crate::flags::Flags) -> Vec3<R> {
+    if vec_is_finite(w) {
+        *w
+    } else {
+        fl.insert(crate::flags::Flags::GYRO_INVALID);
+        Vec3::zeros()
+    }
+}
+
 /// Gyro quaternion propagation (SPEC §4.1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
