@@ -272,6 +272,38 @@ pub fn assert_domain_clean(dom: &str) {
     assert!(left.is_empty(), "left behind by domain {dom}: {left:#?}");
 }
 
+/// `margbus/marg` as a foreign process would create it on `node`: margbus's settings, but
+/// `attributes` as its attributes and room for `publishers` writers (a misbehaving plug-in,
+/// an old payload version).
+pub fn foreign_marg_service(
+    node: &iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    attributes: &[(&str, &str)],
+    publishers: usize,
+) -> iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+    iceoryx2::service::ipc::Service,
+    margbus_msg::MargSample,
+    (),
+> {
+    use iceoryx2::prelude::ServiceName;
+    use iceoryx2::service::attribute::{AttributeKey, AttributeSpecifier, AttributeValue};
+    let mut spec = AttributeSpecifier::new();
+    for (k, v) in attributes {
+        let (k, v) = (AttributeKey::try_from(*k), AttributeValue::try_from(*v));
+        spec = spec.define(&k.unwrap(), &v.unwrap()).unwrap();
+    }
+    let name: ServiceName = margbus_msg::MARG_SERVICE.try_into().unwrap();
+    node.service_builder(&name)
+        .publish_subscribe::<margbus_msg::MargSample>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
+        .history_size(margbus_msg::MARG_HISTORY)
+        .max_subscribers(margbus_msg::MAX_SUBSCRIBERS)
+        .max_publishers(publishers)
+        .max_nodes(margbus_msg::MAX_NODES)
+        .create_with_attributes(&spec)
+        .unwrap()
+}
+
 /// [`read_csv_strict`] for a CSV whose writer was SIGKILLed. Its lines are whole, with one
 /// exception the kernel makes: a kill that lands inside a `write()` that spans pages ends
 /// the file at a page boundary (Linux checks for fatal signals between the pages of one

@@ -86,34 +86,12 @@ fn a_reader_counts_and_skips_a_second_writer_that_slipped_in() {
         .config(&cfg)
         .create::<ipc::Service>()
         .unwrap();
-    use iceoryx2::service::attribute::{AttributeKey, AttributeSpecifier, AttributeValue};
-    let mut spec = AttributeSpecifier::new();
-    for (k, v) in [
-        (
-            margbus_msg::ATTR_PAYLOAD_VERSION,
-            margbus_msg::PAYLOAD_VERSION.to_string(),
-        ),
-        (margbus_msg::ATTR_FRAME, margbus_msg::FRAME.to_string()),
-    ] {
-        spec = spec
-            .define(
-                &AttributeKey::try_from(k).unwrap(),
-                &AttributeValue::try_from(v.as_str()).unwrap(),
-            )
-            .unwrap();
-    }
-    let name: ServiceName = margbus_msg::MARG_SERVICE.try_into().unwrap();
-    let svc = node
-        .service_builder(&name)
-        .publish_subscribe::<margbus_msg::MargSample>()
-        .enable_safe_overflow(true)
-        .subscriber_max_buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
-        .history_size(margbus_msg::MARG_HISTORY)
-        .max_subscribers(margbus_msg::MAX_SUBSCRIBERS)
-        .max_publishers(2)
-        .max_nodes(margbus_msg::MAX_NODES)
-        .create_with_attributes(&spec)
-        .unwrap();
+    let version = margbus_msg::PAYLOAD_VERSION.to_string();
+    let attributes = [
+        (margbus_msg::ATTR_PAYLOAD_VERSION, version.as_str()),
+        (margbus_msg::ATTR_FRAME, margbus_msg::FRAME),
+    ];
+    let svc = foreign_marg_service(&node, &attributes, 2);
     let rogue = svc.publisher_builder().create().unwrap();
     let est = start_line(
         &dom,

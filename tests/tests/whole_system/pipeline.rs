@@ -196,28 +196,10 @@ fn a_replayed_broad_trial_gives_the_same_quaternions_as_margbus_eval() {
 
 #[test]
 fn a_payload_version_mismatch_is_refused_with_a_clear_error() {
-    use iceoryx2::prelude::*;
-    use iceoryx2::service::attribute::{AttributeKey, AttributeSpecifier, AttributeValue};
     let dom = domain("ver");
     let node = margbus_msg::node(&dom, "old-publisher").unwrap();
-    let spec = AttributeSpecifier::new()
-        .define(
-            &AttributeKey::try_from(margbus_msg::ATTR_PAYLOAD_VERSION).unwrap(),
-            &AttributeValue::try_from("999").unwrap(),
-        )
-        .unwrap();
-    let name: ServiceName = margbus_msg::MARG_SERVICE.try_into().unwrap();
-    let _service = node
-        .service_builder(&name)
-        .publish_subscribe::<margbus_msg::MargSample>()
-        .enable_safe_overflow(true)
-        .subscriber_max_buffer_size(margbus_msg::SUBSCRIBER_BUFFER)
-        .history_size(margbus_msg::MARG_HISTORY)
-        .max_subscribers(margbus_msg::MAX_SUBSCRIBERS)
-        .max_publishers(margbus_msg::MAX_PUBLISHERS)
-        .max_nodes(margbus_msg::MAX_NODES)
-        .create_with_attributes(&spec)
-        .unwrap();
+    let attributes = [(margbus_msg::ATTR_PAYLOAD_VERSION, "999")];
+    let _service = foreign_marg_service(&node, &attributes, margbus_msg::MAX_PUBLISHERS);
     let out = std::process::Command::new(bin("margbus-estimator"))
         .args(["--domain", &dom, "--seconds", "1"])
         .output()
