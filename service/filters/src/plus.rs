@@ -106,8 +106,8 @@ pub struct Params {
     pub bias_max_rad_s: f64,
     /// Magnetic disturbance: the field's norm limit, relative to the tracked norm.
     pub mag_norm_tol: f64,
-    /// Magnetic disturbance: the limit on the change of sin(dip) (0.15 is about 10° of dip
-    /// at a 55° reference dip).
+    /// Magnetic disturbance: the limit on the change of sin(dip) (0.15 is a 15° change of a
+    /// 55° dip, 23° of a 68° one: BROAD's; `docs/accuracy.md` has the angle tried instead).
     pub mag_dip_tol_rad: f64,
     /// Time constant of the tracked field reference, s.
     pub tau_mag_ref_s: f64,
