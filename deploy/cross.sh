@@ -70,6 +70,8 @@ setup
 export CARGO_TARGET_DIR=$dir
 case "$action" in
     build) cargo_debian build --release --target "$triple" "$@" ;;
-    test) cargo_debian test --release --target "$triple" "$@" ;;
+    # under emulation the CPU is the limit: one test thread per core (not .cargo/config.toml's 4)
+    test) RUST_TEST_THREADS=${RUST_TEST_THREADS:-$(nproc)} \
+        cargo_debian test --release --target "$triple" "$@" ;;
     *) echo "cross.sh: action must be build or test" >&2; exit 2 ;;
 esac
