@@ -886,7 +886,7 @@ pub fn table(results: &Value) -> String {
     s
 }
 
-/// Runs everything `o` asks for, writes `results.json`, `latency.png` and the `.hgrm` files
+/// Runs everything `o` asks for, writes `results.json`, `latency.svg` and the `.hgrm` files
 /// into `o.out`, and returns the results.
 pub fn run(o: &Opts) -> Result<Value, Error> {
     if !(o.seconds > 0.0 && o.seconds.is_finite()) {
@@ -1012,7 +1012,7 @@ pub fn run(o: &Opts) -> Result<Value, Error> {
     });
     let p = o.out.join("results.json");
     write_json(&p, &results).map_err(Error::writing(p))?;
-    if let Err(e) = crate::plot::percentile_plot(&o.out, &results, &o.out.join("latency.png")) {
+    if let Err(e) = crate::plot::percentile_plot(&o.out, &results, &o.out.join("latency.svg")) {
         eprintln!("margbus-bench latency: no plot: {e}");
     }
     Ok(results)

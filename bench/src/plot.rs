@@ -1,6 +1,7 @@
-//! The percentile plot of `margbus-bench latency` (`latency.png`): HdrHistogram's classic
+//! The percentile plot of `margbus-bench latency` (`latency.svg`): HdrHistogram's classic
 //! view, latency against `1/(1-percentile)` on log axes, one curve per stage and run, read
-//! back from the `.hgrm` files the processes wrote.
+//! back from the `.hgrm` files the processes wrote. SVG: the viewer renders the labels, so
+//! no font is read (plotters' own estimate lays them out) and no image codec is built.
 
 use crate::Error;
 use plotters::prelude::*;
@@ -23,31 +24,13 @@ pub fn read_hgrm(path: &Path) -> std::io::Result<Vec<(f64, f64)>> {
         .collect())
 }
 
-/// A font for the labels: DejaVu Sans from the system (Debian's fonts-dejavu-core).
-fn register_font() -> Result<(), Error> {
-    for p in [
-        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-        "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    ] {
-        if let Ok(b) = std::fs::read(p) {
-            let b: &'static [u8] = Box::leak(b.into_boxed_slice());
-            return plotters::style::register_font("sans-serif", FontStyle::Normal, b)
-                .map_err(|_| Error::content(p, "not a usable font"));
-        }
-    }
-    Err(Error::unfinished(
-        "no DejaVuSans.ttf found (install fonts-dejavu-core)",
-    ))
+/// For `map_err`: drawing into `svg` failed.
+fn drawing<E: std::fmt::Display>(svg: &Path) -> impl Fn(E) -> Error + '_ {
+    move |e| Error::writing(svg)(std::io::Error::other(e.to_string()))
 }
 
-/// For `map_err`: drawing into `png` failed.
-fn drawing<E: std::fmt::Display>(png: &Path) -> impl Fn(E) -> Error + '_ {
-    move |e| Error::writing(png)(std::io::Error::other(e.to_string()))
-}
-
-/// Draws every run's hop, wake and end-to-end curves into `png`.
-pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), Error> {
-    register_font()?;
+/// Draws every run's hop, wake and end-to-end curves into `svg`.
+pub fn percentile_plot(dir: &Path, results: &Value, svg: &Path) -> Result<(), Error> {
     let mut series: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     for run in results["runs"].as_array().into_iter().flatten() {
         let d = dir.join(run["dir"].as_str().unwrap_or(""));
@@ -97,27 +80,27 @@ pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), Er
         .iter()
         .flat_map(|(_, p)| p.iter().map(|q| q.1))
         .fold(1.0, f64::max);
-    let root = BitMapBackend::new(png, (1400, 900)).into_drawing_area();
-    root.fill(&WHITE).map_err(drawing(png))?;
+    let root = SVGBackend::new(svg, (1400, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(drawing(svg))?;
     let mut chart = ChartBuilder::on(&root)
         .caption("margbus latency by percentile (2 kHz)", ("sans-serif", 28))
         .margin(20)
         .x_label_area_size(50)
         .y_label_area_size(70)
         .build_cartesian_2d((1.0..xmax * 1.5).log_scale(), (0.1..ymax * 2.0).log_scale())
-        .map_err(drawing(png))?;
+        .map_err(drawing(svg))?;
     chart
         .configure_mesh()
         .x_desc("1/(1-percentile)   (10 = p90, 100 = p99, 1000 = p99.9)")
         .y_desc("latency, µs")
         .label_style(("sans-serif", 16))
         .draw()
-        .map_err(drawing(png))?;
+        .map_err(drawing(svg))?;
     for (i, (name, pts)) in series.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-            .map_err(drawing(png))?
+            .map_err(drawing(svg))?
             .label(name.clone())
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
@@ -130,6 +113,6 @@ pub fn percentile_plot(dir: &Path, results: &Value, png: &Path) -> Result<(), Er
         .border_style(BLACK)
         .label_font(("sans-serif", 15))
         .draw()
-        .map_err(drawing(png))?;
-    root.present().map_err(drawing(png))
+        .map_err(drawing(svg))?;
+    root.present().map_err(drawing(svg))
 }

@@ -256,7 +256,7 @@ fn main() -> ExitCode {
             let res = latency::run(&o)?;
             println!("{}", latency::table(&res));
             println!(
-                "results.json, latency.png and .hgrm files in {}",
+                "results.json, latency.svg and .hgrm files in {}",
                 out.display()
             );
             Ok(())
