@@ -8,6 +8,10 @@ here="$(cd "${1:-$(dirname "$0")}" && pwd)"
 venv="$here/.venv"
 stamp="$venv/.requirements.sha256"
 want="$(sha256sum "$here/requirements.txt" | cut -d' ' -f1)"
+# The tests run several at a time and each asks for its venv: one builds it, the others wait
+# on this lock (held on the directory itself, so no lock file is left) and then reuse it.
+exec 9<"$here"
+flock 9
 if [ -x "$venv/bin/python" ] && [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
     echo "$venv/bin/python"
     exit 0

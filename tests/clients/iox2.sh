@@ -10,6 +10,10 @@ if command -v iox2 >/dev/null && [ "$(iox2 --version 2>/dev/null)" = "iox2 $want
     exit 0
 fi
 root="$(cd "$(dirname "$0")/../.." && pwd)/target/tools"
+# Tests running at the same time ask at the same time: one installs, the others wait here.
+mkdir -p "$root"
+exec 9<"$root"
+flock 9
 if [ ! -x "$root/bin/iox2" ] || [ ! -x "$root/bin/iox2-service" ]; then
     cargo install --quiet --locked --root "$root" iceoryx2-cli --version "$want" >&2
 fi
