@@ -117,6 +117,17 @@ pub fn start_line(dom: &str, line: &str) -> Proc {
     start_on(dom, name, &words.collect::<Vec<_>>())
 }
 
+/// A test's graph: each `name args…` line started on `dom` as [`start_line`], in order (a
+/// line starts once the one before it is READY). A panic half-way kills those started.
+pub fn start_lines<const N: usize>(dom: &str, lines: [&str; N]) -> [Proc; N] {
+    lines.map(|l| start_line(dom, l))
+}
+
+/// [`Proc::stop`] on each, in order.
+pub fn stop_all<const N: usize>(procs: [Proc; N]) {
+    procs.into_iter().for_each(|p| drop(p.stop()));
+}
+
 /// Runs a set-up script (relative to this crate) that installs what a test needs on first
 /// use and prints its path: this is how `cargo test` sets up a test's Python side (a pinned
 /// venv's python) and iceoryx2's tools.

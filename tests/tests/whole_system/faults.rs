@@ -59,12 +59,14 @@ fn error_deg(row: &Row, truth: &HashMap<u64, Quat>) -> f64 {
 fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f64) {
     let (dom, out) = (domain(test), scratch(test));
     let o = out.to_str().unwrap();
-    let ctl = start_line(
+    let [ctl, log, est] = start_lines(
         &dom,
-        &format!("margbus-controller --engage valid --out {o}"),
+        [
+            &format!("margbus-controller --engage valid --out {o}"),
+            &format!("margbus-logger --csv --out {o}"),
+            "margbus-estimator --report-every-s 0",
+        ],
     );
-    let log = start_line(&dom, &format!("margbus-logger --csv --out {o}"));
-    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
     let mut args = vec!["--domain", &dom, "--wait-subscribers", "2"];
     args.push("--out");
     args.push(out.to_str().unwrap());
@@ -82,8 +84,7 @@ fn estimator_killed_and_restarted(test: &str, ingest_args: &[&str], limit_deg: f
     let ctl_err = ctl.stop();
     ingest.stop();
     sleep_ms(50);
-    est2.stop();
-    log.stop();
+    stop_all([est2, log]);
     assert_domain_clean(&dom);
 
     // the controller went to failsafe for the gap and came back
@@ -146,16 +147,15 @@ fn a_restarted_estimator_is_within_6_degrees_at_its_first_sample_while_swinging(
 fn a_dead_ingest_is_flagged_stale_and_a_new_ingest_restarts_the_filter() {
     let (dom, out) = (domain("kingest"), scratch("kingest"));
     let o = out.to_str().unwrap();
-    let ctl = start_line(
+    let [ctl, log, est, ingest] = start_lines(
         &dom,
-        &format!("margbus-controller --engage valid --out {o}"),
+        [
+            &format!("margbus-controller --engage valid --out {o}"),
+            &format!("margbus-logger --csv --out {o}"),
+            &format!("margbus-estimator --report-every-s 0 --out {o}"),
+            "margbus-ingest --wait-subscribers 2 sim",
+        ],
     );
-    let log = start_line(&dom, &format!("margbus-logger --csv --out {o}"));
-    let est = start_line(
-        &dom,
-        &format!("margbus-estimator --report-every-s 0 --out {o}"),
-    );
-    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 2 sim");
     sleep_ms(500);
     ingest.kill9();
     sleep_ms(300);
@@ -164,8 +164,7 @@ fn a_dead_ingest_is_flagged_stale_and_a_new_ingest_restarts_the_filter() {
     let ctl_err = ctl.stop();
     ingest2.stop();
     sleep_ms(50);
-    est.stop();
-    log.stop();
+    stop_all([est, log]);
     assert_domain_clean(&dom);
 
     let rows = attitudes(&out.join(format!("attitude_{DEFAULT_FILTER}.csv")));
@@ -210,22 +209,18 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
     let (dom, out) = (domain("kcons"), scratch("kcons"));
     let (out1, out2) = (out.join("1"), out.join("2"));
     let (o1, o2) = (out1.to_str().unwrap(), out2.to_str().unwrap());
-    let ctl = start_line(
-        &dom,
-        &format!("margbus-controller --engage valid --out {o1}"),
-    );
-    let log = start_line(&dom, &format!("margbus-logger --csv --out {o1}"));
-    let est = start_line(
-        &dom,
-        &format!("margbus-estimator --report-every-s 0 --out {o1}"),
-    );
     let ingest_json = out.join("ingest.json");
-    let ingest = start_line(
+    let [ctl, log, est, ingest] = start_lines(
         &dom,
-        &format!(
-            "margbus-ingest --wait-subscribers 2 --out {} sim",
-            out.display()
-        ),
+        [
+            &format!("margbus-controller --engage valid --out {o1}"),
+            &format!("margbus-logger --csv --out {o1}"),
+            &format!("margbus-estimator --report-every-s 0 --out {o1}"),
+            &format!(
+                "margbus-ingest --wait-subscribers 2 --out {} sim",
+                out.display()
+            ),
+        ],
     );
     // killed mid-stream, once it has flushed a few hundred rows (by the file, not a fixed
     // time: under qemu-user 600 ms gave 461 rows, natively about 1100)
@@ -243,17 +238,18 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
     log.kill9();
     ctl.kill9();
     sleep_ms(200);
-    let ctl2 = start_line(
+    let [ctl2, log2] = start_lines(
         &dom,
-        &format!("margbus-controller --engage valid --out {o2}"),
+        [
+            &format!("margbus-controller --engage valid --out {o2}"),
+            &format!("margbus-logger --csv --out {o2}"),
+        ],
     );
-    let log2 = start_line(&dom, &format!("margbus-logger --csv --out {o2}"));
     sleep_ms(600);
     let ctl_err = ctl2.stop();
     ingest.stop();
     sleep_ms(50);
-    est.stop();
-    log2.stop();
+    stop_all([est, log2]);
     assert_domain_clean(&dom);
 
     // the producers noticed nothing: no send error, every sample answered
@@ -278,8 +274,10 @@ fn killed_logger_and_controller_restart_and_nobody_else_notices() {
 #[test]
 fn a_logger_killed_at_random_moments_leaves_whole_lines() {
     let (dom, out) = (domain("ktorn"), scratch("ktorn"));
-    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
-    let ingest = start_line(&dom, "margbus-ingest sim");
+    let [est, ingest] = start_lines(
+        &dom,
+        ["margbus-estimator --report-every-s 0", "margbus-ingest sim"],
+    );
     // five loggers, each SIGKILLed after a different, odd time (not on a flush boundary);
     // a short flush interval makes kills near a write likely
     for (k, ms) in [137u64, 251, 389, 433, 577].iter().enumerate() {
@@ -302,8 +300,7 @@ fn a_logger_killed_at_random_moments_leaves_whole_lines() {
         );
         read_csv_after_kill(&d.join(format!("attitude_{DEFAULT_FILTER}.csv")));
     }
-    ingest.stop();
-    est.stop();
+    stop_all([ingest, est]);
     assert_domain_clean(&dom);
 }
 

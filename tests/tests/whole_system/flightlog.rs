@@ -42,14 +42,13 @@ fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
     let out = scratch("flkill");
     let o = out.to_str().unwrap();
     let chunk_ms = 250;
-    let log = start_line(
+    let [log, est, ingest] = start_lines(
         &dom,
-        &format!("margbus-logger --out {o} --chunk-ms {chunk_ms}"),
-    );
-    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
-    let ingest = start_line(
-        &dom,
-        &format!("margbus-ingest --wait-subscribers 2 --seconds 2 --out {o} sim"),
+        [
+            &format!("margbus-logger --out {o} --chunk-ms {chunk_ms}"),
+            "margbus-estimator --report-every-s 0",
+            &format!("margbus-ingest --wait-subscribers 2 --seconds 2 --out {o} sim"),
+        ],
     );
     ingest.wait_clean(Duration::from_secs(60));
     let published = summary::<Ingest>(&out, "").samples_published;
@@ -62,8 +61,7 @@ fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
     let len = std::fs::metadata(&first).unwrap().len();
     let log2 = start_line(&dom, &format!("margbus-logger --out {o}"));
     sleep_ms(300);
-    log2.stop();
-    est.stop();
+    stop_all([log2, est]);
     assert_eq!(std::fs::metadata(&first).unwrap().len(), len);
     assert!(out.join("margbus-0002.mcap").exists());
 
@@ -121,18 +119,14 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
     let o = out.to_str().unwrap();
     let disk = SmallDisk::mount("flfull", "4m");
     let d = disk.path.to_str().unwrap();
-    let ctl = start_line(
+    let [ctl, log, est, ingest] = start_lines(
         &dom,
-        &format!("margbus-controller --engage valid --out {o}"),
-    );
-    let log = start_line(&dom, &format!("margbus-logger --out {d} --chunk-ms 100"));
-    let est = start_line(
-        &dom,
-        &format!("margbus-estimator --report-every-s 0 --out {o}"),
-    );
-    let ingest = start_line(
-        &dom,
-        &format!("margbus-ingest --wait-subscribers 2 --seconds 6 --out {o} sim"),
+        [
+            &format!("margbus-controller --engage valid --out {o}"),
+            &format!("margbus-logger --out {d} --chunk-ms 100"),
+            &format!("margbus-estimator --report-every-s 0 --out {o}"),
+            &format!("margbus-ingest --wait-subscribers 2 --seconds 6 --out {o} sim"),
+        ],
     );
     // fill the disk after a second, free it two seconds later
     sleep_ms(1000);
@@ -147,9 +141,7 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
     std::fs::remove_file(&filler).unwrap();
     ingest.wait_clean(Duration::from_secs(30));
     sleep_ms(200);
-    est.stop();
-    ctl.stop();
-    log.stop();
+    stop_all([est, ctl, log]);
     assert_domain_clean(&dom);
 
     let published = summary::<Ingest>(&out, "").samples_published;
@@ -217,12 +209,15 @@ fn segments_rotate_within_the_budget_or_logging_stops_at_it() {
         ]
         .concat(),
     );
-    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
-    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 3 --seconds 4 sim");
+    let [est, ingest] = start_lines(
+        &dom,
+        [
+            "margbus-estimator --report-every-s 0",
+            "margbus-ingest --wait-subscribers 3 --seconds 4 sim",
+        ],
+    );
     ingest.wait_clean(Duration::from_secs(30));
-    est.stop();
-    l1.stop();
-    l2.stop();
+    stop_all([est, l1, l2]);
     assert_domain_clean(&dom);
 
     let bytes = |d: &Path| -> u64 {

@@ -23,12 +23,14 @@ fn hybrid_mode_locks_on_falls_back_when_the_source_stops_and_relocks_after_a_res
     let (dom, out) = (domain("hybrid"), scratch("hybrid"));
     let _clean = DomainGuard(dom.clone());
     let o = out.to_str().unwrap();
-    let est = start_line(
+    let [est, ctl, ingest] = start_lines(
         &dom,
-        &format!("margbus-estimator --mode hybrid --report-every-s 0 --out {o}"),
+        [
+            &format!("margbus-estimator --mode hybrid --report-every-s 0 --out {o}"),
+            &format!("margbus-controller --mode hybrid --out {o}"),
+            "margbus-ingest --wait-subscribers 1 sim",
+        ],
     );
-    let ctl = start_line(&dom, &format!("margbus-controller --mode hybrid --out {o}"));
-    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 1 sim");
     std::thread::sleep(Duration::from_millis(1500));
     ingest.stop();
     // the source has stopped: a hybrid reader must not poll for it
@@ -39,8 +41,7 @@ fn hybrid_mode_locks_on_falls_back_when_the_source_stops_and_relocks_after_a_res
     std::thread::sleep(Duration::from_millis(1500));
     ingest2.stop();
     std::thread::sleep(Duration::from_millis(50));
-    ctl.stop();
-    est.stop();
+    stop_all([ctl, est]);
     assert_domain_clean(&dom);
 
     // a spinning reader would have used the whole second

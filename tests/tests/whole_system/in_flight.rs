@@ -50,8 +50,13 @@ fn an_estimator_killed_in_motion_converges_as_the_offline_start_at_run_says() {
     let (dom, out) = (domain("inflight"), scratch("inflight"));
     let o = out.to_str().unwrap();
     let file = data_dir().join(format!("broad/{TRIAL}.csv"));
-    let log = start_line(&dom, &format!("margbus-logger --csv --out {o}"));
-    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
+    let [log, est] = start_lines(
+        &dom,
+        [
+            &format!("margbus-logger --csv --out {o}"),
+            "margbus-estimator --report-every-s 0",
+        ],
+    );
     let (from, speed, wall) = (
         REPLAY_FROM_S.to_string(),
         SPEED.to_string(),
@@ -73,8 +78,7 @@ fn an_estimator_killed_in_motion_converges_as_the_offline_start_at_run_says() {
     );
     let ingest_out = ingest.wait_clean(Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(100));
-    est2.stop();
-    log.stop();
+    stop_all([est2, log]);
     assert_domain_clean(&dom);
 
     // the logged truth, and the second estimator's attitudes (after seq starts again at 0)

@@ -36,32 +36,24 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
         .arg("--out")
         .arg(&rx_file);
     let rx = start_cmd("mavlink_rx.py", rx);
-    let est = start_line(
-        &dom,
-        &format!("margbus-estimator --report-every-s 0 --out {o}"),
-    );
-    let log = start_on(
-        &dom,
-        "margbus-logger",
-        &["--csv", "--attitude", DEFAULT_FILTER, "--out", o],
-    );
     let target = format!("udpout:127.0.0.1:{port}");
     let rates = "--attitude-quaternion-hz 50 --attitude-hz 20 --highres-imu-hz 100";
-    let mav = start_line(
+    let [est, log, mav, ingest] = start_lines(
         &dom,
-        &format!("margbus-mavlink --target {target} {rates} --out {o}"),
+        [
+            &format!("margbus-estimator --report-every-s 0 --out {o}"),
+            &format!("margbus-logger --csv --attitude {DEFAULT_FILTER} --out {o}"),
+            &format!("margbus-mavlink --target {target} {rates} --out {o}"),
+            "margbus-ingest --wait-subscribers 3 sim",
+        ],
     );
-    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 3 sim");
     std::thread::sleep(Duration::from_millis(3000));
     ingest.stop();
     let stopped = margbus_runtime::now_ns();
     // the receiver listens on for two heartbeat periods after the input stopped, however
     // long the processes took to start (seconds under qemu-user)
     std::thread::sleep(Duration::from_millis(2300));
-    rx.stop();
-    mav.stop();
-    log.stop();
-    est.stop();
+    stop_all([rx, mav, log, est]);
     assert_domain_clean(&dom);
 
     let msgs: Vec<Msg> = std::fs::read_to_string(&rx_file)

@@ -14,23 +14,14 @@ fn refused(dom: &str, process: &str, args: &[&str]) -> String {
 fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
     let (dom, out) = (domain("onewriter"), scratch("onewriter"));
     let o = out.to_str().unwrap();
-    let logger = start_on(
+    let [logger, est, ingest] = start_lines(
         &dom,
-        "margbus-logger",
-        &[
-            "--csv",
-            "--attitude",
-            DEFAULT_FILTER,
-            "--out",
-            o,
-            "--no-mcap",
+        [
+            &format!("margbus-logger --csv --attitude {DEFAULT_FILTER} --out {o} --no-mcap"),
+            &format!("margbus-estimator --out {o} --report-every-s 0"),
+            "margbus-ingest --wait-subscribers 2 sim",
         ],
     );
-    let est = start_line(
-        &dom,
-        &format!("margbus-estimator --out {o} --report-every-s 0"),
-    );
-    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 2 sim");
     std::thread::sleep(Duration::from_millis(500));
     let err = refused(&dom, "margbus-ingest", &["--seconds", "2", "sim"]);
     eprintln!("second ingest: {err}");
@@ -60,8 +51,7 @@ fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
     std::thread::sleep(Duration::from_millis(500));
     ingest.stop();
     std::thread::sleep(Duration::from_millis(200));
-    est2.stop();
-    logger.stop();
+    stop_all([est2, logger]);
     assert_domain_clean(&dom);
     let l: margbus_runtime::summary::Logger = summary(&out, "");
     assert_eq!(l.marg_sequence_gaps, 0, "{l:?}");

@@ -26,23 +26,17 @@ fn attitudes(p: &std::path::Path) -> Vec<(u64, u64, Quat)> {
 fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
     let (dom, out) = (domain("oto"), scratch("oto"));
     let o = out.to_str().unwrap();
-    let logger = start_on(
+    let [logger, est, ingest] = start_lines(
         &dom,
-        "margbus-logger",
-        &["--csv", "--attitude", DEFAULT_FILTER, "--out", o],
-    );
-    let est = start_line(
-        &dom,
-        &format!("margbus-estimator --out {o} --report-every-s 0"),
-    );
-    let ingest = start_line(
-        &dom,
-        &format!("margbus-ingest --seconds 2 --wait-subscribers 2 --out {o} sim"),
+        [
+            &format!("margbus-logger --csv --attitude {DEFAULT_FILTER} --out {o}"),
+            &format!("margbus-estimator --out {o} --report-every-s 0"),
+            &format!("margbus-ingest --seconds 2 --wait-subscribers 2 --out {o} sim"),
+        ],
     );
     ingest.wait_clean(Duration::from_secs(20));
     std::thread::sleep(Duration::from_millis(200));
-    est.stop();
-    logger.stop();
+    stop_all([est, logger]);
     assert_domain_clean(&dom);
 
     let n = summary::<Ingest>(&out, "").samples_published;
@@ -136,27 +130,18 @@ fn a_replayed_broad_trial_gives_the_same_quaternions_as_margbus_eval() {
     std::fs::write(&file, part.join("\n") + "\n").unwrap();
     let f = file.to_str().unwrap();
 
-    let logger = start_line(
+    let [logger, a, e, ingest] = start_lines(
         &dom,
-        &format!("margbus-logger --csv --attitude afcf,ekf --out {o} --no-mcap"),
-    );
-    let a = start_line(
-        &dom,
-        &format!("margbus-estimator --filter afcf --out {o} --report-every-s 0"),
-    );
-    let e = start_line(
-        &dom,
-        &format!("margbus-estimator --filter ekf --out {o} --report-every-s 0"),
-    );
-    let ingest = start_line(
-        &dom,
-        &format!("margbus-ingest --wait-subscribers 3 --out {o} replay {f} --speed 10"),
+        [
+            &format!("margbus-logger --csv --attitude afcf,ekf --out {o} --no-mcap"),
+            &format!("margbus-estimator --filter afcf --out {o} --report-every-s 0"),
+            &format!("margbus-estimator --filter ekf --out {o} --report-every-s 0"),
+            &format!("margbus-ingest --wait-subscribers 3 --out {o} replay {f} --speed 10"),
+        ],
     );
     ingest.wait_clean(Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(200));
-    a.stop();
-    e.stop();
-    logger.stop();
+    stop_all([a, e, logger]);
     assert_domain_clean(&dom);
 
     for filter in ["afcf", "ekf"] {
@@ -221,20 +206,21 @@ fn the_controller_leaves_and_reenters_failsafe_with_the_attitude_stream() {
     // estimator stopped mid-run: the controller goes to failsafe; a new estimator brings it back
     let (dom, out) = (domain("fs"), scratch("fs"));
     let o = out.to_str().unwrap();
-    let ctl = start_line(
+    let [ctl, est, ingest] = start_lines(
         &dom,
-        &format!("margbus-controller --engage valid --out {o}"),
+        [
+            &format!("margbus-controller --engage valid --out {o}"),
+            "margbus-estimator --report-every-s 0",
+            "margbus-ingest --wait-subscribers 1 sim",
+        ],
     );
-    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
-    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 1 sim");
     std::thread::sleep(Duration::from_millis(700));
     est.stop();
     std::thread::sleep(Duration::from_millis(300));
     let est2 = start_line(&dom, "margbus-estimator --report-every-s 0");
     std::thread::sleep(Duration::from_millis(700));
     let err = ctl.stop();
-    est2.stop();
-    ingest.stop();
+    stop_all([est2, ingest]);
     assert_domain_clean(&dom);
     let c: Controller = summary(&out, "");
     // at least the one entry for the 300 ms without an estimator (a VM stall of > 20 ms while
@@ -262,13 +248,17 @@ fn the_controller_waits_until_the_filter_says_the_tilt_is_settled() {
     // it has seen the rest (1.5 s) and its corrections have stayed small for 1 s
     let (dom, out) = (domain("engage"), scratch("engage"));
     let o = out.to_str().unwrap();
-    let ctl = start_line(&dom, &format!("margbus-controller --out {o}"));
-    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
-    let ingest = start_line(&dom, "margbus-ingest --wait-subscribers 1 sim --rest");
+    let [ctl, est, ingest] = start_lines(
+        &dom,
+        [
+            &format!("margbus-controller --out {o}"),
+            "margbus-estimator --report-every-s 0",
+            "margbus-ingest --wait-subscribers 1 sim --rest",
+        ],
+    );
     std::thread::sleep(Duration::from_millis(5000));
     let err = ctl.stop();
-    est.stop();
-    ingest.stop();
+    stop_all([est, ingest]);
     assert_domain_clean(&dom);
     let c: Controller = summary(&out, "");
     assert_eq!(c.engage, "tilt-settled", "{c:?}");

@@ -32,16 +32,15 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
     let o = out.to_str().unwrap();
     let trial = data_dir().join(TRIAL);
     let names = "afcf,ekf,vqf-py,vqf-rs";
-    let logger = start_line(
+    let [logger, compare, afcf, ekf] = start_lines(
         &dom,
-        &format!("margbus-logger --csv --attitude {names} --out {o} --no-mcap"),
+        [
+            &format!("margbus-logger --csv --attitude {names} --out {o} --no-mcap"),
+            &format!("margbus-compare --estimators {names} --out {o}"),
+            "margbus-estimator --filter afcf --report-every-s 0",
+            "margbus-estimator --filter ekf --report-every-s 0",
+        ],
     );
-    let compare = start_line(
-        &dom,
-        &format!("margbus-compare --estimators {names} --out {o}"),
-    );
-    let afcf = start_line(&dom, "margbus-estimator --filter afcf --report-every-s 0");
-    let ekf = start_line(&dom, "margbus-estimator --filter ekf --report-every-s 0");
     // the Rust plug-in template: vqf-rs behind AttitudeFilter, run by the estimator runtime
     let mut c = Command::new(example);
     c.args([
@@ -68,11 +67,7 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
     ingest.wait_clean(Duration::from_secs(120));
     std::thread::sleep(Duration::from_millis(500));
     let cmp_out = compare.stop();
-    afcf.stop();
-    ekf.stop();
-    vqf.stop();
-    vqf_rs.stop();
-    logger.stop();
+    stop_all([afcf, ekf, vqf, vqf_rs, logger]);
     assert_domain_clean(&dom);
 
     let rec = margbus_publisher::read_recording(&trial).unwrap();
@@ -178,18 +173,14 @@ fn the_minimal_plugin_crate_depends_on_margbus_msg_alone() {
 fn a_plugin_on_margbus_msg_alone_answers_every_sample_with_its_attitude() {
     let (dom, out) = (domain("minplug"), scratch("minplug"));
     let o = out.to_str().unwrap();
-    let logger = start_line(
-        &dom,
-        &format!("margbus-logger --csv --attitude triad --out {o} --no-mcap"),
-    );
-    let plugin = start_line(&dom, "margbus-minimal-plugin --name triad");
     let summary = out.join("ingest.json");
-    let ingest = start_line(
+    let [logger, plugin, ingest] = start_lines(
         &dom,
-        &format!(
-            "margbus-ingest --wait-subscribers 2 --seconds 2 --out {} sim --rest",
-            out.display()
-        ),
+        [
+            &format!("margbus-logger --csv --attitude triad --out {o} --no-mcap"),
+            "margbus-minimal-plugin --name triad",
+            &format!("margbus-ingest --wait-subscribers 2 --seconds 2 --out {o} sim --rest"),
+        ],
     );
     ingest.wait_clean(Duration::from_secs(20));
     std::thread::sleep(Duration::from_millis(100));

@@ -25,17 +25,13 @@ fn every_process_stops_on_sigterm_followed_by_sigcont_and_the_last_one_out_leave
     let out = scratch("systemd-stop");
     let o = out.to_str().unwrap();
     let (logger, estimator) = logger_and_afcf_plus(&dom, o, &[]);
-    let controller = start_line(
+    let [controller, mavlink, ingest] = start_lines(
         &dom,
-        &format!("margbus-controller --attitude afcf-plus --out {o}"),
-    );
-    let mavlink = start_line(
-        &dom,
-        &format!("margbus-mavlink --target udpout:127.0.0.1:9 --out {o}"),
-    );
-    let ingest = start_line(
-        &dom,
-        "margbus-ingest --wait-subscribers 2 sim --rate-hz 2000",
+        [
+            &format!("margbus-controller --attitude afcf-plus --out {o}"),
+            &format!("margbus-mavlink --target udpout:127.0.0.1:9 --out {o}"),
+            "margbus-ingest --wait-subscribers 2 sim --rate-hz 2000",
+        ],
     );
     std::thread::sleep(Duration::from_millis(500));
     // the order systemd happens to use does not matter: each on its own

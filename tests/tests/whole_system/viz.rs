@@ -16,19 +16,14 @@ fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_ra
     let _clean = DomainGuard(dom.clone());
     let o = out.to_str().unwrap();
     let port = free_tcp_port().to_string();
-    let est = start_line(&dom, "margbus-estimator --report-every-s 0");
-    let log = start_on(
+    let [est, log, ctl, viz] = start_lines(
         &dom,
-        "margbus-logger",
-        &["--csv", "--attitude", DEFAULT_FILTER, "--out", o],
-    );
-    let ctl = start_line(
-        &dom,
-        &format!("margbus-controller --engage valid --out {o}"),
-    );
-    let viz = start_line(
-        &dom,
-        &format!("margbus-viz --port {port} --rate-hz 50 --out {o}"),
+        [
+            "margbus-estimator --report-every-s 0",
+            &format!("margbus-logger --csv --attitude {DEFAULT_FILTER} --out {o}"),
+            &format!("margbus-controller --engage valid --out {o}"),
+            &format!("margbus-viz --port {port} --rate-hz 50 --out {o}"),
+        ],
     );
     let rx_file = out.join("foxglove_rx.jsonl");
     let mut rx = Command::new(clients_python());
@@ -41,11 +36,7 @@ fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_ra
     std::thread::sleep(Duration::from_millis(3000));
     ingest.stop();
     std::thread::sleep(Duration::from_millis(200));
-    rx.stop();
-    viz.stop();
-    ctl.stop();
-    log.stop();
-    est.stop();
+    stop_all([rx, viz, ctl, log, est]);
     assert_domain_clean(&dom);
 
     let lines: Vec<Msg> = std::fs::read_to_string(&rx_file)
