@@ -49,12 +49,6 @@ pub struct Cli {
     pub session_hz: f64,
 }
 
-impl margbus_runtime::process::ProcessArgs for Cli {
-    fn domain(&self) -> &str {
-        &self.domain
-    }
-}
-
 /// SESSION_MAG samples at 100 Hz hold six 4-second turns with room to spare.
 const SESSION_MAG: usize = 8192;
 

@@ -33,12 +33,6 @@ pub struct Cli {
     pub reference: Option<String>,
 }
 
-impl margbus_runtime::process::ProcessArgs for Cli {
-    fn domain(&self) -> &str {
-        &self.common.domain
-    }
-}
-
 #[derive(Default)]
 struct Answers {
     /// source_seq → (q body→NED, ingest publish → attitude publish, ns)

@@ -65,12 +65,6 @@ pub struct Cli {
     pub cpu: Option<usize>,
 }
 
-impl margbus_runtime::process::ProcessArgs for Cli {
-    fn domain(&self) -> &str {
-        &self.common.domain
-    }
-}
-
 /// What the controller waits for before it first acts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Engage {

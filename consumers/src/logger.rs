@@ -78,12 +78,6 @@ pub struct Cli {
     pub tf_every: u64,
 }
 
-impl margbus_runtime::process::ProcessArgs for Cli {
-    fn domain(&self) -> &str {
-        &self.common.domain
-    }
-}
-
 impl Cli {
     /// Where the logs go: `--out`, or `margbus-out`.
     pub fn out(&self) -> PathBuf {

@@ -39,12 +39,6 @@ pub struct Cli {
     pub source: Source,
 }
 
-impl margbus_runtime::process::ProcessArgs for Cli {
-    fn domain(&self) -> &str {
-        &self.common.domain
-    }
-}
-
 #[derive(Subcommand, Debug)]
 pub enum Source {
     /// The SPEC §10 simulator with ground truth.

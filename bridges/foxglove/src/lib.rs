@@ -48,12 +48,6 @@ pub struct Cli {
     pub rate_hz: f64,
 }
 
-impl margbus_runtime::process::ProcessArgs for Cli {
-    fn domain(&self) -> &str {
-        &self.common.domain
-    }
-}
-
 fn channel(
     ctx: &Arc<Context>,
     topic: &str,

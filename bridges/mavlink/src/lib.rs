@@ -68,12 +68,6 @@ pub struct Cli {
     pub component_id: u8,
 }
 
-impl margbus_runtime::process::ProcessArgs for Cli {
-    fn domain(&self) -> &str {
-        &self.common.domain
-    }
-}
-
 /// The four outputs, each on its own deadline.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Out {

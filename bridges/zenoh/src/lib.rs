@@ -86,12 +86,6 @@ pub struct Cli {
     pub poll_hz: f64,
 }
 
-impl margbus_runtime::process::ProcessArgs for Cli {
-    fn domain(&self) -> &str {
-        &self.common.domain
-    }
-}
-
 /// The payloads a bridge carries, and what it needs to know of each beyond [`Payload`].
 pub trait Wire: Payload {
     /// The local topic `name` (`marg`, `attitude/<n>`, `actuator`) of this payload.

@@ -70,12 +70,6 @@ pub struct Cli {
     pub filter_params: Option<PathBuf>,
 }
 
-impl margbus_runtime::process::ProcessArgs for Cli {
-    fn domain(&self) -> &str {
-        &self.common.domain
-    }
-}
-
 /// Builds the chosen filter with the parameters of `file` (defaults without one); every
 /// table of the file is checked, whichever filter is chosen.
 pub fn build_filter(

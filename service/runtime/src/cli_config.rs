@@ -196,8 +196,15 @@ pub fn parse<T: clap::CommandFactory + FromArgMatches>() -> T {
 /// It first installs the termination handlers ([`crate::catch_termination`]), so that a
 /// SIGTERM during the set-up is seen by the loop rather than killing the process.
 pub fn parse_from<T: clap::CommandFactory + FromArgMatches>(argv: Vec<OsString>) -> T {
+    parse_with_matches(argv).0
+}
+
+/// [`parse_from`], with the matches the value was read from (the common flags by id).
+pub(crate) fn parse_with_matches<T: clap::CommandFactory + FromArgMatches>(
+    argv: Vec<OsString>,
+) -> (T, clap::ArgMatches) {
     crate::catch_termination();
-    match try_parse::<T>(argv) {
+    match matches_of::<T>(argv) {
         Ok(t) => t,
         Err(e) => {
             let name = T::command().get_name().to_string();
@@ -211,6 +218,12 @@ pub fn parse_from<T: clap::CommandFactory + FromArgMatches>(argv: Vec<OsString>)
 pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
     argv: Vec<OsString>,
 ) -> Result<T, crate::Error> {
+    matches_of(argv).map(|(t, _)| t)
+}
+
+fn matches_of<T: clap::CommandFactory + FromArgMatches>(
+    argv: Vec<OsString>,
+) -> Result<(T, clap::ArgMatches), crate::Error> {
     use crate::error::Error;
     let cmd = add_own_args(T::command());
     // first pass: only to find --config and what the command line sets; the subcommand may
@@ -277,5 +290,6 @@ pub fn try_parse<T: clap::CommandFactory + FromArgMatches>(
         print_toml(&cmd, &m, None);
         std::process::exit(0);
     }
-    T::from_arg_matches(&m).map_err(|e| Error::value("the command line", "", e))
+    let t = T::from_arg_matches(&m).map_err(|e| Error::value("the command line", "", e))?;
+    Ok((t, m))
 }

@@ -12,24 +12,23 @@ use std::time::{Duration, Instant};
 /// is that pid leaves the domain's clean-up to it.
 pub const SUPERVISOR_PID: &str = "MARGBUS_SUPERVISOR_PID";
 
-/// A margbus process's command line: it names the domain the process joins.
-pub trait ProcessArgs: clap::CommandFactory + clap::FromArgMatches {
-    fn domain(&self) -> &str;
-}
-
 /// A margbus process's whole `main`: iceoryx2 logs errors only (unless `IOX2_LOG_LEVEL`
 /// says otherwise), the command line and `--config` ([`crate::cli_config::parse_from`],
 /// which exits 2 on a bad one), `run`, [`leave_domain`], and the exit code: 0, or 2 with the
-/// error on stderr under the process's name. `argv[0]` is the process's name.
-pub fn main<C: ProcessArgs, E: std::fmt::Display>(
+/// error on stderr under the process's name. `argv[0]` is the process's name; the domain is
+/// its `--domain` ([`crate::node::Common`], flattened into every process's command line).
+pub fn main<C: clap::CommandFactory + clap::FromArgMatches, E: std::fmt::Display>(
     argv: Vec<OsString>,
     run: impl FnOnce(C) -> Result<(), E>,
 ) -> ExitCode {
     use iceoryx2::prelude::*;
     set_log_level_from_env_or(LogLevel::Error);
-    let cli: C = crate::cli_config::parse_from(argv);
+    let (cli, matches) = crate::cli_config::parse_with_matches::<C>(argv);
     let name = C::command().get_name().to_string();
-    let domain = cli.domain().to_string();
+    let domain = matches
+        .get_one::<String>("domain")
+        .expect("every margbus process takes --domain (node::Common)")
+        .clone();
     let result = run(cli);
     leave_domain(&domain);
     match result {
