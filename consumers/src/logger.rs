@@ -16,7 +16,7 @@
 use crate::flightlog::{self, Recorder, WhenFull};
 use clap::Parser;
 use margbus_filters::quat::{Quat, Q_NED_TO_ENU};
-use margbus_msg::{validity, Attitude, MargSample};
+use margbus_msg::{attitude_flags, validity, Attitude, MargSample};
 use margbus_runtime::error::{Action, Error};
 use margbus_runtime::node::{Common, Node, Wake};
 use margbus_runtime::now_ns;
@@ -69,11 +69,12 @@ pub struct Cli {
     /// Log every Nth sample (1: all, which a bit-exact replay needs).
     #[arg(long, default_value_t = 1)]
     pub marg_every: u64,
-    /// Log every Nth attitude of each estimator (10 at 2 kHz is 200 Hz: `margbus replay`
-    /// recomputes all of them, bit for bit, from the samples).
+    /// Log each estimator's attitude of every Nth sample (by its `source_seq`: 10 at 2 kHz
+    /// is 200 Hz; `margbus replay` recomputes all of them, bit for bit, from the samples),
+    /// and every `INPUT_STALE` republish (each marks a stalled input).
     #[arg(long, default_value_t = 10)]
     pub attitude_every: u64,
-    /// Log every Nth frame transform (the 3D panel's; 20 at 2 kHz is 100 Hz).
+    /// Log the frame transform (the 3D panel's) of every Nth sample (20 at 2 kHz is 100 Hz).
     #[arg(long, default_value_t = 20)]
     pub tf_every: u64,
 }
@@ -254,10 +255,13 @@ pub fn run(cli: Cli) -> Result<(), Error> {
                     .map_err(|e| io(&format!("attitude_{name}.csv"), e))?;
                 }
                 if let Some(log) = &mut log {
-                    if rows.is_multiple_of(cli.attitude_every) {
+                    // on the sample clock, not by count: a stall's republishes leave the
+                    // decimation in phase with the samples, and a replay logs the same ones
+                    let stale = a.flags & attitude_flags::INPUT_STALE != 0;
+                    if stale || a.source_seq.is_multiple_of(cli.attitude_every) {
                         log.attitude(name, &a, now);
                     }
-                    if rows.is_multiple_of(cli.tf_every) {
+                    if !stale && a.source_seq.is_multiple_of(cli.tf_every) {
                         log.transform(name, &a, now);
                     }
                 }

@@ -97,7 +97,8 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
         );
     }
     let (att_log, _) = margbus_runtime::flightlog::read_attitudes(&log, DEFAULT_FILTER).unwrap();
-    assert_eq!(att_log.len() as u64, (n + stale).div_ceil(10));
+    // every tenth sample's attitude, and each stale republish
+    assert_eq!(att_log.len() as u64, n.div_ceil(10) + stale);
     let bytes = std::fs::read(&log).unwrap();
     let mut tf = 0u64;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
@@ -115,7 +116,7 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
             tf += 1;
         }
     }
-    assert_eq!(tf, (n + stale).div_ceil(20));
+    assert_eq!(tf, n.div_ceil(20));
 }
 
 #[test]
