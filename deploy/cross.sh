@@ -11,8 +11,8 @@
 # libraries, the cross linkers and qemu-user-static; links that toolchain as `debian` in
 # rustup; registers qemu in binfmt_misc so that a test can start another target binary.
 # Outputs go to target/cross (armv7: target/cross-armv7) so the two toolchains never rebuild
-# each other's artefacts; armv7 has a directory of its own so that its build does not hold
-# cargo's lock on the aarch64 one (CI builds armv7 while the aarch64 tests run).
+# each other's artefacts; armv7 has a directory of its own so that its build never waits
+# for cargo's lock on the aarch64 one (an aarch64 test run holds it throughout).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
