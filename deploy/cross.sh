@@ -4,7 +4,7 @@
 #
 #   deploy/cross.sh aarch64 build      # release binaries: target/cross/aarch64-unknown-linux-gnu/release/
 #   deploy/cross.sh aarch64 test [ARGS]  # the test suite under qemu-user (cargo test ARGS)
-#   deploy/cross.sh armv7 build|test [ARGS]
+#   deploy/cross.sh armv7 build|check|test [ARGS]
 #   deploy/cross.sh setup              # only install and register what the others need
 #
 # Installs (as root, once) Debian's rustc-web/cargo-web with the arm64 and armhf standard
@@ -63,15 +63,16 @@ case "$what" in
     setup) setup; exit 0 ;;
     aarch64) triple=aarch64-unknown-linux-gnu dir=target/cross; export QEMU_LD_PREFIX=/ ;;
     armv7) triple=armv7-unknown-linux-gnueabihf dir=target/cross-armv7; export QEMU_LD_PREFIX=/ ;;
-    *) echo "usage: deploy/cross.sh aarch64|armv7 build|test [cargo args] | setup" >&2; exit 2 ;;
+    *) echo "usage: deploy/cross.sh aarch64|armv7 build|check|test [cargo args] | setup" >&2; exit 2 ;;
 esac
 shift 2 || shift $#
 setup
 export CARGO_TARGET_DIR=$dir
 case "$action" in
     build) cargo_debian build --release --target "$triple" "$@" ;;
+    check) cargo_debian check --release --target "$triple" "$@" ;;
     # under emulation the CPU is the limit: one test thread per core (not .cargo/config.toml's 4)
     test) RUST_TEST_THREADS=${RUST_TEST_THREADS:-$(nproc)} \
         cargo_debian test --release --target "$triple" "$@" ;;
-    *) echo "cross.sh: action must be build or test" >&2; exit 2 ;;
+    *) echo "cross.sh: action must be build, check or test" >&2; exit 2 ;;
 esac
