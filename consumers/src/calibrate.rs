@@ -21,11 +21,9 @@ use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// Calibrate the accelerometer, gyro bias and magnetometer from the live stream
 #[derive(Parser, Debug)]
-#[command(
-    name = "margbus-calibrate",
-    about = "Calibrate the accelerometer, gyro bias and magnetometer from the live stream"
-)]
+#[command(name = "margbus-calibrate")]
 pub struct Cli {
     #[arg(long, default_value = "margbus")]
     pub domain: String,

@@ -17,11 +17,9 @@ use std::collections::HashMap;
 use std::ops::ControlFlow;
 use std::time::Duration;
 
+/// Compare several estimators live, on the same samples
 #[derive(Parser, Debug)]
-#[command(
-    name = "margbus-compare",
-    about = "Compare several estimators live, on the same samples"
-)]
+#[command(name = "margbus-compare")]
 pub struct Cli {
     #[command(flatten)]
     pub common: Common,

@@ -24,11 +24,9 @@ use margbus_runtime::{now_ns, Error};
 use std::ops::ControlFlow;
 use std::time::Duration;
 
+/// PD attitude hold with a staleness failsafe
 #[derive(Parser, Debug)]
-#[command(
-    name = "margbus-controller",
-    about = "PD attitude hold with a staleness failsafe"
-)]
+#[command(name = "margbus-controller")]
 pub struct Cli {
     #[command(flatten)]
     pub common: Common,

@@ -27,11 +27,9 @@ use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// Log margbus samples and attitudes to CSV and MCAP
 #[derive(Parser, Debug)]
-#[command(
-    name = "margbus-logger",
-    about = "Log margbus samples and attitudes to CSV and MCAP"
-)]
+#[command(name = "margbus-logger")]
 pub struct Cli {
     /// (`--out` is where the logs go; default `margbus-out`.)
     #[command(flatten)]

@@ -17,11 +17,9 @@ use margbus_runtime::stats::Stage;
 use margbus_runtime::{now_ns, sleep_until_ns, summary, termination_requested, Error};
 use std::path::{Path, PathBuf};
 
+/// Publish MARG samples on margbus/marg
 #[derive(Parser, Debug)]
-#[command(
-    name = "margbus-ingest",
-    about = "Publish MARG samples on margbus/marg"
-)]
+#[command(name = "margbus-ingest")]
 pub struct Cli {
     /// (`--seconds`: or until the source ends.)
     #[command(flatten)]

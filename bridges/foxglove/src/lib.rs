@@ -25,11 +25,9 @@ use serde_json::Value;
 use std::ops::ControlFlow;
 use std::sync::Arc;
 
+/// A live Foxglove WebSocket server of margbus's attitudes and controller (decimated, ≤ 100 Hz)
 #[derive(Parser, Debug, Clone)]
-#[command(
-    name = "margbus-viz",
-    about = "A live Foxglove WebSocket server of margbus's attitudes and controller (decimated, ≤ 100 Hz)"
-)]
+#[command(name = "margbus-viz")]
 pub struct Cli {
     #[command(flatten)]
     pub common: Common,

@@ -32,11 +32,9 @@ use mavlink::{MavConnection, MavHeader, MavlinkVersion};
 use std::ops::ControlFlow;
 use std::time::Duration;
 
+/// margbus attitude and IMU as MAVLink 2 (ATTITUDE_QUATERNION, ATTITUDE, HIGHRES_IMU, HEARTBEAT)
 #[derive(Parser, Debug, Clone)]
-#[command(
-    name = "margbus-mavlink",
-    about = "margbus attitude and IMU as MAVLink 2 (ATTITUDE_QUATERNION, ATTITUDE, HIGHRES_IMU, HEARTBEAT)"
-)]
+#[command(name = "margbus-mavlink")]
 pub struct Cli {
     #[command(flatten)]
     pub common: Common,

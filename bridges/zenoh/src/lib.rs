@@ -46,11 +46,9 @@ use zenoh::bytes::{Encoding, ZBytes};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
+/// margbus topics to and from Zenoh (margbus/<host>/<topic>), in the payload ABI
 #[derive(Parser, Debug, Clone)]
-#[command(
-    name = "margbus-bridge",
-    about = "margbus topics to and from Zenoh (margbus/<host>/<topic>), in the payload ABI"
-)]
+#[command(name = "margbus-bridge")]
 pub struct Cli {
     #[command(flatten)]
     pub common: Common,

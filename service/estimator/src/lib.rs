@@ -31,11 +31,9 @@ use std::time::Duration;
 pub use margbus_runtime::wait::Mode;
 use margbus_runtime::wait::Waiter;
 
+/// Run an attitude filter on margbus/marg
 #[derive(Parser, Debug)]
-#[command(
-    name = "margbus-estimator",
-    about = "Run an attitude filter on margbus/marg"
-)]
+#[command(name = "margbus-estimator")]
 pub struct Cli {
     #[command(flatten)]
     pub common: Common,
