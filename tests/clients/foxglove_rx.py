@@ -3,7 +3,6 @@
 writes one JSON line per message (topic, schema, log time, CLOCK_MONOTONIC receive time,
 the decoded JSON) to `--out`, and one line per advertised channel, until SIGTERM or
 `--seconds`."""
-import argparse
 import asyncio
 import json
 import signal
@@ -13,11 +12,9 @@ import time
 
 import websockets
 
-ap = argparse.ArgumentParser()
-ap.add_argument("--url", required=True)
-ap.add_argument("--seconds", type=float, default=60.0)
-ap.add_argument("--out", required=True)
-a = ap.parse_args()
+from receiver import parse
+
+a = parse("--url")
 
 
 async def main():

@@ -1,35 +1,21 @@
 """A MAVLink receiver that margbus did not write: pymavlink decodes whatever arrives on
 `--listen` for `--seconds` and writes one JSON line per message (CLOCK_MONOTONIC receive
 time, type, fields) to `--out`, until SIGTERM."""
-import argparse
 import json
-import signal
 import sys
 import time
 
 from pymavlink import mavutil
 
-ap = argparse.ArgumentParser()
-ap.add_argument("--listen", required=True)
-ap.add_argument("--seconds", type=float, required=True)
-ap.add_argument("--out", required=True)
-a = ap.parse_args()
+from receiver import Run, parse
 
-stop = False
-
-
-def on_term(*_):
-    global stop
-    stop = True
-
-
-signal.signal(signal.SIGTERM, on_term)
+a = parse("--listen")
+run = Run(a.seconds)
 conn = mavutil.mavlink_connection(a.listen, dialect="common", source_system=255)
 print("READY", flush=True)
-end = time.monotonic() + a.seconds
 n = 0
 with open(a.out, "w") as f:
-    while not stop and time.monotonic() < end:
+    while run.going():
         m = conn.recv_match(blocking=True, timeout=0.1)
         if m is None:
             continue

@@ -2,35 +2,21 @@
 `--connect`, subscribes to `--key`, decodes each sample as the margbus ABI's Attitude
 (docs/ABI.md) and writes one JSON line per sample (CLOCK_MONOTONIC receive time, the
 attachment's attributes, the decoded fields) to `--out`, until SIGTERM or `--seconds`."""
-import argparse
 import json
-import signal
 import struct
 import sys
 import time
 
 import zenoh
 
+from receiver import Run, parse
+
 # margbus::Attitude::v1: 6 u64, q[4] f64, rate[3] f64, flags u32, compute_ns u32,
 # estimator [16] bytes; little-endian, no padding, 128 bytes
 ATTITUDE = struct.Struct("<6Q4d3dII16s")
 
-ap = argparse.ArgumentParser()
-ap.add_argument("--connect", required=True)
-ap.add_argument("--key", required=True)
-ap.add_argument("--seconds", type=float, default=60.0)
-ap.add_argument("--out", required=True)
-a = ap.parse_args()
-
-stop = False
-
-
-def on_term(*_):
-    global stop
-    stop = True
-
-
-signal.signal(signal.SIGTERM, on_term)
+a = parse("--connect", "--key")
+run = Run(a.seconds)
 conf = zenoh.Config()
 conf.insert_json5("mode", '"peer"')
 # retried every <= 1 s, like margbus-bridge, so a peer that restarts is found again soon
@@ -41,8 +27,7 @@ n = 0
 with zenoh.open(conf) as session, open(a.out, "w") as f:
     sub = session.declare_subscriber(a.key)
     print("READY", flush=True)
-    end = time.monotonic() + a.seconds
-    while not stop and time.monotonic() < end:
+    while run.going():
         s = sub.try_recv()
         if s is None:
             time.sleep(0.001)
