@@ -46,7 +46,7 @@ use zenoh::bytes::{Encoding, ZBytes};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-/// margbus topics to and from Zenoh (margbus/<host>/<topic>), in the payload ABI
+/// margbus topics to and from Zenoh (keys margbus/HOST/TOPIC), in the payload ABI
 #[derive(Parser, Debug, Clone)]
 #[command(name = "margbus-bridge")]
 pub struct Cli {
