@@ -69,8 +69,7 @@ shift 2 || shift $#
 setup
 export CARGO_TARGET_DIR=$dir
 case "$action" in
-    build) cargo_debian build --release --target "$triple" "$@" ;;
-    check) cargo_debian check --release --target "$triple" "$@" ;;
+    build|check) cargo_debian "$action" --release --target "$triple" "$@" ;;
     # under emulation the CPU is the limit: one test thread per core (not .cargo/config.toml's 4)
     test) RUST_TEST_THREADS=${RUST_TEST_THREADS:-$(nproc)} \
         cargo_debian test --release --target "$triple" "$@" ;;
