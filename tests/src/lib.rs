@@ -128,6 +128,21 @@ pub fn stop_all<const N: usize>(procs: [Proc; N]) {
     procs.into_iter().for_each(|p| drop(p.stop()));
 }
 
+/// Runs `c` to its end and returns its output; panics with its stderr unless it succeeded.
+pub fn run_ok(c: &mut Command) -> std::process::Output {
+    let o = c
+        .output()
+        .unwrap_or_else(|e| panic!("{:?}: {e}", c.get_program()));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success(),
+        "{:?} {}: {err}",
+        c.get_program(),
+        o.status
+    );
+    o
+}
+
 /// Runs a set-up script (relative to this crate) that installs what a test needs on first
 /// use and prints its path: this is how `cargo test` sets up a test's Python side (a pinned
 /// venv's python) and iceoryx2's tools.
@@ -263,6 +278,18 @@ pub fn read_csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
     (header, rows)
+}
+
+/// A test's own domain, its scratch directory, that directory as an `--out` argument, and
+/// the domain's clean-up guard. Bind all four, the guard as `_clean` (never `_`): the guard
+/// is then dropped after the test's [`Proc`]s.
+pub fn case(test: &str) -> (String, Scratch, String, DomainGuard) {
+    let (dom, out) = (domain(test), scratch(test));
+    let o = out
+        .to_str()
+        .expect("a UTF-8 temporary directory")
+        .to_string();
+    (dom.clone(), out, o, DomainGuard(dom))
 }
 
 /// Cleans a test's domain when dropped, also when the test fails half-way. Declare it before

@@ -46,16 +46,11 @@ fn boot() -> PathBuf {
         let debs = root.join("target/system/debs");
         let _ = std::fs::remove_dir_all(&debs);
         let dir = bin("margbus").parent().unwrap().to_path_buf();
-        let o = Command::new("bash")
-            .arg(root.join("deploy/deb.sh"))
-            .args(["amd64", debs.to_str().unwrap()])
-            .env("MARGBUS_BIN_DIR", &dir)
-            .output()
-            .unwrap();
-        assert!(
-            o.status.success(),
-            "deb.sh: {}",
-            String::from_utf8_lossy(&o.stderr)
+        let o = run_ok(
+            Command::new("bash")
+                .arg(root.join("deploy/deb.sh"))
+                .args(["amd64", debs.to_str().unwrap()])
+                .env("MARGBUS_BIN_DIR", &dir),
         );
         let paths: Vec<String> = String::from_utf8_lossy(&o.stdout)
             .lines()

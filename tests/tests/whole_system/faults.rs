@@ -145,8 +145,7 @@ fn a_restarted_estimator_is_within_6_degrees_at_its_first_sample_while_swinging(
 
 #[test]
 fn a_dead_ingest_is_flagged_stale_and_a_new_ingest_restarts_the_filter() {
-    let (dom, out) = (domain("kingest"), scratch("kingest"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("kingest");
     let [ctl, log, est, ingest] = start_lines(
         &dom,
         [

@@ -11,12 +11,11 @@ use std::time::Duration;
 
 /// The stock Python reader's view of a log (tests/clients/mcap_read.py).
 fn stock_read(log: &Path) -> serde_json::Value {
-    let o = std::process::Command::new(clients_python())
-        .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("clients/mcap_read.py"))
-        .arg(log)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run_ok(
+        std::process::Command::new(clients_python())
+            .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("clients/mcap_read.py"))
+            .arg(log),
+    );
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
@@ -37,10 +36,7 @@ fn sleep_ms(ms: u64) {
 
 #[test]
 fn a_sigkilled_loggers_log_reads_in_the_stock_reader_up_to_its_last_chunk() {
-    let dom = domain("flkill");
-    let _g = DomainGuard(dom.clone());
-    let out = scratch("flkill");
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("flkill");
     let chunk_ms = 250;
     let [log, est, ingest] = start_lines(
         &dom,
@@ -113,10 +109,7 @@ impl Drop for SmallDisk {
 
 #[test]
 fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
-    let dom = domain("flfull");
-    let _g = DomainGuard(dom.clone());
-    let out = scratch("flfull-run");
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("flfull");
     let disk = SmallDisk::mount("flfull", "4m");
     let d = disk.path.to_str().unwrap();
     let [ctl, log, est, ingest] = start_lines(
@@ -248,11 +241,9 @@ fn segments_rotate_within_the_budget_or_logging_stops_at_it() {
 fn a_replayed_flight_log_reproduces_the_logged_attitudes_bit_for_bit() {
     let (live, again) = (scratch("flreplay-live"), scratch("flreplay-again"));
     let run = |args: &[&str]| {
-        let o = std::process::Command::new(bin("margbus"))
-            .args(args)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        drop(run_ok(
+            std::process::Command::new(bin("margbus")).args(args),
+        ))
     };
     let d1 = domain("flreplay1");
     run(&[

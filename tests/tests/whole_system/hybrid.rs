@@ -20,9 +20,7 @@ fn cpu_s(pid: i32) -> f64 {
 
 #[test]
 fn hybrid_mode_locks_on_falls_back_when_the_source_stops_and_relocks_after_a_restart() {
-    let (dom, out) = (domain("hybrid"), scratch("hybrid"));
-    let _clean = DomainGuard(dom.clone());
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("hybrid");
     let [est, ctl, ingest] = start_lines(
         &dom,
         [

@@ -519,9 +519,8 @@ fn the_buffers_are_enabled_only_once_the_subscribers_are_there() {
 
 #[test]
 fn a_simulated_magnetometer_at_100_hz_gives_every_twentieth_sample_a_field() {
-    let (dom, out) = (domain("simmag"), scratch("simmag"));
-    let o = out.to_str().unwrap();
-    let (logger, est) = logger_and_afcf_plus(&dom, o, &[]);
+    let (dom, out, o, _clean) = case("simmag");
+    let (logger, est) = logger_and_afcf_plus(&dom, &o, &[]);
     let ingest = start_line(
         &dom,
         "margbus-ingest --wait-subscribers 2 --seconds 2 sim --mag-rate-hz 100",

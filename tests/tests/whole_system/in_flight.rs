@@ -47,8 +47,7 @@ fn rms(e: &[(f64, f64)], from: f64, to: f64) -> (f64, usize) {
 
 #[test]
 fn an_estimator_killed_in_motion_converges_as_the_offline_start_at_run_says() {
-    let (dom, out) = (domain("inflight"), scratch("inflight"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("inflight");
     let file = data_dir().join(format!("broad/{TRIAL}.csv"));
     let [log, est] = start_lines(
         &dom,
@@ -118,22 +117,17 @@ fn an_estimator_killed_in_motion_converges_as_the_offline_start_at_run_says() {
 
     // the offline run started on the restart's first sample
     let est_csv = out.join("offline.csv");
-    let eval = Command::new(bin("margbus-eval"))
-        .args(["--filter", DEFAULT_FILTER, "--input"])
-        .arg(&file)
-        .args([
-            "--start-at",
-            &(first + t_r - 1e-6).to_string(),
-            "--json",
-            "--output",
-        ])
-        .arg(&est_csv)
-        .output()
-        .expect("margbus-eval runs");
-    assert!(
-        eval.status.success(),
-        "margbus-eval: {}",
-        String::from_utf8_lossy(&eval.stderr)
+    run_ok(
+        Command::new(bin("margbus-eval"))
+            .args(["--filter", DEFAULT_FILTER, "--input"])
+            .arg(&file)
+            .args([
+                "--start-at",
+                &(first + t_r - 1e-6).to_string(),
+                "--json",
+                "--output",
+            ])
+            .arg(&est_csv),
     );
     // its estimates are sensor → ENU with the time re-zeroed at t_r
     let offline: Vec<(f64, Quat)> = read_csv_strict(&est_csv)

@@ -16,16 +16,11 @@ fn run(iox2: &Path, dir: &Path, args: &[&str]) -> String {
         iox2.parent().unwrap().display(),
         std::env::var("PATH").unwrap_or_default()
     );
-    let o = Command::new(iox2)
-        .args(args)
-        .current_dir(dir)
-        .env("PATH", path)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "iox2 {args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
+    let o = run_ok(
+        Command::new(iox2)
+            .args(args)
+            .current_dir(dir)
+            .env("PATH", path),
     );
     String::from_utf8_lossy(&o.stdout).to_string()
 }

@@ -24,9 +24,7 @@ fn f(m: &Msg, k: &str) -> f64 {
 
 #[test]
 fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_stale() {
-    let (dom, out) = (domain("mavlink"), scratch("mavlink"));
-    let _clean = DomainGuard(dom.clone());
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("mavlink");
     let port = free_udp_port();
     let rx_file = out.join("rx.jsonl");
     let mut rx = Command::new(clients_python());
@@ -90,9 +88,19 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
         "{} heartbeats in 5 s or more",
         beats.len()
     );
-    let span = (t_ns(beats[beats.len() - 1]) - t_ns(beats[0])) as f64 / 1e9;
-    let hz = (beats.len() - 1) as f64 / span;
-    assert!((hz - 1.0).abs() <= 0.1, "heartbeat at {hz} Hz");
+    // the median gap: the receiver stamps a message when it reads it, so a reader stalled
+    // under load stamps one beat late, and first-to-last over the span read 1.14 Hz once
+    // (the tests 4 at a time beside a cargo install)
+    let mut gaps: Vec<f64> = beats
+        .windows(2)
+        .map(|w| (t_ns(w[1]) - t_ns(w[0])) as f64 / 1e9)
+        .collect();
+    gaps.sort_by(f64::total_cmp);
+    let gap = gaps[gaps.len() / 2];
+    assert!(
+        (gap - 1.0).abs() <= 0.1,
+        "heartbeat every {gap} s: {gaps:?}"
+    );
     assert_eq!(beats[0]["type"], 18, "MAV_TYPE_ONBOARD_CONTROLLER");
     assert_eq!(beats[0]["autopilot"], 8, "MAV_AUTOPILOT_INVALID");
 

@@ -12,8 +12,7 @@ fn refused(dom: &str, process: &str, args: &[&str]) -> String {
 
 #[test]
 fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
-    let (dom, out) = (domain("onewriter"), scratch("onewriter"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("onewriter");
     let [logger, est, ingest] = start_lines(
         &dom,
         [
@@ -33,7 +32,7 @@ fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
     let err = refused(
         &dom,
         "margbus-estimator",
-        &["--seconds", "2", "--out", o, "--report-every-s", "0"],
+        &["--seconds", "2", "--out", &o, "--report-every-s", "0"],
     );
     eprintln!("second estimator: {err}");
     assert!(
@@ -68,8 +67,7 @@ fn a_second_ingest_or_estimator_is_refused_and_the_running_stream_has_no_gap() {
 #[test]
 fn a_reader_counts_and_skips_a_second_writer_that_slipped_in() {
     use iceoryx2::prelude::*;
-    let (dom, out) = (domain("twowriters"), scratch("twowriters"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("twowriters");
     // the rogue creates margbus/marg with room for two publishers
     let cfg = margbus_msg::config_for_domain(&dom).unwrap();
     let node = NodeBuilder::new()

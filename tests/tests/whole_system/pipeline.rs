@@ -24,8 +24,7 @@ fn attitudes(p: &std::path::Path) -> Vec<(u64, u64, Quat)> {
 
 #[test]
 fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
-    let (dom, out) = (domain("oto"), scratch("oto"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("oto");
     let [logger, est, ingest] = start_lines(
         &dom,
         [
@@ -121,8 +120,7 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
 
 #[test]
 fn a_replayed_broad_trial_gives_the_same_quaternions_as_margbus_eval() {
-    let (dom, out) = (domain("broad"), scratch("broad"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("broad");
     // the first 6000 rows (21 s) of the fast-rotation trial: rest, then motion
     let src = std::fs::read_to_string(data_dir().join("broad/07_undisturbed_fast_rotation_B.csv"))
         .unwrap();
@@ -147,22 +145,14 @@ fn a_replayed_broad_trial_gives_the_same_quaternions_as_margbus_eval() {
 
     for filter in ["afcf", "ekf"] {
         let eval_out = out.join(format!("eval_{filter}.csv"));
-        let st = std::process::Command::new(bin("margbus-eval"))
-            .args([
-                "--filter",
-                filter,
-                "--input",
-                f,
-                "--output",
-                eval_out.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap();
-        assert!(
-            st.status.success(),
-            "{}",
-            String::from_utf8_lossy(&st.stderr)
-        );
+        run_ok(std::process::Command::new(bin("margbus-eval")).args([
+            "--filter",
+            filter,
+            "--input",
+            f,
+            "--output",
+            eval_out.to_str().unwrap(),
+        ]));
         let (_, reference) = read_csv(&eval_out);
         let att = attitudes(&out.join(format!("attitude_{filter}.csv")));
         assert_eq!(att.len(), 6000, "{filter}: one attitude per replayed row");
@@ -205,8 +195,7 @@ fn a_payload_version_mismatch_is_refused_with_a_clear_error() {
 #[test]
 fn the_controller_leaves_and_reenters_failsafe_with_the_attitude_stream() {
     // estimator stopped mid-run: the controller goes to failsafe; a new estimator brings it back
-    let (dom, out) = (domain("fs"), scratch("fs"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("fs");
     let [ctl, est, ingest] = start_lines(
         &dom,
         [
@@ -247,8 +236,7 @@ fn the_tests_know_the_estimators_default_filter() {
 fn the_controller_waits_until_the_filter_says_the_tilt_is_settled() {
     // held still: afcf-plus is valid at the first sample, and says the tilt is settled once
     // it has seen the rest (1.5 s) and its corrections have stayed small for 1 s
-    let (dom, out) = (domain("engage"), scratch("engage"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("engage");
     let [ctl, est, ingest] = start_lines(
         &dom,
         [

@@ -28,8 +28,7 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
     let python = plugin_python();
     // found before any process starts: a panic after would leave their services behind
     let example = bin("examples/vqf_estimator");
-    let (dom, out) = (domain("plug"), scratch("plug"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("plug");
     let trial = data_dir().join(TRIAL);
     let names = "afcf,ekf,vqf-py,vqf-rs";
     let [logger, compare, afcf, ekf] = start_lines(
@@ -54,7 +53,7 @@ fn a_python_vqf_plugin_answers_every_sample_beside_afcf_and_ekf_as_accurately_as
     let vqf_rs = start_cmd("vqf_estimator", c);
     let mut c = Command::new(&python);
     c.arg(plugin_script("vqf_plugin.py"))
-        .args(["--domain", &dom, "--name", "vqf-py", "--out", o]);
+        .args(["--domain", &dom, "--name", "vqf-py", "--out", &o]);
     let vqf = start_cmd("vqf_plugin.py", c);
     // 285.7 Hz recorded, replayed 8x faster: a 2.3 kHz stream with the recording's own dt
     let ingest = start_line(
@@ -171,8 +170,7 @@ fn the_minimal_plugin_crate_depends_on_margbus_msg_alone() {
 
 #[test]
 fn a_plugin_on_margbus_msg_alone_answers_every_sample_with_its_attitude() {
-    let (dom, out) = (domain("minplug"), scratch("minplug"));
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("minplug");
     let summary = out.join("ingest.json");
     let [logger, plugin, ingest] = start_lines(
         &dom,

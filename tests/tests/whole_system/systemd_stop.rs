@@ -20,11 +20,8 @@ fn sigterm_then_sigcont(p: Proc) -> String {
 
 #[test]
 fn every_process_stops_on_sigterm_followed_by_sigcont_and_the_last_one_out_leaves_nothing() {
-    let dom = domain("systemd-stop");
-    let _guard = DomainGuard(dom.clone());
-    let out = scratch("systemd-stop");
-    let o = out.to_str().unwrap();
-    let (logger, estimator) = logger_and_afcf_plus(&dom, o, &[]);
+    let (dom, out, o, _clean) = case("systemd-stop");
+    let (logger, estimator) = logger_and_afcf_plus(&dom, &o, &[]);
     let [controller, mavlink, ingest] = start_lines(
         &dom,
         [

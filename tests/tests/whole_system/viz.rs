@@ -12,9 +12,7 @@ type Msg = serde_json::Value;
 
 #[test]
 fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_rate() {
-    let (dom, out) = (domain("viz"), scratch("viz"));
-    let _clean = DomainGuard(dom.clone());
-    let o = out.to_str().unwrap();
+    let (dom, out, o, _clean) = case("viz");
     let port = free_tcp_port().to_string();
     let [est, log, ctl, viz] = start_lines(
         &dom,
