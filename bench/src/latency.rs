@@ -42,6 +42,34 @@ pub struct Opts {
     pub out: PathBuf,
 }
 
+/// The hidden `floor` and `sock-ingest` processes' arguments: how long, how fast, the
+/// real-time request, where to write their summary and histograms.
+#[derive(clap::Args, Clone, Debug)]
+pub struct Paced {
+    #[arg(long)]
+    pub seconds: f64,
+    #[arg(long)]
+    pub rate_hz: f64,
+    #[command(flatten)]
+    pub rt: margbus_runtime::rt::Request,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// The hidden socket stages' arguments: the socket they read, the one they send to (the
+/// estimator only), the real-time request, where to write.
+#[derive(clap::Args, Clone, Debug)]
+pub struct SockStage {
+    #[arg(long)]
+    pub listen: PathBuf,
+    #[arg(long)]
+    pub forward: Option<PathBuf>,
+    #[command(flatten)]
+    pub rt: margbus_runtime::rt::Request,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
 /// Percentiles every table row shows, with their JSON keys.
 const QUANTILES: [(&str, &str); 5] = [
     ("p50", "p50"),
@@ -162,12 +190,8 @@ fn rt_args(cpu: Option<usize>, rt_priority: Option<i32>, mlockall: bool) -> Vec<
 
 /// `margbus-bench floor`: clock_nanosleep(TIMER_ABSTIME) at `rate_hz` for `seconds`,
 /// recording how late each wake-up is: the best a periodic loop can do on this kernel.
-pub fn floor(
-    seconds: f64,
-    rate_hz: f64,
-    rt: margbus_runtime::rt::Request,
-    out: &Path,
-) -> Result<(), Error> {
+pub fn floor(a: &Paced) -> Result<(), Error> {
+    let (seconds, rate_hz, rt, out) = (a.seconds, a.rate_hz, a.rt, a.out.as_path());
     let granted = margbus_runtime::rt::setup("margbus-bench floor", rt);
     let period = (1e9 / rate_hz) as u64;
     let mut late = Stage::new("timer wake lateness");
@@ -214,13 +238,8 @@ fn from_bytes<T: Copy>(b: &[u8]) -> Option<T> {
 
 /// `margbus-bench sock-ingest`: the simulator at `rate_hz`, each sample sent as one datagram
 /// to `socket`; an empty datagram ends the stream.
-pub fn sock_ingest(
-    socket: &Path,
-    seconds: f64,
-    rate_hz: f64,
-    rt: margbus_runtime::rt::Request,
-    out: &Path,
-) -> Result<(), Error> {
+pub fn sock_ingest(socket: &Path, a: &Paced) -> Result<(), Error> {
+    let (seconds, rate_hz, rt, out) = (a.seconds, a.rate_hz, a.rt, a.out.as_path());
     let granted = margbus_runtime::rt::setup("margbus-bench sock-ingest", rt);
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let tx = UnixDatagram::unbound().map_err(Error::creating(socket))?;
@@ -276,12 +295,15 @@ pub fn sock_ingest(
 
 /// `margbus-bench sock-estimator`: blocks on `listen`, runs AFCF on each sample (the same
 /// [`Processor`] as the iceoryx2 estimator) and sends the Attitude to `forward`.
-pub fn sock_estimator(
-    listen: &Path,
-    forward: &Path,
-    rt: margbus_runtime::rt::Request,
-    out: &Path,
-) -> Result<(), Error> {
+pub fn sock_estimator(a: &SockStage) -> Result<(), Error> {
+    let (listen, rt, out) = (a.listen.as_path(), a.rt, a.out.as_path());
+    let forward = a.forward.as_deref().ok_or_else(|| {
+        Error::value(
+            "--forward",
+            "(none)",
+            "the estimator sends each attitude on",
+        )
+    })?;
     let granted = margbus_runtime::rt::setup("margbus-bench sock-estimator", rt);
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let _ = std::fs::remove_file(listen);
@@ -362,11 +384,8 @@ pub fn sock_estimator(
 }
 
 /// `margbus-bench sock-consumer`: the controller's receive side over a socket.
-pub fn sock_consumer(
-    listen: &Path,
-    rt: margbus_runtime::rt::Request,
-    out: &Path,
-) -> Result<(), Error> {
+pub fn sock_consumer(a: &SockStage) -> Result<(), Error> {
+    let (listen, rt, out) = (a.listen.as_path(), a.rt, a.out.as_path());
     margbus_runtime::rt::setup("margbus-bench sock-consumer", rt);
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let _ = std::fs::remove_file(listen);

@@ -4,7 +4,6 @@
 
 use clap::{Parser, Subcommand};
 use margbus_bench::{accuracy, data_dir, latency, Error};
-use margbus_runtime::rt::Request;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -150,49 +149,18 @@ enum Cmd {
         out: PathBuf,
     },
     #[command(hide = true)]
-    Floor {
-        #[arg(long)]
-        seconds: f64,
-        #[arg(long)]
-        rate_hz: f64,
-        #[command(flatten)]
-        rt: Request,
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Floor(latency::Paced),
     #[command(hide = true)]
     SockIngest {
         #[arg(long)]
         socket: PathBuf,
-        #[arg(long)]
-        seconds: f64,
-        #[arg(long)]
-        rate_hz: f64,
         #[command(flatten)]
-        rt: Request,
-        #[arg(long)]
-        out: PathBuf,
+        paced: latency::Paced,
     },
     #[command(hide = true)]
-    SockEstimator {
-        #[arg(long)]
-        listen: PathBuf,
-        #[arg(long)]
-        forward: PathBuf,
-        #[command(flatten)]
-        rt: Request,
-        #[arg(long)]
-        out: PathBuf,
-    },
+    SockEstimator(latency::SockStage),
     #[command(hide = true)]
-    SockConsumer {
-        #[arg(long)]
-        listen: PathBuf,
-        #[command(flatten)]
-        rt: Request,
-        #[arg(long)]
-        out: PathBuf,
-    },
+    SockConsumer(latency::SockStage),
 }
 
 /// `--cpus INGEST,ESTIMATOR[,CONTROLLER]` or `none`.
@@ -373,26 +341,10 @@ fn main() -> ExitCode {
                 (Ok(()), true) => Ok(()),
             }
         }
-        Cmd::Floor {
-            seconds,
-            rate_hz,
-            rt,
-            out,
-        } => latency::floor(seconds, rate_hz, rt, &out),
-        Cmd::SockIngest {
-            socket,
-            seconds,
-            rate_hz,
-            rt,
-            out,
-        } => latency::sock_ingest(&socket, seconds, rate_hz, rt, &out),
-        Cmd::SockEstimator {
-            listen,
-            forward,
-            rt,
-            out,
-        } => latency::sock_estimator(&listen, &forward, rt, &out),
-        Cmd::SockConsumer { listen, rt, out } => latency::sock_consumer(&listen, rt, &out),
+        Cmd::Floor(a) => latency::floor(&a),
+        Cmd::SockIngest { socket, paced } => latency::sock_ingest(&socket, &paced),
+        Cmd::SockEstimator(a) => latency::sock_estimator(&a),
+        Cmd::SockConsumer(a) => latency::sock_consumer(&a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
