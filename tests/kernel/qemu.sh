@@ -5,6 +5,7 @@
 # TIMEOUT seconds at most; the guest writes OUT/guest.rc, which becomes the return code.
 #
 #   need NAME PACKAGE…                                    # apt-installs those not installed
+#   guest_out NAME OUT                                    # makes OUT ready, prints its full path
 #   guest NAME OUT TIMEOUT KERNEL INITRD APPEND [QEMU_ARGS…]
 need() {
     local name=$1 p missing=()
@@ -18,6 +19,19 @@ need() {
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null \
         || { apt-get update -qq
              DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null; }
+}
+
+guest_out() {
+    local name=$1 out=$2
+    mkdir -p "$out"
+    out=$(cd "$out" && pwd)
+    case "$out/" in
+        /tmp/*|/run/*|/dev/*|/proc/*|/sys/*)
+            echo "$name: OUT ($out) must not be under /tmp, /run, /dev, /proc or /sys: the guest has its own" >&2
+            return 2 ;;
+    esac
+    rm -f "$out/guest.rc" "$out/guest.log" "$out/console.log"
+    echo "$out"
 }
 
 guest() {

@@ -83,17 +83,10 @@ setup() {
 }
 
 boot() {
-    local out=$1; shift
-    local kv
+    local out kv
+    out=$(guest_out kernel "$1") || return 2
+    shift
     kv=$(cat "$CACHE/version")
-    mkdir -p "$out"
-    out=$(cd "$out" && pwd)
-    case "$out/" in
-        /tmp/*|/run/*|/dev/*|/proc/*|/sys/*)
-            echo "kernel: OUT ($out) must not be under /tmp, /run, /dev, /proc or /sys: the guest has its own" >&2
-            return 2 ;;
-    esac
-    rm -f "$out/guest.rc" "$out/guest.log"
     # what the guest's init runs (paths without spaces: the init splits on them)
     # and the KERNEL_* settings of this environment, passed on
     {

@@ -111,12 +111,10 @@ INIT
 }
 
 boot() {
-    local out=$1; shift
-    local kv
+    local out kv
+    out=$(guest_out system "$1") || return 2
+    shift
     kv=$(cat "$KCACHE/version")
-    mkdir -p "$out"
-    out=$(cd "$out" && pwd)
-    rm -f "$out"/guest.rc "$out"/guest.log "$out"/console.log
     local debs=() d
     for d in "$@"; do debs+=("/host$(cd "$(dirname "$d")" && pwd)/$(basename "$d")"); done
     {
