@@ -38,17 +38,18 @@ sed -n 's|^\([a-z-]*\)/\(f[0-9]*\): \([0-9]*\) SysTick ticks for \([0-9]*\) upda
 # the cycle estimate: the mix build traced one instruction at a time (-singlestep, every
 # executed instruction logged with its address, into a pipe), 40 updates per loop
 echo
-mix=../../target/cross-mix
-CARGO_TARGET_DIR=$mix build --features mix
+# (built where the others are: a feature of this crate alone, so core is not built again)
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
+build --features mix
+cp "$img" "$dir/mix"
 mkfifo "$dir/trace"
-(qemu -singlestep -d exec,nochain -D "$dir/trace" -kernel "$mix/$T/release/margbus-cortex-m4" 2>&1 \
+(qemu -singlestep -d exec,nochain -D "$dir/trace" -kernel "$dir/mix" 2>&1 \
     | tr -d "\r" > "$dir/out") &
-python3 cycles.py "$mix/$T/release/margbus-cortex-m4" "$dir/trace" "$dir/out"
+python3 cycles.py "$dir/mix" "$dir/trace" "$dir/out"
 wait
 
-[ "${1:-}" = --no-sizes ] && exit 0
+if [ "${1:-}" = --no-sizes ]; then build; exit 0; fi  # the full image left in place
 echo
 echo "| image | .text bytes | .rodata bytes (301 golden rows: 31 304) |"
 echo "|---|---:|---:|"
