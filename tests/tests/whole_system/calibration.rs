@@ -186,40 +186,47 @@ fn a_live_session_recovers_the_injected_errors_and_a_second_run_shows_the_residu
     assert!(hard2 < 0.5, "hard iron {hard2} µT left");
 }
 
+/// A session with `args` (a face skipped, turned too little, shaken) ends refused, with
+/// each of `stdout` and `stderr` said, and writes no calibration file.
+fn refused(tag: &str, args: &[&str], stdout: &[&str], stderr: &[&str]) {
+    let dir = scratch(tag);
+    let f = dir.join("c.toml");
+    let (ok, out, err) = session(tag, &f, args, "8");
+    assert!(!ok, "{out}");
+    for s in stdout {
+        assert!(out.contains(s), "{s:?} not in {out}");
+    }
+    for s in stderr {
+        assert!(err.contains(s), "{s:?} not in {err}");
+    }
+    assert!(!f.exists(), "{} written by a refused session", f.display());
+}
+
 #[test]
 fn a_missing_face_is_refused_and_nothing_is_written() {
-    let dir = scratch("calskip");
-    let f = dir.join("c.toml");
-    let (ok, stdout, err) = session("calskip", &f, &["--skip-face", "+Z"], "8");
-    assert!(!ok, "{stdout}");
-    assert!(err.contains("faces still missing: +Z"), "{err}");
-    assert!(err.contains("nothing written"), "{err}");
-    assert!(!f.exists());
+    let said = ["faces still missing: +Z", "nothing written"];
+    refused("calskip", &["--skip-face", "+Z"], &[], &said);
 }
 
 #[test]
 fn a_quarter_turn_is_refused_with_the_degrees_covered() {
-    let dir = scratch("calturn");
-    let f = dir.join("c.toml");
-    let (ok, stdout, err) = session("calturn", &f, &["--turn-deg", "90"], "8");
-    assert!(!ok, "{stdout}");
-    assert!(err.contains("covered only"), "{err}");
-    assert!(err.contains("of 360°"), "{err}");
-    assert!(!f.exists());
+    refused(
+        "calturn",
+        &["--turn-deg", "90"],
+        &[],
+        &["covered only", "of 360°"],
+    );
 }
 
 #[test]
 fn a_moving_static_face_is_refused_with_the_reason() {
-    let dir = scratch("calshake");
-    let f = dir.join("c.toml");
-    let (ok, stdout, err) = session("calshake", &f, &["--shake-face", "+Y"], "8");
-    assert!(!ok, "{stdout}");
-    assert!(
-        stdout.contains("not still: hold the unit steady"),
-        "{stdout}"
+    let said = ["not still: hold the unit steady"];
+    refused(
+        "calshake",
+        &["--shake-face", "+Y"],
+        &said,
+        &["faces still missing: +Y"],
     );
-    assert!(err.contains("faces still missing: +Y"), "{err}");
-    assert!(!f.exists());
 }
 
 /// AFCF total RMSE (°) on the simulator (swing, 60 s, 100 Hz) through the injected sensor,
