@@ -1,5 +1,5 @@
 //! `margbus-bench iio`: the IIO ingest at a flight computer's rate on a fake ICM-42688 tree
-//! (`margbus_publisher::iio::fake`): a writer thread feeds accelerometer and gyro scans at
+//! (`margbus_fake_iio`): a writer thread feeds accelerometer and gyro scans at
 //! `rate_hz` (CLOCK_MONOTONIC deadlines) and an AK09916 field at 100 Hz, each scan stamped
 //! with the time it is written; the real `margbus-ingest` reads them; a subscriber in this
 //! process counts what is published.
@@ -10,9 +10,9 @@
 
 use crate::latency::sibling;
 use crate::Error;
+use margbus_fake_iio::{FakeTree, Family, Writer};
 use margbus_msg::Validator;
 use margbus_publisher::iio::device::Kind;
-use margbus_publisher::iio::fake::{FakeTree, Family, Writer};
 use margbus_runtime::{now_ns, sleep_until_ns};
 use serde_json::{json, Value};
 use std::path::Path;

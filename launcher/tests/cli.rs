@@ -47,7 +47,7 @@ fn an_unknown_filter_is_refused_before_any_process_starts() {
 
 #[test]
 fn iio_list_shows_each_device_with_its_channels_scales_and_rate() {
-    use margbus_publisher::iio::fake::{FakeTree, Family};
+    use margbus_fake_iio::{FakeTree, Family};
     let root = std::env::temp_dir().join(format!("margbus-iio-list-{}", std::process::id()));
     let tree = FakeTree::build(&root, Family::Lsm6dsoLis3mdl).unwrap();
     let out = Command::new(BIN)

@@ -1,7 +1,7 @@
 //! `margbus ingest iio`: the IMU and magnetometer of a Linux flight computer, read through
 //! the IIO buffered interface (`/sys/bus/iio/devices`, `/dev/iio:deviceN`) without libiio,
-//! so that a fake tree (`--sysfs`, `--dev`; `iio::fake` makes one, behind the `fake-iio`
-//! feature that the tests and benchmarks turn on) stands in for the hardware in tests.
+//! so that a fake tree (`--sysfs`, `--dev`; the `margbus-fake-iio` test crate makes one)
+//! stands in for the hardware in tests.
 //!
 //! - **Devices:** `--accel`, `--gyro` and `--magn` each name a device by `iio:deviceN`,
 //!   `name`, `label` or device-tree compatible; one device may serve several (MPU-6050:
@@ -29,8 +29,6 @@
 //!   for it, sets it up again and goes on, the first sample marked `STREAM_START`.
 
 pub mod device;
-#[cfg(feature = "fake-iio")]
-pub mod fake;
 pub mod scan;
 
 use crate::source::{Next, SampleSource};

@@ -1,10 +1,10 @@
-//! `margbus ingest iio` on fake IIO trees (`margbus_publisher::iio::fake`: the drivers' sysfs
+//! `margbus ingest iio` on fake IIO trees (`margbus_fake_iio`: the drivers' sysfs
 //! files, a FIFO for each `/dev/iio:deviceN`), with the real processes over real shared
 //! memory. No timing is asserted; the figures are printed for the record.
 
+use margbus_fake_iio::{FakeTree, Family, Writer};
 use margbus_filters::Quat;
 use margbus_publisher::iio::device::{apply, Kind, IDENTITY};
-use margbus_publisher::iio::fake::{FakeTree, Family, Writer};
 use margbus_runtime::summary::{Ingest, Logger};
 use margbus_tests::*;
 use std::path::Path;

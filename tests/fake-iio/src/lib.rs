@@ -7,10 +7,11 @@
 //! configuration (full scale, rate) are the ones named in the comments.
 //!
 //! The writer lays scans out from the `_en` files as the kernel does after the ingest set the
-//! device up ([`super::scan::Layout`]); raw values are written with each channel's type.
+//! device up ([`Layout`], the ingest's own); raw values are written with each channel's type.
+//! Test support, not the product: the tests and `bench/` depend on it, no process does.
 
-use super::device::{apply, Kind, Matrix};
-use super::scan::{Layout, ScanType};
+use margbus_publisher::iio::device::{apply, Kind, Matrix};
+use margbus_publisher::iio::scan::{Layout, ScanType};
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, Write};
 use std::os::unix::fs::OpenOptionsExt;
