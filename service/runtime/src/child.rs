@@ -261,20 +261,19 @@ impl Drop for Child {
 mod tests {
     use super::*;
 
-    fn sh(script: &str) -> Command {
+    /// `sh -c script` started as `name`, READY awaited for 10 s at most.
+    fn sh(name: &str, script: &str) -> Result<Child, ChildError> {
         let mut c = Command::new("sh");
         c.args(["-c", script]).stderr(Stdio::piped());
-        c
+        let limit = Duration::from_secs(10);
+        Child::start(name, &mut c, AfterReady::Discard, limit, &|| false)
     }
 
     #[test]
     fn a_child_is_ready_at_its_ready_line_and_stops_on_sigterm() {
-        let mut c = Child::start(
+        let mut c = sh(
             "sleeper",
-            &mut sh("trap 'exit 0' TERM; echo READY; while :; do sleep 0.01; done"),
-            AfterReady::Discard,
-            Duration::from_secs(10),
-            &|| false,
+            "trap 'exit 0' TERM; echo READY; while :; do sleep 0.01; done",
         )
         .unwrap();
         assert!(c.try_wait().unwrap().is_none());
@@ -283,14 +282,7 @@ mod tests {
 
     #[test]
     fn a_child_that_dies_before_ready_reports_its_status_and_stderr() {
-        let e = Child::start(
-            "broken",
-            &mut sh("echo 'bad flag --x' >&2; exit 2"),
-            AfterReady::Discard,
-            Duration::from_secs(10),
-            &|| false,
-        )
-        .unwrap_err();
+        let e = sh("broken", "echo 'bad flag --x' >&2; exit 2").unwrap_err();
         let msg = e.to_string();
         assert!(matches!(e, ChildError::NotReady { .. }), "{e:?}");
         assert!(
@@ -301,12 +293,9 @@ mod tests {
 
     #[test]
     fn a_child_that_ignores_sigterm_is_killed_after_the_limit() {
-        let mut c = Child::start(
+        let mut c = sh(
             "stubborn",
-            &mut sh("trap '' TERM; echo READY; while :; do sleep 0.01; done"),
-            AfterReady::Discard,
-            Duration::from_secs(10),
-            &|| false,
+            "trap '' TERM; echo READY; while :; do sleep 0.01; done",
         )
         .unwrap();
         let pid = c.pid();
@@ -318,14 +307,7 @@ mod tests {
 
     #[test]
     fn a_dropped_child_is_killed() {
-        let c = Child::start(
-            "orphan",
-            &mut sh("echo READY; exec sleep 60"),
-            AfterReady::Discard,
-            Duration::from_secs(10),
-            &|| false,
-        )
-        .unwrap();
+        let c = sh("orphan", "echo READY; exec sleep 60").unwrap();
         let pid = c.pid();
         drop(c);
         // SAFETY: signal 0 only asks whether the pid exists.
