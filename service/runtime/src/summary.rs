@@ -40,9 +40,14 @@ impl std::error::Error for SummaryError {}
 
 /// A process's summary: the file it goes to, and reading and writing it.
 pub trait Summary: Serialize + DeserializeOwned {
-    /// The file's name in the output directory (`name` is the estimator's, for the files
-    /// that have one per instance).
-    fn file_name(name: &str) -> String;
+    /// The file's name in the output directory; `{name}` in it stands for the estimator's
+    /// name, in the files that have one per instance.
+    const FILE: &'static str;
+
+    /// [`Self::FILE`] for the instance `name`.
+    fn file_name(name: &str) -> String {
+        Self::FILE.replace("{name}", name)
+    }
 
     /// `dir/<file>`.
     fn path(dir: &Path, name: &str) -> PathBuf {
@@ -203,9 +208,7 @@ pub struct Ingest {
 }
 
 impl Summary for Ingest {
-    fn file_name(_: &str) -> String {
-        "ingest.json".into()
-    }
+    const FILE: &'static str = "ingest.json";
 }
 
 /// `estimator_<name>.json`. A plug-in (any estimator in the domain) writes at least
@@ -253,9 +256,7 @@ pub struct Estimator {
 }
 
 impl Summary for Estimator {
-    fn file_name(name: &str) -> String {
-        format!("estimator_{name}.json")
-    }
+    const FILE: &'static str = "estimator_{name}.json";
 }
 
 /// The logger's account of one estimator's attitudes.
@@ -304,9 +305,7 @@ pub struct Logger {
 }
 
 impl Summary for Logger {
-    fn file_name(_: &str) -> String {
-        "logger.json".into()
-    }
+    const FILE: &'static str = "logger.json";
 }
 
 /// `controller.json`.
@@ -334,9 +333,7 @@ pub struct Controller {
 }
 
 impl Summary for Controller {
-    fn file_name(_: &str) -> String {
-        "controller.json".into()
-    }
+    const FILE: &'static str = "controller.json";
 }
 
 /// p50 / p99 / max of a set of angles, degrees (`None` for an empty set).
@@ -381,9 +378,7 @@ pub struct Compare {
 }
 
 impl Summary for Compare {
-    fn file_name(_: &str) -> String {
-        "compare.json".into()
-    }
+    const FILE: &'static str = "compare.json";
 }
 
 /// MAVLink messages sent, by message name.
@@ -411,9 +406,7 @@ pub struct Mavlink {
 }
 
 impl Summary for Mavlink {
-    fn file_name(_: &str) -> String {
-        "mavlink.json".into()
-    }
+    const FILE: &'static str = "mavlink.json";
 }
 
 /// `viz.json`.
@@ -430,9 +423,7 @@ pub struct Viz {
 }
 
 impl Summary for Viz {
-    fn file_name(_: &str) -> String {
-        "viz.json".into()
-    }
+    const FILE: &'static str = "viz.json";
 }
 
 /// One of the Zenoh bridge's exports: a local topic published on a Zenoh key.
@@ -479,9 +470,7 @@ pub struct Bridge {
 }
 
 impl Summary for Bridge {
-    fn file_name(_: &str) -> String {
-        "bridge.json".into()
-    }
+    const FILE: &'static str = "bridge.json";
 }
 
 /// The signal that ended a demo early.
@@ -526,9 +515,7 @@ pub struct Demo {
 }
 
 impl Summary for Demo {
-    fn file_name(_: &str) -> String {
-        "summary.json".into()
-    }
+    const FILE: &'static str = "summary.json";
 }
 
 #[cfg(test)]
