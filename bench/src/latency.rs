@@ -56,14 +56,12 @@ pub struct Paced {
     pub out: PathBuf,
 }
 
-/// The hidden socket stages' arguments: the socket they read, the one they send to (the
-/// estimator only), the real-time request, where to write.
+/// The hidden socket stages' arguments: the socket they read, the real-time request, where
+/// to write.
 #[derive(clap::Args, Clone, Debug)]
 pub struct SockStage {
     #[arg(long)]
     pub listen: PathBuf,
-    #[arg(long)]
-    pub forward: Option<PathBuf>,
     #[command(flatten)]
     pub rt: margbus_runtime::rt::Request,
     #[arg(long)]
@@ -295,15 +293,8 @@ pub fn sock_ingest(socket: &Path, a: &Paced) -> Result<(), Error> {
 
 /// `margbus-bench sock-estimator`: blocks on `listen`, runs AFCF on each sample (the same
 /// [`Processor`] as the iceoryx2 estimator) and sends the Attitude to `forward`.
-pub fn sock_estimator(a: &SockStage) -> Result<(), Error> {
+pub fn sock_estimator(forward: &Path, a: &SockStage) -> Result<(), Error> {
     let (listen, rt, out) = (a.listen.as_path(), a.rt, a.out.as_path());
-    let forward = a.forward.as_deref().ok_or_else(|| {
-        Error::value(
-            "--forward",
-            "(none)",
-            "the estimator sends each attitude on",
-        )
-    })?;
     let granted = margbus_runtime::rt::setup("margbus-bench sock-estimator", rt);
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
     let _ = std::fs::remove_file(listen);

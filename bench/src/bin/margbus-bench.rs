@@ -158,7 +158,12 @@ enum Cmd {
         paced: latency::Paced,
     },
     #[command(hide = true)]
-    SockEstimator(latency::SockStage),
+    SockEstimator {
+        #[arg(long)]
+        forward: PathBuf,
+        #[command(flatten)]
+        stage: latency::SockStage,
+    },
     #[command(hide = true)]
     SockConsumer(latency::SockStage),
 }
@@ -343,7 +348,7 @@ fn main() -> ExitCode {
         }
         Cmd::Floor(a) => latency::floor(&a),
         Cmd::SockIngest { socket, paced } => latency::sock_ingest(&socket, &paced),
-        Cmd::SockEstimator(a) => latency::sock_estimator(&a),
+        Cmd::SockEstimator { forward, stage } => latency::sock_estimator(&forward, &stage),
         Cmd::SockConsumer(a) => latency::sock_consumer(&a),
     };
     match r {
