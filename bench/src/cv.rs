@@ -501,6 +501,9 @@ pub fn report(trials: &[Recording], k: usize) -> (String, serde_json::Value) {
                         "vqf_heading_conv_s": vqf[i][s].heading_conv,
                         "incl_conv_s": held.table[i][s].incl_conv,
                         "vqf_incl_conv_s": vqf[i][s].incl_conv,
+                        // (flagged samples, of those within the limit, first flagged s)
+                        "tilt_settled": held.table[i][s].settled[0],
+                        "heading_settled": held.table[i][s].settled[1],
                     })
                 })
                 .collect();
