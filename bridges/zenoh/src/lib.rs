@@ -63,10 +63,11 @@ pub struct Cli {
     /// under another local name (e.g. `board/attitude/afcf-plus=attitude/board`). Repeatable.
     #[arg(long = "import", value_name = "HOST/TOPIC[=LOCAL]")]
     pub imports: Vec<String>,
-    /// Zenoh endpoints to listen on (e.g. `tcp/0.0.0.0:7447`). Repeatable.
+    /// Zenoh endpoints to listen on (e.g. `tcp/0.0.0.0:7447`; TCP is the one link built in).
+    /// Repeatable.
     #[arg(long)]
     pub listen: Vec<String>,
-    /// Zenoh endpoints to connect to (e.g. `tcp/192.168.1.20:7447`), retried until they
+    /// Zenoh TCP endpoints to connect to (e.g. `tcp/192.168.1.20:7447`), retried until they
     /// answer and after they go away. Repeatable.
     #[arg(long)]
     pub connect: Vec<String>,
@@ -339,6 +340,12 @@ fn zenoh_config(cli: &Cli) -> Result<zenoh::Config, Error> {
             .map_err(|e| Error::value(format!("the Zenoh configuration's {k}"), v, e))
     };
     set(&mut c, "mode", &format!("\"{}\"", cli.mode))?;
+    // TCP is the one link this build carries (the workspace's Cargo.toml says why)
+    for (flag, eps) in [("--listen", &cli.listen), ("--connect", &cli.connect)] {
+        if let Some(e) = eps.iter().find(|e| !e.starts_with("tcp/")) {
+            return Err(Error::value(flag, e, "expected a tcp/HOST:PORT endpoint"));
+        }
+    }
     if !cli.listen.is_empty() {
         set(&mut c, "listen/endpoints", &list(&cli.listen))?;
     }

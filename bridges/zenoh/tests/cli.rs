@@ -27,6 +27,10 @@ fn bad_values_are_refused_with_exit_code_2() {
             (&["--import", "b/marg=attitude/x"], "different payloads"),
             (&["--export", "marg", "--host", "a/b"], "--host"),
             (
+                &["--export", "marg", "--listen", "udp/0.0.0.0:7447"],
+                "expected a tcp/HOST:PORT endpoint",
+            ),
+            (
                 &["--export", "marg", "--mode", "router"],
                 "expected peer or client",
             ),
