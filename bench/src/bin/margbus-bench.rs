@@ -1,5 +1,5 @@
 //! `margbus-bench latency | bridges | accuracy | iio`: the pipeline-latency and accuracy benchmarks (the
-//! per-update cost is `cargo bench -p margbus-bench --bench filters`). The `floor` and
+//! per-update cost is `cargo bench -p margbus-cost`). The `floor` and
 //! `sock-*` subcommands are the processes `latency` starts.
 
 use clap::{Parser, Subcommand};

@@ -4,7 +4,7 @@
 //! and margbus's in f32 too.
 //! Prints a table of the medians and their ratios to AFCF and to VQF after criterion's own
 //! output.
-//! `cargo bench -p margbus-bench --bench filters`
+//! `cargo bench -p margbus-cost`
 
 use criterion::{criterion_group, Criterion, Throughput};
 use margbus_bench::{data_dir, peers};
@@ -122,7 +122,7 @@ fn per_update(c: &mut Criterion) {
 /// filtered run (`-- "update/afcf"`) leaves the others' earlier estimates in the table.
 fn median(name: &str) -> Option<(f64, f64, f64)> {
     let dir = std::env::var("CARGO_TARGET_DIR")
-        .unwrap_or_else(|_| format!("{}/../target", env!("CARGO_MANIFEST_DIR")));
+        .unwrap_or_else(|_| format!("{}/../../target", env!("CARGO_MANIFEST_DIR")));
     let p = format!("{dir}/criterion/update/{name}/new/estimates.json");
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok()?;
     let m = &v["median"];
