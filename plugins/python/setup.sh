@@ -17,7 +17,9 @@ if [ -x "$venv/bin/python" ] && [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want"
     exit 0
 fi
 rm -rf "$venv"
+# --no-compile: Python compiles a module the first time it is imported; compiling every
+# installed file up front took more than half the set-up's CPU (tests/clients: 23 s → 10 s)
 python3 -m venv "$venv" >&2
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$here/requirements.txt" >&2
+"$venv/bin/python" -m pip install --no-compile --quiet --disable-pip-version-check -r "$here/requirements.txt" >&2
 echo "$want" > "$stamp"
 echo "$venv/bin/python"
