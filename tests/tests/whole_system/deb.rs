@@ -19,7 +19,10 @@ fn run(cmd: &mut Command) -> String {
 
 /// Does this executable hold code of `krate` (its symbols' mangled paths start with it)?
 fn links(exe: &Path, krate: &str) -> bool {
+    // (as text, so that std's substring search does the scanning, not a loop of this crate:
+    // the test harness is built without optimisation)
     let bytes = std::fs::read(exe).unwrap();
+    let text = String::from_utf8_lossy(&bytes);
     let name = format!("{}{krate}", krate.len());
     // legacy mangling `_ZN5zenoh…` and `…$LT$zenoh..…` (a trait impl), `$LT$zenoh_config..`
     // (a sub-crate), v0 `…C<hash>_5zenoh…`
@@ -30,7 +33,7 @@ fn links(exe: &Path, krate: &str) -> bool {
         format!("$LT${krate}_"),
     ]
     .iter()
-    .any(|n| bytes.windows(n.len()).any(|w| w == n.as_bytes()))
+    .any(|n| text.contains(n.as_str()))
 }
 
 struct Debs {
