@@ -10,7 +10,7 @@
 //! launcher takes them with it; the last of them to exit cleans the domain
 //! (`margbus_runtime::process::leave_domain`).
 
-mod graph;
+pub mod graph;
 mod supervisor;
 
 pub mod error;

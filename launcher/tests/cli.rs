@@ -1,5 +1,9 @@
-//! `margbus` command line (also makes `cargo test` build the real `margbus` binary).
+//! `margbus` command line (also makes `cargo test` build the real `margbus` binary), and the
+//! demo's process graph that its flags declare.
 
+use clap::Parser;
+use margbus::graph::{demo_graph, Spec};
+use margbus::Demo;
 use std::process::Command;
 
 #[path = "../../tests/common/cli.rs"]
@@ -81,4 +85,72 @@ fn iio_list_shows_each_device_with_its_channels_scales_and_rate() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/iio"));
     let _ = std::fs::remove_dir_all(&root);
+}
+
+fn graph(args: &[&str]) -> Vec<Spec> {
+    let d = Demo::try_parse_from(std::iter::once("demo").chain(args.iter().copied())).unwrap();
+    demo_graph(&d, "dom", "out")
+}
+
+#[test]
+fn the_ingest_starts_last_and_waits_for_every_estimator_the_logger_and_compare() {
+    for (args, waited) in [
+        (&["--filters", "afcf-plus"][..], 3),
+        (&["--filters", "afcf,ekf,vqf-py"][..], 5),
+    ] {
+        let g = graph(args);
+        let ingest = g.last().unwrap();
+        assert_eq!(ingest.name, "margbus-ingest");
+        let at = ingest
+            .args
+            .iter()
+            .position(|a| a == "--wait-subscribers")
+            .unwrap();
+        assert_eq!(ingest.args[at + 1], waited.to_string(), "{args:?}");
+        let again = ingest.restart_args.as_ref().unwrap();
+        assert_eq!(
+            again[again
+                .iter()
+                .position(|a| a == "--wait-subscribers")
+                .unwrap()
+                + 1],
+            "0"
+        );
+        assert!(
+            ingest
+                .args
+                .ends_with(&["sim".into(), "--rate-hz".into(), "2000".into()]),
+            "{:?}",
+            ingest.args
+        );
+    }
+}
+
+#[test]
+fn the_controller_stops_first_and_the_logger_last() {
+    let g = graph(&[
+        "--filters",
+        "afcf,ekf",
+        "--mavlink",
+        "udpout:127.0.0.1:14550",
+        "--viz",
+        "8765",
+    ]);
+    let rank = |n: &str| g.iter().find(|s| s.name == n).unwrap().stop_rank;
+    let ranks: Vec<u8> = [
+        "margbus-controller",
+        "margbus-ingest",
+        "margbus-estimator",
+        "margbus-compare",
+        "margbus-mavlink",
+        "margbus-viz",
+        "margbus-logger",
+    ]
+    .iter()
+    .map(|n| rank(n))
+    .collect();
+    assert!(ranks.windows(2).all(|w| w[0] < w[1]), "{ranks:?}");
+    assert!(g
+        .iter()
+        .all(|s| s.args.windows(2).any(|w| w == ["--domain", "dom"])));
 }

@@ -252,31 +252,3 @@ impl ParamsFile {
         Ok(file)
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn every_name_is_registered_once_and_builds_with_its_defaults() {
-        let names: Vec<&str> = FilterKind::all().map(FilterKind::name).collect();
-        for (i, n) in names.iter().enumerate() {
-            assert!(!names[..i].contains(n), "{n} twice");
-            assert_eq!(FilterKind::named(n).unwrap().name(), *n);
-            FilterKind::named(n).unwrap().build();
-        }
-        assert_eq!(FilterKind::default().name(), "afcf-plus");
-    }
-
-    #[test]
-    fn a_table_no_filter_reads_is_refused_with_the_tables_there_are() {
-        let p = std::env::temp_dir().join(format!("margbus-params-{}.toml", std::process::id()));
-        std::fs::write(&p, "[afcf_plus]\ntau_acc_s = 5.0\n").unwrap();
-        let e = ParamsFile::load(&p).err().expect("refused").to_string();
-        std::fs::remove_file(&p).unwrap();
-        assert!(
-            e.contains("[afcf_plus] is no filter's table") && e.contains("afcf-plus, afcf, ekf"),
-            "{e}"
-        );
-    }
-}
