@@ -1,29 +1,24 @@
 //! The command lines of the logger and the controller: help, and bad values refused with exit
 //! code 2.
 
+#[macro_use]
 #[path = "../../tests/common/cli.rs"]
 mod cli;
 
-const LOGGER: &str = env!("CARGO_BIN_EXE_margbus-logger");
-const CONTROLLER: &str = env!("CARGO_BIN_EXE_margbus-controller");
-
-#[test]
-fn both_print_help() {
-    cli::help_names(LOGGER, &["--attitude"]);
-    cli::help_names(CONTROLLER, &["--stale-ms"]);
+command_line! {
+    bin: env!("CARGO_BIN_EXE_margbus-controller"),
+    help: &["--stale-ms"],
+    first: &[],
+    refused: &[
+        (&["--stale-ms", "0"], "--stale-ms"),
+        (&["--setpoint-rpy-deg", "1,2"], "--setpoint-rpy-deg"),
+        (&["--kp", "x"], "--kp"),
+    ],
 }
 
 #[test]
-fn bad_controller_values_are_refused_with_exit_code_2() {
-    cli::refused(
-        CONTROLLER,
-        &[],
-        &[
-            (&["--stale-ms", "0"], "--stale-ms"),
-            (&["--setpoint-rpy-deg", "1,2"], "--setpoint-rpy-deg"),
-            (&["--kp", "x"], "--kp"),
-        ],
-    );
+fn the_logger_prints_help() {
+    cli::help_names(env!("CARGO_BIN_EXE_margbus-logger"), &["--attitude"]);
 }
 
 #[test]

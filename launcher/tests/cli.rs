@@ -6,19 +6,17 @@ use margbus::graph::{demo_graph, Spec};
 use margbus::Demo;
 use std::process::Command;
 
+#[macro_use]
 #[path = "../../tests/common/cli.rs"]
 mod cli;
 
 const BIN: &str = env!("CARGO_BIN_EXE_margbus");
 
-#[test]
-fn help_lists_demo() {
-    cli::help_names(BIN, &["demo"]);
-}
-
-#[test]
-fn a_bad_duration_is_refused() {
-    cli::refused(BIN, &["demo"], &[(&["--seconds", "-1"], "--seconds")]);
+command_line! {
+    bin: BIN,
+    help: &["demo"],
+    first: &["demo"],
+    refused: &[(&["--seconds", "-1"], "--seconds")],
 }
 
 #[test]

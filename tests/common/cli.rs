@@ -2,7 +2,8 @@
 //! is refused with exit code 2 and a message naming it, never a panic. Each crate's
 //! `tests/cli.rs` includes this file by path (`#[path]`): a binary is visible only to its own
 //! crate's tests (`CARGO_BIN_EXE_*`), and those tests are also what makes `cargo test` build
-//! the binaries that the whole-system tests run.
+//! the binaries that the whole-system tests run. `command_line!` writes the two tests most
+//! binaries need from their table.
 
 use std::process::Command;
 
@@ -26,4 +27,22 @@ pub fn refused(bin: &str, first: &[&str], cases: &[(&[&str], &str)]) {
         assert!(err.contains(says), "{args:?} does not say `{says}`: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
+}
+
+/// The two tests of one binary's command line, from its table: `help_names_its_options`
+/// (`help_names(bin, help)`) and `bad_values_are_refused_with_exit_code_2`
+/// (`refused(bin, first, refused)`). Include this file with `#[macro_use]` to use it.
+#[allow(unused_macros)]
+macro_rules! command_line {
+    (bin: $bin:expr, help: $help:expr, first: $first:expr, refused: $cases:expr $(,)?) => {
+        #[test]
+        fn help_names_its_options() {
+            $crate::cli::help_names($bin, $help);
+        }
+
+        #[test]
+        fn bad_values_are_refused_with_exit_code_2() {
+            $crate::cli::refused($bin, $first, $cases);
+        }
+    };
 }

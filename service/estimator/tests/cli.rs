@@ -4,41 +4,25 @@
 use margbus_estimator::{FilterKind, ParamsFile};
 use std::process::Command;
 
+#[macro_use]
 #[path = "../../../tests/common/cli.rs"]
 mod cli;
 
 const BIN: &str = env!("CARGO_BIN_EXE_margbus-estimator");
 
-#[test]
-fn help_names_the_filters_and_modes() {
-    let words = [
-        "afcf",
-        "fcf",
-        "ekf",
-        "event",
-        "timer",
-        "poll",
-        "--rt-priority",
-        "--cpu",
-    ];
-    cli::help_names(BIN, &words);
-}
-
-#[test]
-fn bad_values_are_refused_with_exit_code_2() {
-    cli::refused(
-        BIN,
-        &[],
-        &[
-            (&["--rate-hz", "-5"], "--rate-hz"),
-            (&["--name", "has space"], "--name"),
-            (&["--name", "seventeen-chars-x"], "--name"),
-            (&["--filter", "kalman"], "--filter"),
-            (&["--mode", "fast"], "--mode"),
-            (&["--input-timeout-ms", "-1"], "--input-timeout-ms"),
-            (&["--rt-priority", "many"], "--rt-priority"),
-        ],
-    );
+command_line! {
+    bin: BIN,
+    help: &["afcf", "fcf", "ekf", "event", "timer", "poll", "--rt-priority", "--cpu"],
+    first: &[],
+    refused: &[
+        (&["--rate-hz", "-5"], "--rate-hz"),
+        (&["--name", "has space"], "--name"),
+        (&["--name", "seventeen-chars-x"], "--name"),
+        (&["--filter", "kalman"], "--filter"),
+        (&["--mode", "fast"], "--mode"),
+        (&["--input-timeout-ms", "-1"], "--input-timeout-ms"),
+        (&["--rt-priority", "many"], "--rt-priority"),
+    ],
 }
 
 #[test]
