@@ -51,7 +51,7 @@
 //! - **Settled flags** (`TILT_SETTLED`, `HEADING_SETTLED`), from the filter's own evidence:
 //!   the tilt of the specific force against the attitude's vertical and the heading's
 //!   correction angle, each averaged over 2 s, stay within half the promise (1°, 2.5°) for
-//!   1 s. The tilt's evidence counts only at rest or once its time constant is twice the
+//!   1 s. The tilt's evidence counts only at rest or once its time constant is at least the
 //!   averaging's (before, in motion, it follows the specific force too closely to say
 //!   anything); the heading's needs the tilt settled and a trusted field within 10 s.
 //!   `docs/accuracy.md` has how often they are right.
@@ -412,10 +412,9 @@ const TAU_MAG_TEST_S: f64 = 0.05;
 const MAG_NEW_MIN_RATE_RAD_S: f64 = 20.0 * math::DEG;
 
 /// The bias in motion learns once the tilt's start-up ramp is this far along: at the
-/// default 5 s its time constant is then 4 s, twice the settled evidence's averaging, where
-/// that evidence starts to count. Earlier (half way, 2.5 s) the tilt still follows
-/// translational acceleration closely enough to teach the bias a false 0.2–0.3°/s (BROAD
-/// trial 16, fast translation).
+/// default 5 s its time constant is then 4 s, twice the settled evidence's averaging.
+/// Earlier (half way, 2.5 s) the tilt still follows translational acceleration closely
+/// enough to teach the bias a false 0.2–0.3°/s (BROAD trial 16, fast translation).
 const BIAS_MOTION_SETTLE: f64 = 0.8;
 
 /// While the bias in motion is still learning fast (its time constant below
@@ -1240,13 +1239,13 @@ impl<R: Real> AfcfPlus<R> {
     /// The tilt's settled flag, once per slow step, from `tilt_err` (the tilt of the specific
     /// force against the attitude's vertical, averaged over [`TAU_SETTLED_TEST_S`], worked
     /// out in `acc_step`). Set once within [`TILT_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
-    /// while at rest or with the tilt's time constant at least twice the averaging's (before,
+    /// while at rest or with the tilt's time constant at least the averaging's (before,
     /// in motion, the filter follows the specific force too closely for its evidence to say
     /// anything); cleared beyond twice the limit or on a large (exact) turn.
     #[inline(always)]
     fn tilt_evidence(s: &mut State<R>, p: &Knobs<R>, dts: R, tau: R) {
         let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
-        let may = s.rest_t >= p.rest_s || tau >= R::c(2.0) * R::c(TAU_SETTLED_TEST_S);
+        let may = s.rest_t >= p.rest_s || tau >= R::c(TAU_SETTLED_TEST_S);
         s.tilt_ok_t = if may && e2 <= R::c(TILT_SETTLED_RAD) * R::c(TILT_SETTLED_RAD) {
             s.tilt_ok_t + dts
         } else {
