@@ -75,6 +75,26 @@ pub struct FakeDevice {
 }
 
 impl FakeDevice {
+    /// Device `id` named `name` that measures the kinds of `scale` (with those scales).
+    fn new(
+        id: &str,
+        name: &str,
+        scale: &[(Kind, f64)],
+        channels: Vec<(String, u32, String)>,
+        mount: Matrix,
+        attrs: Vec<(String, String)>,
+    ) -> FakeDevice {
+        FakeDevice {
+            id: id.into(),
+            name: name.into(),
+            kinds: scale.iter().map(|s| s.0).collect(),
+            channels,
+            scale: scale.to_vec(),
+            mount,
+            attrs,
+        }
+    }
+
     fn scale_of(&self, k: Kind) -> f64 {
         self.scale.iter().find(|s| s.0 == k).map_or(1.0, |s| s.1)
     }
@@ -109,6 +129,24 @@ const TURNED: Matrix = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
 const FLIPPED: Matrix = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
 const IDENT: Matrix = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
+/// The attributes of a split driver's accelerometer or gyro (`in_<t>_scale` shared by type,
+/// `sampling_frequency` and `mount_matrix` shared by all) and its device-tree compatible.
+fn split_imu_attrs(
+    t: &str,
+    scale: f64,
+    rates: [&str; 2],
+    mount: &Matrix,
+    compatible: &str,
+) -> Vec<(String, String)> {
+    vec![
+        attr(&format!("in_{t}_scale"), &format!("{scale:.9}")),
+        attr("sampling_frequency", rates[0]),
+        attr("sampling_frequency_available", rates[1]),
+        attr("mount_matrix", &matrix_text(mount)),
+        attr("of_node/compatible", &format!("{compatible}\0")),
+    ]
+}
+
 fn matrix_text(m: &Matrix) -> String {
     m.iter()
         .map(|r| {
@@ -132,26 +170,17 @@ impl Family {
                 // m/s², ±2000 dps 0.001065264 rad/s), sampling_frequency shared by all
                 // (IIO_VAL_INT_PLUS_MICRO), IIO_MOUNT_MATRIX(IIO_SHARED_BY_ALL) → mount_matrix;
                 // inv_icm42600_temp.h: the temperature at index 3; the timestamp at index 4.
-                let rates = "12.500000 25.000000 50.000000 100.000000 200.000000 1000.000000 2000.000000 4000.000000";
-                let imu = |n: &str, id: &str, k: Kind, t: &str, scale: f64| {
+                let rates = [
+                    "1000.000000",
+                    "12.500000 25.000000 50.000000 100.000000 200.000000 1000.000000 2000.000000 4000.000000",
+                ];
+                let imu = |n: &str, id: &str, k: Kind, scale: f64| {
+                    let t = k.iio_name();
                     let mut c = axes(t, 0, "be:s16/16>>0");
                     c.push(ch("in_temp", 3, "le:s16/16>>0"));
                     c.push(ch("in_timestamp", 4, ts));
-                    FakeDevice {
-                        id: id.into(),
-                        name: n.into(),
-                        kinds: vec![k],
-                        channels: c,
-                        scale: vec![(k, scale)],
-                        mount: TURNED,
-                        attrs: vec![
-                            attr(&format!("in_{t}_scale"), &format!("{scale:.9}")),
-                            attr("sampling_frequency", "1000.000000"),
-                            attr("sampling_frequency_available", rates),
-                            attr("mount_matrix", &matrix_text(&TURNED)),
-                            attr("of_node/compatible", "invensense,icm42688\0"),
-                        ],
-                    }
+                    let attrs = split_imu_attrs(t, scale, rates, &TURNED, "invensense,icm42688");
+                    FakeDevice::new(id, n, &[(k, scale)], c, TURNED, attrs)
                 };
                 // ak8975.c (AK09916): AK8975_CHANNEL s16/16 IIO_LE, raw separate, scale
                 // shared by type (IIO_SHARED_BY_TYPE; the AK09916's 0.15 µT = 0.0015 G per
@@ -160,34 +189,21 @@ impl Family {
                 let mut magn_ch = axes("magn", 0, "le:s16/16>>0");
                 magn_ch.push(ch("in_timestamp", 3, ts));
                 vec![
-                    imu(
-                        "icm42688-accel",
-                        "iio:device0",
-                        Kind::Accel,
-                        "accel",
-                        0.004788403,
-                    ),
-                    imu(
-                        "icm42688-gyro",
-                        "iio:device1",
-                        Kind::AnglVel,
-                        "anglvel",
-                        0.001065264,
-                    ),
-                    FakeDevice {
-                        id: "iio:device2".into(),
-                        name: "ak09916".into(),
-                        kinds: vec![Kind::Magn],
-                        channels: magn_ch,
-                        scale: vec![(Kind::Magn, 0.0015)],
-                        mount: FLIPPED,
-                        attrs: vec![
+                    imu("icm42688-accel", "iio:device0", Kind::Accel, 0.004788403),
+                    imu("icm42688-gyro", "iio:device1", Kind::AnglVel, 0.001065264),
+                    FakeDevice::new(
+                        "iio:device2",
+                        "ak09916",
+                        &[(Kind::Magn, 0.0015)],
+                        magn_ch,
+                        FLIPPED,
+                        vec![
                             attr("in_magn_scale", "0.001500"),
                             attr("in_mount_matrix", &matrix_text(&FLIPPED)),
                             attr("trigger/current_trigger", ""),
                             attr("of_node/compatible", "asahi-kasei,ak09916\0"),
                         ],
-                    },
+                    ),
                 ]
             }
             Family::Mpu9250 => {
@@ -203,18 +219,17 @@ impl Family {
                 c.extend(axes("anglvel", 4, "be:s16/16>>0"));
                 c.extend(axes("magn", 7, "le:s16/16>>0"));
                 c.push(ch("in_timestamp", 10, ts));
-                vec![FakeDevice {
-                    id: "iio:device0".into(),
-                    name: "mpu9250".into(),
-                    kinds: vec![Kind::Accel, Kind::AnglVel, Kind::Magn],
-                    channels: c,
-                    scale: vec![
+                vec![FakeDevice::new(
+                    "iio:device0",
+                    "mpu9250",
+                    &[
                         (Kind::Accel, 0.004785),
                         (Kind::AnglVel, 0.001064724),
                         (Kind::Magn, 0.0015),
                     ],
-                    mount: IDENT,
-                    attrs: vec![
+                    c,
+                    IDENT,
+                    vec![
                         attr("in_accel_scale", "0.004785"),
                         attr("in_anglvel_scale", "0.001064724"),
                         attr("in_magn_scale", "0.001500"),
@@ -225,7 +240,7 @@ impl Family {
                         attr("label", "1-0068"),
                         attr("of_node/compatible", "invensense,mpu9250\0"),
                     ],
-                }]
+                )]
             }
             Family::Lsm6dsoLis3mdl => {
                 // st_lsm6dsx.h ST_LSM6DSX_CHANNEL_ACC / _CHANNEL: s16/16 IIO_LE, scale shared
@@ -233,27 +248,16 @@ impl Family {
                 // IIO_DEGREE_TO_RAD(70000000) = 0.001221729), timestamp at index 3,
                 // IIO_MOUNT_MATRIX(IIO_SHARED_BY_ALL) → mount_matrix; names
                 // `<chip>_accel` / `<chip>_gyro`.
-                let imu = |n: &str, id: &str, k: Kind, t: &str, scale: f64| {
+                let rates = [
+                    "104.000000",
+                    "12.500000 26.000000 52.000000 104.000000 208.000000 416.000000 833.000000 1666.000000",
+                ];
+                let imu = |n: &str, id: &str, k: Kind, scale: f64| {
+                    let t = k.iio_name();
                     let mut c = axes(t, 0, "le:s16/16>>0");
                     c.push(ch("in_timestamp", 3, ts));
-                    FakeDevice {
-                        id: id.into(),
-                        name: n.into(),
-                        kinds: vec![k],
-                        channels: c,
-                        scale: vec![(k, scale)],
-                        mount: IDENT,
-                        attrs: vec![
-                            attr(&format!("in_{t}_scale"), &format!("{scale:.9}")),
-                            attr("sampling_frequency", "104.000000"),
-                            attr(
-                                "sampling_frequency_available",
-                                "12.500000 26.000000 52.000000 104.000000 208.000000 416.000000 833.000000 1666.000000",
-                            ),
-                            attr("mount_matrix", &matrix_text(&IDENT)),
-                            attr("of_node/compatible", "st,lsm6dso\0"),
-                        ],
-                    }
+                    let attrs = split_imu_attrs(t, scale, rates, &IDENT, "st,lsm6dso");
+                    FakeDevice::new(id, n, &[(k, scale)], c, IDENT, attrs)
                 };
                 // st_magn_core.c st_magn_2_16bit_channels (LIS3MDL): s16/16 IIO_LE, raw and
                 // scale separate per axis (±4 G: 146 µG per LSB), timestamp at index 3,
@@ -262,28 +266,15 @@ impl Family {
                 let mut mc = axes("magn", 0, "le:s16/16>>0");
                 mc.push(ch("in_timestamp", 3, ts));
                 vec![
-                    imu(
-                        "lsm6dso_accel",
-                        "iio:device0",
-                        Kind::Accel,
-                        "accel",
-                        0.004785645,
-                    ),
-                    imu(
-                        "lsm6dso_gyro",
-                        "iio:device1",
-                        Kind::AnglVel,
-                        "anglvel",
-                        0.001221729,
-                    ),
-                    FakeDevice {
-                        id: "iio:device2".into(),
-                        name: "lis3mdl".into(),
-                        kinds: vec![Kind::Magn],
-                        channels: mc,
-                        scale: vec![(Kind::Magn, 0.000146)],
-                        mount: TURNED,
-                        attrs: vec![
+                    imu("lsm6dso_accel", "iio:device0", Kind::Accel, 0.004785645),
+                    imu("lsm6dso_gyro", "iio:device1", Kind::AnglVel, 0.001221729),
+                    FakeDevice::new(
+                        "iio:device2",
+                        "lis3mdl",
+                        &[(Kind::Magn, 0.000146)],
+                        mc,
+                        TURNED,
+                        vec![
                             attr("in_magn_x_scale", "0.000146"),
                             attr("in_magn_y_scale", "0.000146"),
                             attr("in_magn_z_scale", "0.000146"),
@@ -294,7 +285,7 @@ impl Family {
                             attr("label", "magnetometer"),
                             attr("of_node/compatible", "st,lis3mdl-magn\0"),
                         ],
-                    },
+                    ),
                 ]
             }
             Family::Bmi160Ak8975 => {
@@ -310,14 +301,13 @@ impl Family {
                 let mut mc = axes("magn", 0, "le:s16/16>>0");
                 mc.push(ch("in_timestamp", 3, ts));
                 vec![
-                    FakeDevice {
-                        id: "iio:device0".into(),
-                        name: "bmi160".into(),
-                        kinds: vec![Kind::Accel, Kind::AnglVel],
-                        channels: c,
-                        scale: vec![(Kind::Accel, 0.002394), (Kind::AnglVel, 0.001065)],
-                        mount: IDENT,
-                        attrs: vec![
+                    FakeDevice::new(
+                        "iio:device0",
+                        "bmi160",
+                        &[(Kind::Accel, 0.002394), (Kind::AnglVel, 0.001065)],
+                        c,
+                        IDENT,
+                        vec![
                             attr("in_accel_scale", "0.002394"),
                             attr("in_anglvel_scale", "0.001065"),
                             attr("in_accel_sampling_frequency", "100.000000"),
@@ -333,22 +323,21 @@ impl Family {
                             attr("in_mount_matrix", &matrix_text(&IDENT)),
                             attr("trigger/current_trigger", ""),
                         ],
-                    },
-                    FakeDevice {
-                        id: "iio:device1".into(),
-                        name: "ak8975".into(),
-                        kinds: vec![Kind::Magn],
-                        channels: mc,
-                        scale: vec![(Kind::Magn, 0.003)],
-                        mount: IDENT,
-                        attrs: vec![
+                    ),
+                    FakeDevice::new(
+                        "iio:device1",
+                        "ak8975",
+                        &[(Kind::Magn, 0.003)],
+                        mc,
+                        IDENT,
+                        vec![
                             attr("in_magn_x_scale", "0.003000"),
                             attr("in_magn_y_scale", "0.003000"),
                             attr("in_magn_z_scale", "0.003000"),
                             attr("in_mount_matrix", &matrix_text(&IDENT)),
                             attr("trigger/current_trigger", ""),
                         ],
-                    },
+                    ),
                 ]
             }
         }
