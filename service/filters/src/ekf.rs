@@ -249,7 +249,8 @@ impl<R: Real> Ekf<R> {
                         Vec3::new(math::sqrt(R::ONE - m_d * m_d), R::ZERO, m_d)
                     }
                 };
-                let Some(sol) = markley(&a, &m, &Vec3::<R>::z(), &m_ref, R::c(0.5), R::c(0.5))
+                let Some(sol) =
+                    markley([&a, &m], [&Vec3::<R>::z(), &m_ref], [R::c(0.5), R::c(0.5)])
                 else {
                     fl.insert(Flags::MARKLEY_FAILED);
                     return false;

@@ -29,39 +29,27 @@ pub struct Solution<R: Real = f64> {
 /// Markley `eps` (both precisions): cross-product norms and `gamma` below it fail (SPEC §7).
 pub const MARKLEY_EPS: f64 = 1e-12;
 
-/// Markley's solution with the C17 guard. The guard (`T = diag(-1,-1,1)`) is valid when
+/// Markley's solution for observations `b = [b1, b2]` of references `r = [r1, r2]`, weights
+/// `s = [s1, s2]`, with the C17 guard. The guard (`T = diag(-1,-1,1)`) is valid when
 /// `r3 = r1 × r2 / |r1 × r2|` is horizontal (`r3_z = 0`), as it is in every use here
 /// (`r1 = e3`). Returns `None` when a cross product or `gamma` is degenerate.
-pub fn markley<R: Real>(
-    b1: &Vec3<R>,
-    b2: &Vec3<R>,
-    r1: &Vec3<R>,
-    r2: &Vec3<R>,
-    s1: R,
-    s2: R,
-) -> Option<Solution<R>> {
-    solve(b1, b2, r1, r2, s1, s2, true)
+pub fn markley<R: Real>(b: [&Vec3<R>; 2], r: [&Vec3<R>; 2], s: [R; 2]) -> Option<Solution<R>> {
+    solve(b, r, s, true)
 }
 
 /// The formula without the guard (test vectors only; singular at `b3 = -r3`).
 pub fn markley_unguarded<R: Real>(
-    b1: &Vec3<R>,
-    b2: &Vec3<R>,
-    r1: &Vec3<R>,
-    r2: &Vec3<R>,
-    s1: R,
-    s2: R,
+    b: [&Vec3<R>; 2],
+    r: [&Vec3<R>; 2],
+    s: [R; 2],
 ) -> Option<Solution<R>> {
-    solve(b1, b2, r1, r2, s1, s2, false)
+    solve(b, r, s, false)
 }
 
 fn solve<R: Real>(
-    b1: &Vec3<R>,
-    b2: &Vec3<R>,
-    r1: &Vec3<R>,
-    r2: &Vec3<R>,
-    s1: R,
-    s2: R,
+    [b1, b2]: [&Vec3<R>; 2],
+    [r1, r2]: [&Vec3<R>; 2],
+    [s1, s2]: [R; 2],
     guard: bool,
 ) -> Option<Solution<R>> {
     let bx = b1.cross(b2);

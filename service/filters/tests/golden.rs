@@ -297,7 +297,7 @@ fn markley_vectors_sign_and_branch_included() {
             "alpha<0" => Branch::AlphaNegative,
             other => panic!("branch {other}"),
         };
-        let sol = markley(&b1, &b2, &r1, &r2, s1, s2).expect("guarded Markley");
+        let sol = markley([&b1, &b2], [&r1, &r2], [s1, s2]).expect("guarded Markley");
         assert!(max_diff(&sol.q, &q4(&case["q_guarded"])) < 1e-12, "{case}");
         assert_eq!(sol.branch, branch(&case["branch_guarded"]), "{case}");
         assert_eq!(sol.rotated, case["rotated"].as_bool().unwrap(), "{case}");
@@ -305,14 +305,14 @@ fn markley_vectors_sign_and_branch_included() {
         rot += sol.rotated as usize;
         match case.get("q_raw") {
             Some(serde_json::Value::Null) => {
-                let raw = markley_unguarded(&b1, &b2, &r1, &r2, s1, s2);
+                let raw = markley_unguarded([&b1, &b2], [&r1, &r2], [s1, s2]);
                 assert!(
                     raw.is_none_or(|s| !s.q.is_finite()),
                     "raw formula must be singular here"
                 );
             }
             Some(qr) => {
-                let raw = markley_unguarded(&b1, &b2, &r1, &r2, s1, s2).expect("raw");
+                let raw = markley_unguarded([&b1, &b2], [&r1, &r2], [s1, s2]).expect("raw");
                 assert!(max_diff(&raw.q, &q4(qr)) < 1e-9, "{case}");
                 assert_eq!(raw.branch, branch(&case["branch_raw"]));
             }

@@ -93,7 +93,7 @@ proptest! {
         let r1 = Vec3::z();
         prop_assume!(r1.cross(&r2).norm() > 1e-3);
         let c = q.c_gb();
-        let sol = markley(&(c * r1), &(c * r2), &r1, &r2, 0.5, 0.5).unwrap();
+        let sol = markley([&(c * r1), &(c * r2)], [&r1, &r2], [0.5, 0.5]).unwrap();
         prop_assert!(sol.q.angle_to(&q) < 1e-7);
         prop_assert!((sol.q.norm() - 1.0).abs() < 1e-12);
     }
@@ -110,7 +110,7 @@ proptest! {
         let c = q.c_gb();
         let (b1, b2) = ((c * r1 + n1).normalize(), (c * r2 + n2).normalize());
         prop_assume!(b1.cross(&b2).norm() > 0.1);
-        let sol = markley(&b1, &b2, &r1, &r2, s1, 1.0 - s1).unwrap();
+        let sol = markley([&b1, &b2], [&r1, &r2], [s1, 1.0 - s1]).unwrap();
         let w = wahba([b1, b2], [r1, r2], [s1, 1.0 - s1]);
         prop_assert!((sol.q.c_gb() - w).norm() < 1e-9, "DCM differs by {}", (sol.q.c_gb() - w).norm());
     }
@@ -125,7 +125,7 @@ proptest! {
         let (b1, b2) = ((c * r1 + n1).normalize(), (c * r2 + n2).normalize());
         prop_assume!(b1.cross(&b2).norm() > 0.1);
         let s2 = 1.0 - s1;
-        let sol = markley(&b1, &b2, &r1, &r2, s1, s2).unwrap();
+        let sol = markley([&b1, &b2], [&r1, &r2], [s1, s2]).unwrap();
         let loss = |m: &Matrix3<f64>| s1 * (b1 - m * r1).norm_squared() + s2 * (b2 - m * r2).norm_squared();
         let w = wahba([b1, b2], [r1, r2], [s1, s2]);
         prop_assert!(loss(&sol.q.c_gb()) <= loss(&w) + 1e-14);
@@ -138,7 +138,7 @@ proptest! {
         let s2 = 1.0 - m_d * m_d;
         prop_assume!(s2 > 1e-4);
         let r2 = Vec3::new(s2.sqrt(), 0.0, m_d);
-        let g = markley(&a, &m, &Vec3::z(), &r2, 0.5, 0.5).unwrap();
+        let g = markley([&a, &m], [&Vec3::z(), &r2], [0.5, 0.5]).unwrap();
         let f = markley_dynamic_ref(&a, &m, s2.sqrt(), m_d, 0.5, 0.5).unwrap();
         prop_assert_eq!(g.branch, f.branch);
         prop_assert_eq!(g.rotated, f.rotated);
@@ -192,7 +192,7 @@ fn markley_properties_exercise_both_branches_and_the_guard() {
         let q = Quat::new(rng(), rng(), rng(), rng()).normalize();
         let r2 = Vec3::new(rng(), rng(), rng()).normalize();
         let c = q.c_gb();
-        if let Some(s) = markley(&(c * Vec3::z()), &(c * r2), &Vec3::z(), &r2, 0.5, 0.5) {
+        if let Some(s) = markley([&(c * Vec3::z()), &(c * r2)], [&Vec3::z(), &r2], [0.5, 0.5]) {
             neg += (s.branch == Branch::AlphaNegative) as usize;
             rot += s.rotated as usize;
         }
