@@ -105,11 +105,8 @@ impl DeviceInfo {
 
 /// Every `iio:deviceN` under `sysfs`, in number order.
 pub fn list_devices(sysfs: &Path) -> Result<Vec<DeviceInfo>, IioError> {
-    let rd = fs::read_dir(sysfs)
-        .map_err(|e| IioError::missing(sysfs, format!("cannot list IIO devices: {e}")))?;
     let mut out = Vec::new();
-    for e in rd.flatten() {
-        let id = e.file_name().to_string_lossy().to_string();
+    for id in names(sysfs, "cannot list IIO devices")? {
         let Some(n) = id.strip_prefix("iio:device") else {
             continue;
         };
@@ -268,11 +265,8 @@ pub fn buffer_dirs(dev: &DeviceInfo) -> Result<(PathBuf, PathBuf), IioError> {
 
 /// Every scan element of a device. A `_type` that does not parse is an error naming its file.
 pub fn channels(scan_dir: &Path) -> Result<Vec<Channel>, IioError> {
-    let rd = fs::read_dir(scan_dir)
-        .map_err(|e| IioError::missing(scan_dir, format!("cannot list: {e}")))?;
     let mut out = Vec::new();
-    for e in rd.flatten() {
-        let f = e.file_name().to_string_lossy().to_string();
+    for f in names(scan_dir, "cannot list")? {
         let Some(name) = f.strip_suffix("_type") else {
             continue;
         };
@@ -763,16 +757,25 @@ impl Drop for HrTimer {
 
 /// The `triggerN` directory whose `name` is `name`.
 pub fn find_trigger(sysfs: &Path, name: &str) -> Result<Option<PathBuf>, IioError> {
-    let Ok(rd) = fs::read_dir(sysfs) else {
+    let Ok(entries) = names(sysfs, "") else {
         return Ok(None);
     };
-    for e in rd.flatten() {
-        let f = e.file_name().to_string_lossy().to_string();
-        if f.starts_with("trigger") && read_attr(&e.path().join("name"))?.as_deref() == Some(name) {
-            return Ok(Some(e.path()));
+    for f in entries.filter(|f| f.starts_with("trigger")) {
+        let dir = sysfs.join(f);
+        if read_attr(&dir.join("name"))?.as_deref() == Some(name) {
+            return Ok(Some(dir));
         }
     }
     Ok(None)
+}
+
+/// The names in directory `dir`; a directory that cannot be listed is a missing-file error
+/// saying `what`.
+fn names(dir: &Path, what: &str) -> Result<impl Iterator<Item = String>, IioError> {
+    let rd = fs::read_dir(dir).map_err(|e| IioError::missing(dir, format!("{what}: {e}")))?;
+    Ok(rd
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string()))
 }
 
 #[cfg(test)]
