@@ -234,6 +234,50 @@ fn from_bytes<T: Copy>(b: &[u8]) -> Option<T> {
     Some(unsafe { std::ptr::read_unaligned(b.as_ptr() as *const T) })
 }
 
+/// A socket stage's receive side, bound at `listen` (a stale socket file replaced): 10 s
+/// without a datagram is an error, an empty one ends the stream, one of the wrong size is
+/// counted in `malformed`.
+struct SockRx {
+    rx: UnixDatagram,
+    buf: [u8; 512],
+    malformed: u64,
+    /// What comes and from whom, for the error: ("sample", "ingest").
+    what: [&'static str; 2],
+}
+
+impl SockRx {
+    fn bind(listen: &Path, what: [&'static str; 2]) -> Result<SockRx, Error> {
+        let _ = std::fs::remove_file(listen);
+        let rx = UnixDatagram::bind(listen).map_err(Error::creating(listen))?;
+        rx.set_read_timeout(Some(Duration::from_secs(10)))
+            .map_err(Error::creating(listen))?;
+        Ok(SockRx {
+            rx,
+            buf: [0; 512],
+            malformed: 0,
+            what,
+        })
+    }
+
+    /// The next payload and when it came; `None` at the end of the stream.
+    fn next<T: Copy>(&mut self) -> Result<Option<(T, u64)>, Error> {
+        loop {
+            let n = self.rx.recv(&mut self.buf).map_err(|e| {
+                let [what, from] = self.what;
+                Error::unfinished(format!("no {what} for 10 s ({e}); the {from} died?"))
+            })?;
+            let t = now_ns();
+            if n == 0 {
+                return Ok(None);
+            }
+            match from_bytes::<T>(&self.buf[..n]) {
+                Some(v) => return Ok(Some((v, t))),
+                None => self.malformed += 1,
+            }
+        }
+    }
+}
+
 /// `margbus-bench sock-ingest`: the simulator at `rate_hz`, each sample sent as one datagram
 /// to `socket`; an empty datagram ends the stream.
 pub fn sock_ingest(socket: &Path, a: &Paced) -> Result<(), Error> {
@@ -297,10 +341,7 @@ pub fn sock_estimator(forward: &Path, a: &SockStage) -> Result<(), Error> {
     let (listen, rt, out) = (a.listen.as_path(), a.rt, a.out.as_path());
     let granted = margbus_runtime::rt::setup("margbus-bench sock-estimator", rt);
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
-    let _ = std::fs::remove_file(listen);
-    let rx = UnixDatagram::bind(listen).map_err(Error::creating(listen))?;
-    rx.set_read_timeout(Some(Duration::from_secs(10)))
-        .map_err(Error::creating(listen))?;
+    let mut rx = SockRx::bind(listen, ["sample", "ingest"])?;
     let tx = UnixDatagram::unbound().map_err(Error::creating(forward))?;
     tx.connect(forward).map_err(Error::writing(forward))?;
     // the estimator's default filter, as in the iceoryx2 runs
@@ -310,27 +351,10 @@ pub fn sock_estimator(forward: &Path, a: &SockStage) -> Result<(), Error> {
     let mut compute = Stage::new("filter compute");
     let mut to_pub = Stage::new("ingest publish -> attitude");
     let mut sample_to_pub = Stage::new("sample -> attitude publish");
-    let (mut received, mut published, mut malformed, mut send_errors) = (0u64, 0u64, 0u64, 0u64);
+    let (mut received, mut published, mut send_errors) = (0u64, 0u64, 0u64);
     let mut v = margbus_msg::Validator::default();
     margbus_runtime::node::ready();
-    let mut buf = [0u8; 512];
-    loop {
-        let n = match rx.recv(&mut buf) {
-            Ok(n) => n,
-            Err(e) => {
-                return Err(Error::unfinished(format!(
-                    "no sample for 10 s ({e}); the ingest died?"
-                )))
-            }
-        };
-        let t_recv = now_ns();
-        if n == 0 {
-            break;
-        }
-        let Some(s) = from_bytes::<MargSample>(&buf[..n]) else {
-            malformed += 1;
-            continue;
-        };
+    while let Some((s, t_recv)) = rx.next::<MargSample>()? {
         received += 1;
         let Ok(restart) = v.marg(&s) else {
             continue;
@@ -363,7 +387,7 @@ pub fn sock_estimator(forward: &Path, a: &SockStage) -> Result<(), Error> {
         samples_received: received,
         attitudes_published: published,
         sequence_gaps: v.gaps,
-        rejected_samples: malformed,
+        rejected_samples: rx.malformed,
         send_errors,
         cpu: Some(margbus_runtime::cpu_since(cpu0, wall0)),
         realtime: granted,
@@ -379,28 +403,13 @@ pub fn sock_consumer(a: &SockStage) -> Result<(), Error> {
     let (listen, rt, out) = (a.listen.as_path(), a.rt, a.out.as_path());
     margbus_runtime::rt::setup("margbus-bench sock-consumer", rt);
     let (cpu0, wall0) = (margbus_runtime::process_cpu_ns(), now_ns());
-    let _ = std::fs::remove_file(listen);
-    let rx = UnixDatagram::bind(listen).map_err(Error::creating(listen))?;
-    rx.set_read_timeout(Some(Duration::from_secs(10)))
-        .map_err(Error::creating(listen))?;
+    let mut rx = SockRx::bind(listen, ["attitude", "estimator"])?;
     let mut hop = Stage::new("attitude publish -> controller");
     let mut e2e = Stage::new("end to end");
-    let (mut received, mut gaps, mut malformed) = (0u64, 0u64, 0u64);
+    let (mut received, mut gaps) = (0u64, 0u64);
     let mut last: Option<u64> = None;
     margbus_runtime::node::ready();
-    let mut buf = [0u8; 512];
-    loop {
-        let n = rx.recv(&mut buf).map_err(|e| {
-            Error::unfinished(format!("no attitude for 10 s ({e}); the estimator died?"))
-        })?;
-        let t = now_ns();
-        if n == 0 {
-            break;
-        }
-        let Some(a) = from_bytes::<Attitude>(&buf[..n]) else {
-            malformed += 1;
-            continue;
-        };
+    while let Some((a, t)) = rx.next::<Attitude>()? {
         received += 1;
         if let Some(l) = last {
             gaps += a.seq.saturating_sub(l + 1);
@@ -416,7 +425,7 @@ pub fn sock_consumer(a: &SockStage) -> Result<(), Error> {
     summary::Controller {
         attitudes_received: received,
         sequence_gaps: gaps,
-        rejected: malformed,
+        rejected: rx.malformed,
         mode: "blocking".into(),
         cpu: margbus_runtime::cpu_since(cpu0, wall0),
         latency_ns: latencies([&hop, &e2e]),
