@@ -248,18 +248,21 @@ fn write(p: &Path, text: &str) -> Result<(), Error> {
 }
 
 /// A tunnel in `domain`, in a directory of its own whose `config/iceoryx2.toml` names the
-/// domain and whose `zenoh.json5` the endpoint.
+/// domain and whose `zenoh.json5` makes it a peer that does `role` ("listen" or "connect")
+/// at 127.0.0.1:`port`, without multicast scouting.
 fn tunnel(
     exe: &Path,
     dir: &Path,
     domain: &str,
-    zenoh: Value,
+    (role, port): (&str, u16),
     wake: &[String],
 ) -> Result<Kid, Error> {
     write(
         &dir.join("config/iceoryx2.toml"),
         &margbus_msg::iceoryx2_toml(domain)?,
     )?;
+    let zenoh = json!({"mode": "peer", role: {"endpoints": [format!("tcp/127.0.0.1:{port}")]},
+                       "scouting": {"multicast": {"enabled": false}}});
     write(&dir.join("zenoh.json5"), &zenoh.to_string())?;
     let log_path = dir.join("tunnel.log");
     let log = std::fs::File::create(&log_path).map_err(Error::creating(&log_path))?;
@@ -326,23 +329,12 @@ pub fn run(o: &Opts) -> Result<Value, Error> {
             ],
             &dir("margbus-ground"),
         )?;
-        let scout = json!({"multicast": {"enabled": false}});
-        let t_board = tunnel(
-            &tunnel_bin,
-            &o.out.join("tunnel-board"),
-            &board,
-            json!({"mode": "peer", "listen": {"endpoints": [format!("tcp/127.0.0.1:{pt}")]},
-                   "scouting": scout}),
-            &o.tunnel_wake,
-        )?;
-        let t_ground = tunnel(
-            &tunnel_bin,
-            &o.out.join("tunnel-ground"),
-            &ground_t,
-            json!({"mode": "peer", "connect": {"endpoints": [format!("tcp/127.0.0.1:{pt}")]},
-                   "scouting": scout}),
-            &o.tunnel_wake,
-        )?;
+        let tunnel_on = |side: &str, domain: &str, role: &str| {
+            let dir = o.out.join(format!("tunnel-{side}"));
+            tunnel(&tunnel_bin, &dir, domain, (role, pt), &o.tunnel_wake)
+        };
+        let t_board = tunnel_on("board", &board, "listen")?;
+        let t_ground = tunnel_on("ground", &ground_t, "connect")?;
         let rx = |domain: String, service: &'static str| {
             let stop = stop.clone();
             std::thread::spawn(move || receive(&domain, service, &stop))
