@@ -43,22 +43,24 @@ fn arr(n: usize) -> Value {
 
 /// `(name, jsonschema)` of [`attitude`].
 pub fn attitude_schema() -> (&'static str, Value) {
-    let name = "margbus.Attitude";
-    (
-        name,
+    object_schema(
+        "margbus.Attitude",
         json!({
-            "type": "object", "title": name,
-            "properties": {
-                "seq": num(), "source_seq": num(), "t_sample_ns": num(), "t_publish_ns": num(),
-                "q_body_to_ned": arr(4), "rate_rad_s": arr(3), "flags": num(),
-                "estimator": {"type": "string"},
-                "roll_deg": num(), "pitch_deg": num(), "yaw_deg": num(),
-                "attitude_valid": {"type": "boolean"}, "heading_valid": {"type": "boolean"},
-                "tilt_settled": {"type": "boolean"}, "heading_settled": {"type": "boolean"},
-                "input_stale": {"type": "boolean"}
-            }
+            "seq": num(), "source_seq": num(), "t_sample_ns": num(), "t_publish_ns": num(),
+            "q_body_to_ned": arr(4), "rate_rad_s": arr(3), "flags": num(),
+            "estimator": {"type": "string"},
+            "roll_deg": num(), "pitch_deg": num(), "yaw_deg": num(),
+            "attitude_valid": {"type": "boolean"}, "heading_valid": {"type": "boolean"},
+            "tilt_settled": {"type": "boolean"}, "heading_settled": {"type": "boolean"},
+            "input_stale": {"type": "boolean"}
         }),
     )
+}
+
+/// `(name, jsonschema)` of an object called `name` with `properties`.
+fn object_schema(name: &'static str, properties: Value) -> (&'static str, Value) {
+    let schema = json!({"type": "object", "title": name, "properties": properties});
+    (name, schema)
 }
 
 /// An attitude, with its ZYX Euler angles and its main flags spelled out for the Plot panel.
@@ -81,20 +83,16 @@ pub fn attitude(a: &Attitude) -> Value {
 
 /// `(name, jsonschema)` of [`frame_transform`]: Foxglove's `FrameTransform`.
 pub fn frame_transform_schema() -> (&'static str, Value) {
-    let name = "foxglove.FrameTransform";
     let vec3 = json!({"type": "object", "properties": {"x": num(), "y": num(), "z": num()}});
-    (
-        name,
+    object_schema(
+        "foxglove.FrameTransform",
         json!({
-            "type": "object", "title": name,
-            "properties": {
-                "timestamp": {"type": "object", "properties": {"sec": num(), "nsec": num()}},
-                "parent_frame_id": {"type": "string"},
-                "child_frame_id": {"type": "string"},
-                "translation": vec3,
-                "rotation": {"type": "object", "properties": {
-                    "x": num(), "y": num(), "z": num(), "w": num()}}
-            }
+            "timestamp": {"type": "object", "properties": {"sec": num(), "nsec": num()}},
+            "parent_frame_id": {"type": "string"},
+            "child_frame_id": {"type": "string"},
+            "translation": vec3,
+            "rotation": {"type": "object", "properties": {
+                "x": num(), "y": num(), "z": num(), "w": num()}}
         }),
     )
 }
@@ -114,15 +112,11 @@ pub fn frame_transform(a: &Attitude, t_ns: u64) -> Value {
 
 /// `(name, jsonschema)` of [`actuator`].
 pub fn actuator_schema() -> (&'static str, Value) {
-    let name = "margbus.ActuatorCommand";
-    (
-        name,
+    object_schema(
+        "margbus.ActuatorCommand",
         json!({
-            "type": "object", "title": name,
-            "properties": {
-                "seq": num(), "source_seq": num(), "t_publish_ns": num(),
-                "torque_cmd": arr(3), "state": num(), "state_name": {"type": "string"}
-            }
+            "seq": num(), "source_seq": num(), "t_publish_ns": num(),
+            "torque_cmd": arr(3), "state": num(), "state_name": {"type": "string"}
         }),
     )
 }
