@@ -128,6 +128,24 @@ pub fn stop_all<const N: usize>(procs: [Proc; N]) {
     procs.into_iter().for_each(|p| drop(p.stop()));
 }
 
+/// The end of a run whose source ends by itself: `source` (an ingest or a replay) exits
+/// cleanly within `limit_s` seconds, the readers get `drain_ms` to take its last samples,
+/// then they are stopped in order and the domain is checked clean. Returns the source's
+/// stderr.
+pub fn run_to_its_end<const N: usize>(
+    dom: &str,
+    source: Proc,
+    limit_s: u64,
+    drain_ms: u64,
+    readers: [Proc; N],
+) -> String {
+    let said = source.wait_clean(Duration::from_secs(limit_s));
+    std::thread::sleep(Duration::from_millis(drain_ms));
+    stop_all(readers);
+    assert_domain_clean(dom);
+    said
+}
+
 /// Runs `c` to its end and returns its output; panics with its stderr unless it succeeded.
 pub fn run_ok(c: &mut Command) -> std::process::Output {
     let o = c
@@ -261,6 +279,14 @@ pub fn read_json(p: &Path) -> serde_json::Value {
         &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
     )
     .unwrap()
+}
+
+/// One JSON value per line of `p` (what the Python clients in the tests write), of type `T`.
+pub fn read_json_lines<T: serde::de::DeserializeOwned>(p: &Path) -> Vec<T> {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    text.lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{}: {e}: {l}", p.display())))
+        .collect()
 }
 
 /// Rows of a numeric CSV with a header (NaN allowed).

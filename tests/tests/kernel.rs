@@ -11,7 +11,6 @@ use margbus_tests::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
-use std::time::Duration;
 
 /// The guest's output directory, the guest run once (set-up included) for every test.
 fn guest() -> &'static Path {
@@ -312,11 +311,7 @@ fn afcf_plus_on_the_real_kernels_stream_equals_the_replay_of_its_samples() {
             "10",
         ],
     );
-    replay.wait_clean(Duration::from_secs(120));
-    std::thread::sleep(Duration::from_millis(300));
-    est.stop();
-    logger.stop();
-    assert_domain_clean(&dom);
+    run_to_its_end(&dom, replay, 120, 300, [est, logger]);
     let again = fresh(attitudes(&out.join("attitude_afcf-plus.csv")));
     assert_eq!(again.len(), live.len());
     let mut worst: f64 = 0.0;

@@ -197,11 +197,7 @@ fn two_hosts_bridged_over_zenoh_get_every_attitude_in_order_and_survive_a_peer_r
     assert_eq!(a2.exports[0].send_errors, 0, "{a2:?}");
 
     // the foreign subscriber, connected to the board all along, decodes every attitude
-    let py_rows: Vec<serde_json::Value> = std::fs::read_to_string(&py_file)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let py_rows: Vec<serde_json::Value> = read_json_lines(&py_file);
     let py_seqs: Vec<u64> = py_rows.iter().map(|r| r["seq"].as_u64().unwrap()).collect();
     let py_samples: Vec<u64> = py_rows
         .iter()

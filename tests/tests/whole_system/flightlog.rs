@@ -132,10 +132,7 @@ fn a_full_disk_drops_log_messages_never_samples_and_logging_resumes() {
     }
     sleep_ms(2000);
     std::fs::remove_file(&filler).unwrap();
-    ingest.wait_clean(Duration::from_secs(30));
-    sleep_ms(200);
-    stop_all([est, ctl, log]);
-    assert_domain_clean(&dom);
+    run_to_its_end(&dom, ingest, 30, 200, [est, ctl, log]);
 
     let published = summary::<Ingest>(&out, "").samples_published;
     let e: Estimator = summary(&out, "afcf-plus");
@@ -209,9 +206,7 @@ fn segments_rotate_within_the_budget_or_logging_stops_at_it() {
             "margbus-ingest --wait-subscribers 3 --seconds 4 sim",
         ],
     );
-    ingest.wait_clean(Duration::from_secs(30));
-    stop_all([est, l1, l2]);
-    assert_domain_clean(&dom);
+    run_to_its_end(&dom, ingest, 30, 0, [est, l1, l2]);
 
     let bytes = |d: &Path| -> u64 {
         segments(d)

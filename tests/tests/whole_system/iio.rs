@@ -184,11 +184,7 @@ fn replay_through(family: Family, mag_every: usize) {
             csv_path.display()
         ),
     );
-    replay.wait_clean(Duration::from_secs(60));
-    std::thread::sleep(Duration::from_millis(300));
-    est2.stop();
-    logger2.stop();
-    assert_domain_clean(&dom2);
+    run_to_its_end(&dom2, replay, 60, 300, [est2, logger2]);
 
     let a = attitudes(&o.join("attitude_afcf-plus.csv"));
     let b = attitudes(&o2.join("attitude_afcf-plus.csv"));
@@ -525,11 +521,7 @@ fn a_simulated_magnetometer_at_100_hz_gives_every_twentieth_sample_a_field() {
         &dom,
         "margbus-ingest --wait-subscribers 2 --seconds 2 sim --mag-rate-hz 100",
     );
-    ingest.wait_clean(Duration::from_secs(20));
-    std::thread::sleep(Duration::from_millis(200));
-    est.stop();
-    logger.stop();
-    assert_domain_clean(&dom);
+    run_to_its_end(&dom, ingest, 20, 200, [est, logger]);
     let (_, marg) = read_csv_strict(&out.join("marg.csv"));
     assert!(marg.len() > 3000, "{} samples", marg.len());
     let with: Vec<usize> = (0..marg.len())

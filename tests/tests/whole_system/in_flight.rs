@@ -75,10 +75,7 @@ fn an_estimator_killed_in_motion_converges_as_the_offline_start_at_run_says() {
         &dom,
         &format!("margbus-estimator --report-every-s 0 --out {o}"),
     );
-    let ingest_out = ingest.wait_clean(Duration::from_secs(30));
-    std::thread::sleep(Duration::from_millis(100));
-    stop_all([est2, log]);
-    assert_domain_clean(&dom);
+    let ingest_out = run_to_its_end(&dom, ingest, 30, 100, [est2, log]);
 
     // the logged truth, and the second estimator's attitudes (after seq starts again at 0)
     let truth: HashMap<i64, Quat> = read_csv_strict(&out.join("marg.csv"))

@@ -54,11 +54,7 @@ fn pymavlink_decodes_the_attitude_at_its_rates_and_it_stops_when_the_input_is_st
     stop_all([rx, mav, log, est]);
     assert_domain_clean(&dom);
 
-    let msgs: Vec<Msg> = std::fs::read_to_string(&rx_file)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let msgs: Vec<Msg> = read_json_lines(&rx_file);
     let of = |t: &str| -> Vec<&Msg> { msgs.iter().filter(|m| m["mavpackettype"] == t).collect() };
     let t_ns = |m: &Msg| m["_t_ns"].as_u64().unwrap();
     for m in &msgs {

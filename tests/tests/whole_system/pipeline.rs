@@ -33,10 +33,7 @@ fn every_sample_is_answered_once_and_the_logs_replay_to_the_same_estimates() {
             &format!("margbus-ingest --seconds 2 --wait-subscribers 2 --out {o} sim"),
         ],
     );
-    ingest.wait_clean(Duration::from_secs(20));
-    std::thread::sleep(Duration::from_millis(200));
-    stop_all([est, logger]);
-    assert_domain_clean(&dom);
+    run_to_its_end(&dom, ingest, 20, 200, [est, logger]);
 
     let n = summary::<Ingest>(&out, "").samples_published;
     assert_eq!(n, 4000, "2 s at 2 kHz");
@@ -138,10 +135,7 @@ fn a_replayed_broad_trial_gives_the_same_quaternions_as_margbus_eval() {
             &format!("margbus-ingest --wait-subscribers 3 --out {o} replay {f} --speed 10"),
         ],
     );
-    ingest.wait_clean(Duration::from_secs(30));
-    std::thread::sleep(Duration::from_millis(200));
-    stop_all([a, e, logger]);
-    assert_domain_clean(&dom);
+    run_to_its_end(&dom, ingest, 30, 200, [a, e, logger]);
 
     for filter in ["afcf", "ekf"] {
         let eval_out = out.join(format!("eval_{filter}.csv"));

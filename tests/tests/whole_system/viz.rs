@@ -37,11 +37,7 @@ fn a_foxglove_websocket_client_receives_the_logged_attitude_at_the_configured_ra
     stop_all([rx, viz, ctl, log, est]);
     assert_domain_clean(&dom);
 
-    let lines: Vec<Msg> = std::fs::read_to_string(&rx_file)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let lines: Vec<Msg> = read_json_lines(&rx_file);
     assert_eq!(lines[0]["_subprotocol"], "foxglove.sdk.v1");
     let advertised: HashMap<String, Msg> = lines
         .iter()
