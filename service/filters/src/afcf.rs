@@ -334,20 +334,6 @@ impl<R: Real> Afcf<R> {
         }
     }
 
-    /// A stage's gain: 1 at its first use since (re)start (`inited` false; flag `why[0]`),
-    /// else `gain · f(e)`, flagging a rejection (`why[1]`) or a down-weighting (`why[2]`).
-    #[inline(always)]
-    fn stage_gain(&self, inited: bool, e: R, gain: R, fl: &mut Flags, why: [Flags; 3]) -> R {
-        if !inited {
-            fl.insert(why[0]);
-            return R::ONE;
-        }
-        let fe = self.weight(e);
-        fl.set(why[1], fe == R::ZERO);
-        fl.set(why[2], fe > R::ZERO && fe < R::ONE);
-        gain * fe
-    }
-
     #[inline(always)]
     fn output(&self, flags: Flags, mu_a: R, mu_m: R, e_a: R, e_m: R) -> Estimate<R> {
         let mut flags = flags;
@@ -401,15 +387,16 @@ impl<R: Real> Afcf<R> {
         // 5. gyro propagation
         let q_g = propagate(&st.q, &w, dt, p.gyro_mode);
         // 6. accelerometer gain
-        let mu_a = if acc_ok {
-            let why = [
-                Flags::ACC_INIT,
-                Flags::ACC_REJECTED,
-                Flags::ACC_DOWNWEIGHTED,
-            ];
-            self.stage_gain(st.acc_init, e_a, self.gain_a, &mut fl, why)
-        } else {
+        let mu_a = if !acc_ok {
             zero
+        } else if !st.acc_init {
+            fl.insert(Flags::ACC_INIT);
+            one
+        } else {
+            let fe = self.weight(e_a);
+            fl.set(Flags::ACC_REJECTED, fe == zero);
+            fl.set(Flags::ACC_DOWNWEIGHTED, fe > zero && fe < one);
+            self.gain_a * fe
         };
         // 7. accelerometer correction (P-11). `q_raw` is normalised below; the magnetometer
         // stage takes a_hat = g_b(q_raw) / |q_raw|^2 (g_b is quadratic), so it need not wait
@@ -446,12 +433,15 @@ impl<R: Real> Afcf<R> {
                 let m0 = *st.m0.get_or_insert(nh);
                 let m = h * (one / nh);
                 e_m = (nh - m0).abs() / m0;
-                let why = [
-                    Flags::MAG_INIT,
-                    Flags::MAG_REJECTED,
-                    Flags::MAG_DOWNWEIGHTED,
-                ];
-                let mu = self.stage_gain(st.mag_init, e_m, self.gain_m, &mut fl, why);
+                let mu = if !st.mag_init {
+                    fl.insert(Flags::MAG_INIT);
+                    one
+                } else {
+                    let fe = self.weight(e_m);
+                    fl.set(Flags::MAG_REJECTED, fe == zero);
+                    fl.set(Flags::MAG_DOWNWEIGHTED, fe > zero && fe < one);
+                    self.gain_m * fe
+                };
                 if mu > zero {
                     let a_hat = q_raw.gravity_body() * inv_n2;
                     let m_d = a_hat.dot(&m);
