@@ -11,7 +11,7 @@ use margbus_publisher::calsim::SensorErrors;
 use margbus_publisher::sim::{Rng, SimConfig, Simulator, G};
 use margbus_runtime::calfile::CalibrationFile;
 use margbus_tests::*;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
@@ -133,12 +133,19 @@ fn residuals(file: &CalibrationFile, e: &SensorErrors) -> (f64, f64) {
     (acc_mg, mag_rel)
 }
 
+/// A session of test `test` with the simulator's sensor as it comes, which must succeed:
+/// its scratch directory, the calibration file written there and the session's stdout.
+fn a_whole_session(test: &str) -> (Scratch, PathBuf, String) {
+    let dir = scratch(test);
+    let file = dir.join(format!("{test}.toml"));
+    let (ok, stdout, err) = session(test, &file, &[], "60");
+    assert!(ok, "{stdout}\n{err}");
+    (dir, file, stdout)
+}
+
 #[test]
 fn a_live_session_recovers_the_injected_errors_and_a_second_run_shows_the_residuals() {
-    let dir = scratch("cal");
-    let file1 = dir.join("cal1.toml");
-    let (ok, stdout, err) = session("cal1", &file1, &[], "60");
-    assert!(ok, "{stdout}\n{err}");
+    let (dir, file1, stdout) = a_whole_session("cal1");
     for f in ["+X", "-X", "+Y", "-Y", "+Z", "-Z"] {
         assert!(stdout.contains(&format!("face {f} accepted")), "{stdout}");
     }
@@ -258,10 +265,7 @@ fn afcf_rmse(cal: Option<&CalibrationFile>) -> f64 {
 
 #[test]
 fn calibration_makes_the_afcf_visibly_better_on_a_sensor_with_errors() {
-    let dir = scratch("calafcf");
-    let file = dir.join("c.toml");
-    let (ok, stdout, err) = session("calafcf", &file, &[], "60");
-    assert!(ok, "{stdout}\n{err}");
+    let (_dir, file, _) = a_whole_session("calafcf");
     let c = CalibrationFile::load(&file).unwrap();
     let (raw, calibrated) = (afcf_rmse(None), afcf_rmse(Some(&c)));
     eprintln!(
