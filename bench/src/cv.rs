@@ -417,23 +417,20 @@ pub fn markdown(t: &Table, vqf: &Table, names: &[String], title: &str) -> String
     s
 }
 
-/// The grid every fold chooses afcf-plus's parameters from: the time constants of the tilt
-/// and the heading and the field's norm limit, around `base` (which keeps every other value).
-/// The tilt's time constant goes no lower than 5 s: at 4 s the simulator's sustained 0.4 g (episode A1,
-/// `bench/tests/accuracy/closed_loop.rs`) is followed to 0.55 of the non-adaptive filter's error, past
-/// the check's 1/2, a case the BROAD trials do not make.
+/// The grid every fold chooses afcf-plus's parameters from: the heading's time constant and
+/// the field's norm limit, around `base` (which keeps every other value, the tilt's 5 s
+/// among them). The tilt's is not a knob: below 5 s the simulator's sustained 0.4 g
+/// (episode A1, `bench/tests/accuracy/closed_loop.rs`) gets through past the check's 1/2,
+/// and 6 or 8 s, when they were in the grid, lost held out (`docs/accuracy.md`).
 pub fn grid(base: Params) -> Vec<Params> {
     let mut g = Vec::new();
-    for tau_acc_s in [5.0, 6.0, 8.0] {
-        for tau_mag_s in [6.0, 10.0, 16.0] {
-            for mag_norm_tol in [0.06, 0.1] {
-                g.push(Params {
-                    tau_acc_s,
-                    tau_mag_s,
-                    mag_norm_tol,
-                    ..base
-                });
-            }
+    for tau_mag_s in [6.0, 10.0, 16.0] {
+        for mag_norm_tol in [0.06, 0.1] {
+            g.push(Params {
+                tau_mag_s,
+                mag_norm_tol,
+                ..base
+            });
         }
     }
     g

@@ -15,7 +15,7 @@ use margbus_filters::plus::{AfcfPlus, Params};
 const HELD_OUT_REST: [(&str, f64); 15] = [
     ("01", 1.86),
     ("02", 1.44),
-    ("05", 1.01),
+    ("05", 0.99),
     ("07", 1.84),
     ("09", 1.40),
     ("11", 0.87),
@@ -25,7 +25,7 @@ const HELD_OUT_REST: [(&str, f64); 15] = [
     ("27", 6.73),
     ("29", 1.59),
     ("33", 1.56),
-    ("24", 1.55),
+    ("24", 1.52),
     ("35", 1.32),
     ("30", 2.51),
 ];
@@ -35,17 +35,17 @@ const HELD_OUT_REST: [(&str, f64); 15] = [
 const HELD_OUT_PLUS_2: [(&str, f64); 15] = [
     ("01", 2.32),
     ("02", 2.08),
-    ("05", 2.04),
+    ("05", 1.94),
     ("07", 4.68),
     ("09", 1.61),
     ("11", 2.90),
     ("15", 3.22),
-    ("12", 3.22),
+    ("12", 3.25),
     ("16", 8.93),
     ("27", 8.23),
     ("29", 4.14),
     ("33", 14.35),
-    ("24", 2.12),
+    ("24", 2.01),
     ("35", 3.59),
     ("30", 11.03),
 ];
@@ -137,13 +137,12 @@ fn started_in_motion_the_heading_converges_no_later_than_vqfs() {
 /// Started in motion there is no rest to learn the gyro's bias from, and until it is learnt
 /// the tilt carries it times its time constant (BROAD's 0.2–0.5°/s: 1–2.5°, right at the 2°
 /// limit). Learnt from 80 % up the start's ramp, fast at first, the median inclination
-/// convergence held out is 9.3 / 5.0 / 5.1 s at +2 / +5 / +10 s (learnt only once the ramp
-/// was over: 9.3 / 15.3 / 8.5 s; VQF 2.9 / 8.0 / 2.9 s). The bounds are those figures with a
-/// second to spare.
+/// convergence held out is 5.7 / 4.2 / 4.5 s at +2 / +5 / +10 s (VQF 2.9 / 8.0 / 2.9 s).
+/// The bounds are those figures with a second to spare.
 #[test]
 fn started_in_motion_the_inclination_converges_as_fast_as_held_out() {
     let r = runs();
-    let bounds = [("+2 s", 10.3), ("+5 s", 6.0), ("+10 s", 6.1)];
+    let bounds = [("+2 s", 6.7), ("+5 s", 5.2), ("+10 s", 5.5)];
     let summary = cv::summarise(&r.default, &r.vqf, &r.names);
     for (start, bound) in bounds {
         let m = summary.iter().find(|m| m.start == start).expect("a start");
@@ -157,12 +156,12 @@ fn started_in_motion_the_inclination_converges_as_fast_as_held_out() {
 }
 
 /// Per start, the settled flags' precision against the truth with the shipped default
-/// (`margbus-bench accuracy --cv 5` reports it held out): measured tilt 99.12–99.97 % and
-/// heading 96.5–97.2 % (100 % reset every 4 s). The heading's misses are trial 27's: its
+/// (`margbus-bench accuracy --cv 5` reports it held out): measured tilt 99.13–99.97 % and
+/// heading 96.6–97.2 % (100 % reset every 4 s). The heading's misses are trial 27's: its
 /// field points 5–10° off the truth's north all through, with a norm and dip as steady as an
 /// undisturbed one's (VQF is as far off), which no evidence the filter keeps can see. The
 /// bounds are the 99 % target for the tilt and for the heading on the other 14 trials, and
-/// under the lowest measured figure (96.46 %) for the heading on all 15, which misses it.
+/// under the lowest measured figure (96.55 %) for the heading on all 15, which misses it.
 #[test]
 fn when_the_settled_flags_are_set_the_truth_is_within_the_promise_almost_always() {
     let r = runs();
