@@ -159,17 +159,12 @@ impl Replay {
         if !self.log.is_file() {
             return Err(Refused::content(&self.log, "no such file").into());
         }
-        let mut argv: Vec<String> = ["demo", "--out"].map(String::from).to_vec();
-        argv.push(self.out.display().to_string());
-        argv.extend(["--filters".into(), self.filters.join(",")]);
-        if let Some(d) = &self.domain {
-            argv.extend(["--domain".into(), d.clone()]);
-        }
-        if self.no_csv {
-            argv.push("--no-csv".into());
-        }
-        let mut d = Demo::try_parse_from(argv)
-            .map_err(|e| Refused::value("margbus replay", "", e.to_string().trim_end()))?;
+        // the demo's defaults, with the replay's own options
+        let mut d = Demo::try_parse_from(["demo"]).expect("the demo parses without options");
+        d.out.clone_from(&self.out);
+        d.filters.clone_from(&self.filters);
+        d.domain.clone_from(&self.domain);
+        d.no_csv = self.no_csv;
         // until the log ends (the ingest's exit ends the run); a bound for Duration
         d.seconds = 1e9;
         d.replay = Some((self.log.clone(), self.speed));

@@ -157,11 +157,6 @@ impl CalibrationSession {
             k: 0,
         }
     }
-
-    /// Total length, s.
-    pub fn duration_s(&self) -> f64 {
-        self.segments.iter().map(|s| s.3).sum()
-    }
 }
 
 impl Iterator for CalibrationSession {
