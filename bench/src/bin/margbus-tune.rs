@@ -229,7 +229,7 @@ mod plus_cv {
                 },
             ),
             (
-                "no bias estimate in motion",
+                "the bias in motion never capped (a running mean throughout)",
                 Params {
                     tau_bias_motion_s: 1e9,
                     ..d

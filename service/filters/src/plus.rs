@@ -51,9 +51,10 @@
 //! - **Settled flags** (`TILT_SETTLED`, `HEADING_SETTLED`), from the filter's own evidence:
 //!   the tilt of the specific force against the attitude's vertical and the heading's
 //!   correction angle, each averaged over 2 s, stay within half the promise (1°, 2.5°) for
-//!   1 s. The tilt's evidence counts only at rest or once its time constant is at least the
-//!   averaging's (before, in motion, it follows the specific force too closely to say
-//!   anything); the heading's needs the tilt settled and a trusted field within 10 s.
+//!   1 s. The tilt's average turns with the tilt's corrections, so it tests the attitude now
+//!   against the last 2 s of specific force however closely the tilt follows it (from the
+//!   first sample, in motion too); the heading's needs the tilt settled and a trusted field
+//!   within 10 s.
 //!   `docs/accuracy.md` has how often they are right.
 //!
 //! All gains come from time constants in seconds, so one parameter set serves any rate.
@@ -310,8 +311,8 @@ pub struct State<R: Real = f64> {
     r_lp1: [R; 6],
     rb_lp1: [R; 2],
     /// The settled flags' evidence: the tilt of the specific force against the attitude's
-    /// vertical (navigation x and y, rad) and the heading's correction angle (rad), each
-    /// averaged over [`TAU_SETTLED_TEST_S`]; how long each has been within its limit (s); the
+    /// vertical (navigation x and y, rad; the average turns with the tilt's corrections) and
+    /// the heading's correction angle (rad), each averaged over [`TAU_SETTLED_TEST_S`]; how long each has been within its limit (s); the
     /// time since the field was last trusted (s); the flags.
     tilt_err: [R; 2],
     heading_err: R,
@@ -876,7 +877,7 @@ impl<R: Real> AfcfPlus<R> {
             if !(g.dts == s.f_t && g.tau == tau && g.settle == s.settle_acc) {
                 self.tilt = TiltGains::new(s.f_t, tau, s.settle_acc);
             }
-            Self::acc_step(s, p, &self.tilt, &q1, &mut t);
+            Self::acc_step(s, &self.tilt, &q1, &mut t);
         }
         if slow {
             let v = s.settle_acc + dts * c.inv_tau[5];
@@ -943,14 +944,14 @@ impl<R: Real> AfcfPlus<R> {
     /// second points up (−z, NED); a small turn goes into `t.corr`, a large one is applied to
     /// `t.q` exactly. The first stage turns with it. Then the tilt's settled evidence.
     #[inline(always)]
-    fn acc_step(s: &mut State<R>, p: &Knobs<R>, g: &TiltGains<R>, q1: &Quat<R>, t: &mut Turn<R>) {
+    fn acc_step(s: &mut State<R>, g: &TiltGains<R>, q1: &Quat<R>, t: &mut Turn<R>) {
         let u = s.f_sum * g.inv_dts;
         s.f_sum = Vec3::zeros();
         s.f_t = R::ZERO;
         let ia = s.inv_acc_lp;
         s.tilt_err[0] += (u.x * ia - s.tilt_err[0]) * g.kt;
         s.tilt_err[1] += (u.y * ia - s.tilt_err[1]) * g.kt;
-        Self::tilt_evidence(s, p, g.dts, g.tau);
+        Self::tilt_evidence(s, g.dts);
         let v = &mut s.lp1;
         v.x = v.x + (u.x - v.x) * g.k1;
         v.y = v.y + (u.y - v.y) * g.k1;
@@ -967,6 +968,9 @@ impl<R: Real> AfcfPlus<R> {
             let c = Vec3::new(-ly * inv, lx * inv, R::ZERO);
             t.corr = c;
             s.tilt_turn = c;
+            // and so does the settled evidence, (x, y, −1) to first order
+            s.tilt_err[0] -= c.y;
+            s.tilt_err[1] += c.x;
             // the first stage turns with the frame: v + c × v
             let v = s.lp1;
             s.lp1 = Vec3::new(
@@ -979,7 +983,10 @@ impl<R: Real> AfcfPlus<R> {
             s.acc_lp = nz * (R::ONE + r2 * (R::c(0.5) - r2 * R::c(0.125)));
         } else {
             let (qe, n) = Self::tilt_exact(q1, &Vec3::<R>::new(lx, ly, -nz));
-            s.lp1 = qe.mul(&q1.conj()).rotate(&s.lp1);
+            let r = qe.mul(&q1.conj());
+            s.lp1 = r.rotate(&s.lp1);
+            let e = r.rotate(&Vec3::new(s.tilt_err[0], s.tilt_err[1], -R::ONE));
+            s.tilt_err = [e.x, e.y];
             s.tilt_turn = Vec3::zeros();
             t.q = qe;
             s.acc_lp = n;
@@ -1236,17 +1243,17 @@ impl<R: Real> AfcfPlus<R> {
         );
     }
 
-    /// The tilt's settled flag, once per slow step, from `tilt_err` (the tilt of the specific
-    /// force against the attitude's vertical, averaged over [`TAU_SETTLED_TEST_S`], worked
-    /// out in `acc_step`). Set once within [`TILT_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
-    /// while at rest or with the tilt's time constant at least the averaging's (before,
-    /// in motion, the filter follows the specific force too closely for its evidence to say
-    /// anything); cleared beyond twice the limit or on a large (exact) turn.
+    /// The tilt's settled flag, once per slow step, from `tilt_err` (worked out in
+    /// `acc_step`): the specific force averaged over [`TAU_SETTLED_TEST_S`] in the
+    /// navigation frame, turned with each tilt correction, against the attitude's vertical
+    /// now. Set once within [`TILT_SETTLED_RAD`] for [`SETTLED_HOLD_S`]; cleared beyond
+    /// twice the limit or on a large (exact) turn. Because the average turns with the
+    /// corrections, a tilt that follows the specific force closely (a start's short time
+    /// constant) cannot agree with it by construction, so the evidence counts from the start.
     #[inline(always)]
-    fn tilt_evidence(s: &mut State<R>, p: &Knobs<R>, dts: R, tau: R) {
+    fn tilt_evidence(s: &mut State<R>, dts: R) {
         let e2 = s.tilt_err[0] * s.tilt_err[0] + s.tilt_err[1] * s.tilt_err[1];
-        let may = s.rest_t >= p.rest_s || tau >= R::c(TAU_SETTLED_TEST_S);
-        s.tilt_ok_t = if may && e2 <= R::c(TILT_SETTLED_RAD) * R::c(TILT_SETTLED_RAD) {
+        s.tilt_ok_t = if e2 <= R::c(TILT_SETTLED_RAD) * R::c(TILT_SETTLED_RAD) {
             s.tilt_ok_t + dts
         } else {
             R::ZERO
