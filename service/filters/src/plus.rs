@@ -51,10 +51,10 @@
 //! - **Settled flags** (`TILT_SETTLED`, `HEADING_SETTLED`), from the filter's own evidence:
 //!   the tilt of the specific force against the attitude's vertical and the heading's
 //!   correction angle, each averaged over 2 s, stay within half the promise (1°, 2.5°) for
-//!   1 s. The tilt's average turns with the tilt's corrections, so it tests the attitude now
-//!   against the last 2 s of specific force however closely the tilt follows it (from the
-//!   first sample, in motion too); the heading's needs the tilt settled and a trusted field
-//!   within 10 s.
+//!   1 s. Each average turns with its own corrections, so it tests the attitude now against
+//!   the last 2 s of specific force (or field) however closely a start's short time
+//!   constants follow them, from the first sample, in motion too; the heading's needs the
+//!   tilt settled and a trusted field within 10 s.
 //!   `docs/accuracy.md` has how often they are right.
 //!
 //! All gains come from time constants in seconds, so one parameter set serves any rate.
@@ -311,8 +311,8 @@ pub struct State<R: Real = f64> {
     r_lp1: [R; 6],
     rb_lp1: [R; 2],
     /// The settled flags' evidence: the tilt of the specific force against the attitude's
-    /// vertical (navigation x and y, rad; the average turns with the tilt's corrections) and
-    /// the heading's correction angle (rad), each averaged over [`TAU_SETTLED_TEST_S`]; how long each has been within its limit (s); the
+    /// vertical (navigation x and y, rad) and the heading's correction angle (rad), each
+    /// averaged over [`TAU_SETTLED_TEST_S`] and turned with its corrections; how long each has been within its limit (s); the
     /// time since the field was last trusted (s); the flags.
     tilt_err: [R; 2],
     heading_err: R,
@@ -1082,6 +1082,7 @@ impl<R: Real> AfcfPlus<R> {
                         let e = limit(a.y / hxy, R::ONE);
                         t.corr.z = -e * k_mag * trust(dna);
                         turn_z(&mut s.h_avg, t.corr.z);
+                        s.heading_err += t.corr.z;
                     }
                 }
             }
@@ -1112,6 +1113,7 @@ impl<R: Real> AfcfPlus<R> {
             t.corr.z = -e_turn * k_mag * wgt;
             turn_z(&mut s.h_avg, t.corr.z);
             Self::heading_evidence(s, e_turn, dtm);
+            s.heading_err += t.corr.z;
         } else if h_n.x * h_n.x + h_n.y * h_n.y > R::c(1e-18) {
             let q = exp_half(&t.corr).mul(&t.q);
             t.corr = Vec3::zeros();
@@ -1288,7 +1290,8 @@ impl<R: Real> AfcfPlus<R> {
     }
 
     /// The heading's settled flag, on each trusted field: its correction angle averaged over
-    /// [`TAU_SETTLED_TEST_S`]; set once within [`HEADING_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
+    /// [`TAU_SETTLED_TEST_S`] (the average turned with each heading correction after this,
+    /// as the tilt's is); set once within [`HEADING_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
     /// with the tilt settled; cleared beyond twice the limit, when the tilt is not settled,
     /// or after [`HEADING_UNTRUSTED_MAX_S`] without a trusted field (in `mag_step`).
     #[inline(always)]
