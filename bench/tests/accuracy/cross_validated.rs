@@ -156,12 +156,12 @@ fn started_in_motion_the_inclination_converges_as_fast_as_held_out() {
 }
 
 /// Per start, the settled flags' precision against the truth with the shipped default
-/// (`margbus-bench accuracy --cv 5` reports it held out): measured tilt 99.04–99.59 % and
-/// heading 95.94–97.16 % (99.23 % reset every 4 s). The heading's misses are trial 27's: its
+/// (`margbus-bench accuracy --cv 5` reports it held out): measured tilt 99.04–99.49 % and
+/// heading 96.08–97.21 % (98.65 % reset every 4 s). The heading's misses are trial 27's: its
 /// field points 5–10° off the truth's north all through, with a norm and dip as steady as an
 /// undisturbed one's (VQF is as far off), which no evidence the filter keeps can see. The
 /// bounds are the 99 % target for the tilt and for the heading on the other 14 trials, and
-/// under the lowest measured figure (95.94 %) for the heading on all 15, which misses it.
+/// under the lowest measured figure (96.08 %) for the heading on all 15, which misses it.
 #[test]
 fn when_the_settled_flags_are_set_the_truth_is_within_the_promise_almost_always() {
     let r = runs();

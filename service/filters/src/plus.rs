@@ -51,7 +51,7 @@
 //! - **Settled flags** (`TILT_SETTLED`, `HEADING_SETTLED`), from the filter's own evidence:
 //!   the tilt of the specific force against the attitude's vertical and the heading's
 //!   correction angle, each averaged over 2 s, stay within half the promise (1°, 2.5°) for
-//!   1 s. Each average turns with its own corrections, so it tests the attitude now against
+//!   0.5 s. Each average turns with its own corrections, so it tests the attitude now against
 //!   the last 2 s of specific force (or field) however closely a start's short time
 //!   constants follow them, from the first sample, in motion too; the heading's needs the
 //!   tilt settled and a trusted field within 10 s.
@@ -437,8 +437,9 @@ const TILT_SETTLED_RAD: f64 = 1.0 * math::DEG;
 /// [`SETTLED_HOLD_S`] (rad, 2.5°: half the 5° promised), and unsettled beyond twice this.
 const HEADING_SETTLED_RAD: f64 = 2.5 * math::DEG;
 
-/// How long the evidence must hold before a flag is set, s.
-const SETTLED_HOLD_S: f64 = 1.0;
+/// How long the evidence must hold before a flag is set, s (`docs/accuracy.md` has 1 s
+/// beside it, chosen by every fold).
+const SETTLED_HOLD_S: f64 = 0.5;
 
 /// The heading stays settled without a trusted field for this long, s: the gyro alone holds
 /// it, and a bias error of 0.25°/s (BROAD's) turns it by 2.5° in 10 s.

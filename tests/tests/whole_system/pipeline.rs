@@ -229,7 +229,7 @@ fn the_tests_know_the_estimators_default_filter() {
 #[test]
 fn the_controller_waits_until_the_filter_says_the_tilt_is_settled() {
     // held still: afcf-plus is valid at the first sample, and says the tilt is settled once
-    // its evidence has stayed within 1° for 1 s (2000 attitudes at 2 kHz)
+    // its evidence has stayed within 1° for 0.5 s (1000 attitudes at 2 kHz)
     let (dom, out, o, _clean) = case("engage");
     let [ctl, est, ingest] = start_lines(
         &dom,
@@ -247,7 +247,7 @@ fn the_controller_waits_until_the_filter_says_the_tilt_is_settled() {
     assert_eq!(c.engage, "tilt-settled", "{c:?}");
     // it waited through the valid but unsettled attitudes of the first seconds ...
     let waited = c.waited_unsettled;
-    assert!(waited > 1500, "{c:?}\n{err}");
+    assert!(waited > 800, "{c:?}\n{err}");
     // ... and then acted (on the newest attitude of each wake, as it does once active)
     let commands = c.commands_published;
     assert!(commands > 1000, "{c:?}\n{err}");
