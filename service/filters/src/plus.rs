@@ -312,8 +312,9 @@ pub struct State<R: Real = f64> {
     rb_lp1: [R; 2],
     /// The settled flags' evidence: the tilt of the specific force against the attitude's
     /// vertical (navigation x and y, rad) and the heading's correction angle (rad), each
-    /// averaged over [`TAU_SETTLED_TEST_S`] and turned with its corrections; how long each has been within its limit (s); the
-    /// time since the field was last trusted (s); the flags.
+    /// averaged over [`TAU_SETTLED_TEST_S`] and turned with its corrections; how long each
+    /// has been within its limit (s); the time since the field was last trusted (s); the
+    /// flags.
     tilt_err: [R; 2],
     heading_err: R,
     tilt_ok_t: R,
@@ -437,8 +438,8 @@ const TILT_SETTLED_RAD: f64 = 1.0 * math::DEG;
 /// [`SETTLED_HOLD_S`] (rad, 2.5°: half the 5° promised), and unsettled beyond twice this.
 const HEADING_SETTLED_RAD: f64 = 2.5 * math::DEG;
 
-/// How long the evidence must hold before a flag is set, s (`docs/accuracy.md` has 1 s
-/// beside it, chosen by every fold).
+/// How long the evidence must hold before a flag is set, s (0.5 s against 1 s, fold by
+/// fold: `docs/accuracy.md`).
 const SETTLED_HOLD_S: f64 = 0.5;
 
 /// The heading stays settled without a trusted field for this long, s: the gyro alone holds
