@@ -1082,9 +1082,7 @@ impl<R: Real> AfcfPlus<R> {
                     if dna <= R::ONE && (dipa - s.mag_dip).abs() <= p.mag_dip_tol_rad {
                         let hxy = math::sqrt(a.x * a.x + a.y * a.y);
                         let e = limit(a.y / hxy, R::ONE);
-                        t.corr.z = -e * k_mag * trust(dna);
-                        turn_z(&mut s.h_avg, t.corr.z);
-                        s.heading_err += t.corr.z;
+                        Self::turn_heading(s, t, -e * k_mag * trust(dna));
                     }
                 }
             }
@@ -1111,11 +1109,9 @@ impl<R: Real> AfcfPlus<R> {
                 h_n.y.signum()
             };
             let wgt = if starting { R::ONE } else { trust(dn) };
-            // a turn of −e k about the vertical
-            t.corr.z = -e_turn * k_mag * wgt;
-            turn_z(&mut s.h_avg, t.corr.z);
             Self::heading_evidence(s, e_turn, dtm);
-            s.heading_err += t.corr.z;
+            // a turn of −e k about the vertical
+            Self::turn_heading(s, t, -e_turn * k_mag * wgt);
         } else if h_n.x * h_n.x + h_n.y * h_n.y > R::c(1e-18) {
             let q = exp_half(&t.corr).mul(&t.q);
             t.corr = Vec3::zeros();
@@ -1291,9 +1287,19 @@ impl<R: Real> AfcfPlus<R> {
         Self::refresh_status(s);
     }
 
+    /// A heading correction by `a` about the navigation vertical: into the turn, and what is
+    /// kept in the navigation frame turns with it (the field's average, the settled
+    /// evidence).
+    #[inline(always)]
+    fn turn_heading(s: &mut State<R>, t: &mut Turn<R>, a: R) {
+        t.corr.z = a;
+        turn_z(&mut s.h_avg, a);
+        s.heading_err += a;
+    }
+
     /// The heading's settled flag, on each trusted field: its correction angle averaged over
-    /// [`TAU_SETTLED_TEST_S`] (the average turned with each heading correction after this,
-    /// as the tilt's is); set once within [`HEADING_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
+    /// [`TAU_SETTLED_TEST_S`] (turned with each heading correction by `turn_heading`, as
+    /// the tilt's is with the tilt's); set once within [`HEADING_SETTLED_RAD`] for [`SETTLED_HOLD_S`]
     /// with the tilt settled; cleared beyond twice the limit, when the tilt is not settled,
     /// or after [`HEADING_UNTRUSTED_MAX_S`] without a trusted field (in `mag_step`).
     #[inline(always)]
